@@ -1,0 +1,156 @@
+//! Why a cloud could not be parameterized, said so that a person can act on it.
+//!
+//! Every failure of the pipeline is one variant of [`Error`], carrying the offending point,
+//! boundary position or field. [`Error::kind`] is a stable machine-readable name (the HTTP
+//! service turns it into a problem+json `type`), [`Error::field`] a JSON-pointer-like path into
+//! the request, and `Display` the sentence for a log or a terminal.
+
+use std::fmt;
+
+/// A failure of the pipeline, caused by its input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// The request has no points at all.
+    EmptyCloud,
+    /// `points[point][axis]` is NaN or infinite.
+    NonFiniteCoordinate { point: usize, axis: usize },
+    /// Two points have identical coordinates (`first < second`).
+    DuplicatePoints { first: usize, second: usize },
+    /// Fewer than three boundary points were given.
+    TooFewBoundaryPoints { count: usize },
+    /// `boundary.indices` and `boundary.uv` differ in length.
+    BoundaryLengthMismatch { indices: usize, uv: usize },
+    /// `boundary.indices[position]` names no point.
+    BoundaryIndexOutOfRange { position: usize, index: usize, points: usize },
+    /// `boundary.indices[position]` repeats `boundary.indices[first_position]`.
+    BoundaryIndexRepeated { position: usize, index: usize, first_position: usize },
+    /// `boundary.uv[position]` is not a finite pair in [0, 1]².
+    UvOutOfRange { position: usize, uv: [f64; 2] },
+    /// Interior points with no path to a boundary point in the neighbourhood graph
+    /// (their linear system is singular). `points` is sorted; at most the first 20 are kept,
+    /// `count` is the full number.
+    CutOffPoints { points: Vec<usize>, count: usize, radius: f64 },
+    /// A request option is out of its range.
+    InvalidOption { field: &'static str, reason: String },
+    /// A least-squares fit without smoothing has more unknowns than points.
+    UnderdeterminedFit { unknowns: usize, points: usize },
+    /// The fit's normal equations are singular (for example, all parameters on one line).
+    SingularFit { unknowns: usize },
+    /// The requested weight method is not available in this build or with these models.
+    MethodUnavailable { method: String, reason: String },
+    /// The sparse solve failed numerically (a singular system that the reachability
+    /// check did not predict).
+    SolveFailed { reason: String },
+}
+
+impl Error {
+    /// A stable, machine-readable name of the kind of failure.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Error::EmptyCloud => "empty-cloud",
+            Error::NonFiniteCoordinate { .. } => "non-finite-coordinate",
+            Error::DuplicatePoints { .. } => "duplicate-points",
+            Error::TooFewBoundaryPoints { .. } => "too-few-boundary-points",
+            Error::BoundaryLengthMismatch { .. } => "boundary-length-mismatch",
+            Error::BoundaryIndexOutOfRange { .. } => "boundary-index-out-of-range",
+            Error::BoundaryIndexRepeated { .. } => "boundary-index-repeated",
+            Error::UvOutOfRange { .. } => "uv-out-of-range",
+            Error::CutOffPoints { .. } => "cut-off-points",
+            Error::InvalidOption { .. } => "invalid-option",
+            Error::UnderdeterminedFit { .. } => "underdetermined-fit",
+            Error::SingularFit { .. } => "singular-fit",
+            Error::MethodUnavailable { .. } => "method-unavailable",
+            Error::SolveFailed { .. } => "solve-failed",
+        }
+    }
+
+    /// Where in the request the problem is, as a path such as `points[12][1]`.
+    pub fn field(&self) -> String {
+        match self {
+            Error::EmptyCloud => "points".into(),
+            Error::NonFiniteCoordinate { point, axis } => format!("points[{point}][{axis}]"),
+            Error::DuplicatePoints { second, .. } => format!("points[{second}]"),
+            Error::TooFewBoundaryPoints { .. } => "boundary.indices".into(),
+            Error::BoundaryLengthMismatch { .. } => "boundary.uv".into(),
+            Error::BoundaryIndexOutOfRange { position, .. }
+            | Error::BoundaryIndexRepeated { position, .. } => {
+                format!("boundary.indices[{position}]")
+            }
+            Error::UvOutOfRange { position, .. } => format!("boundary.uv[{position}]"),
+            Error::CutOffPoints { points, .. } => match points.first() {
+                Some(p) => format!("points[{p}]"),
+                None => "points".into(),
+            },
+            Error::InvalidOption { field, .. } => (*field).into(),
+            Error::UnderdeterminedFit { .. } | Error::SingularFit { .. } => "fit".into(),
+            Error::MethodUnavailable { .. } => "method".into(),
+            Error::SolveFailed { .. } => "points".into(),
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::EmptyCloud => write!(f, "the cloud has no points"),
+            Error::NonFiniteCoordinate { point, axis } => write!(
+                f,
+                "point {point} has a non-finite {} coordinate",
+                ["x", "y", "z"].get(*axis).unwrap_or(&"?")
+            ),
+            Error::DuplicatePoints { first, second } => write!(
+                f,
+                "points {first} and {second} have identical coordinates; remove one of them"
+            ),
+            Error::TooFewBoundaryPoints { count } => write!(
+                f,
+                "{count} boundary point(s) given; at least 3 are needed to span a parameter domain"
+            ),
+            Error::BoundaryLengthMismatch { indices, uv } => write!(
+                f,
+                "boundary.indices has {indices} entries but boundary.uv has {uv}; give one uv per index"
+            ),
+            Error::BoundaryIndexOutOfRange { position, index, points } => write!(
+                f,
+                "boundary.indices[{position}] = {index} is out of range: the cloud has {points} points (indices 0..{})",
+                points.saturating_sub(1)
+            ),
+            Error::BoundaryIndexRepeated { position, index, first_position } => write!(
+                f,
+                "boundary.indices[{position}] = {index} repeats boundary.indices[{first_position}]"
+            ),
+            Error::UvOutOfRange { position, uv } => write!(
+                f,
+                "boundary.uv[{position}] = [{}, {}] is not a finite pair in [0, 1]x[0, 1]",
+                uv[0], uv[1]
+            ),
+            Error::CutOffPoints { points, count, radius } => {
+                let list: Vec<String> = points.iter().map(|p| p.to_string()).collect();
+                write!(
+                    f,
+                    "{count} interior point(s) have no path to a boundary point within radius {radius}: {}{}; increase the radius or add boundary points near them",
+                    list.join(", "),
+                    if *count > points.len() { ", ..." } else { "" }
+                )
+            }
+            Error::InvalidOption { field, reason } => write!(f, "{field}: {reason}"),
+            Error::UnderdeterminedFit { unknowns, points } => write!(
+                f,
+                "the fit has {unknowns} unknown control points but only {points} points; lower the degree or levels, or set a positive smoothing"
+            ),
+            Error::SingularFit { unknowns } => write!(
+                f,
+                "the least-squares fit with {unknowns} control points is singular for these parameters; lower the degree or set a positive smoothing"
+            ),
+            Error::MethodUnavailable { method, reason } => {
+                write!(f, "method '{method}' is not available: {reason}")
+            }
+            Error::SolveFailed { reason } => write!(f, "the parameter system could not be solved: {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

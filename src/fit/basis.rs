@@ -1,0 +1,186 @@
+//! B-spline basis functions on a clamped knot vector, with derivatives (Piegl & Tiller, The
+//! NURBS Book, algorithms A2.1 and A2.3).
+//!
+//! A Bézier basis of degree d is the B-spline basis on the knots [0]*(d+1) ++ [1]*(d+1), so
+//! this one implementation evaluates both kinds of surface.
+
+/// A clamped knot vector of one direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnotVector {
+    pub degree: usize,
+    /// Non-decreasing, the first and last value repeated degree + 1 times.
+    pub knots: Vec<f64>,
+}
+
+/// The most derivatives [`KnotVector::derivatives`] returns (values, first, second).
+pub const MAX_DERIVATIVE: usize = 2;
+
+impl KnotVector {
+    /// The Bézier knots on [0, 1]: one interval.
+    pub fn bezier(degree: usize) -> KnotVector {
+        KnotVector::uniform(degree, 1)
+    }
+
+    /// Clamped uniform knots on [0, 1] with `intervals` equal intervals.
+    pub fn uniform(degree: usize, intervals: usize) -> KnotVector {
+        let mut knots = vec![0.0; degree];
+        knots.extend((0..=intervals).map(|k| k as f64 / intervals as f64));
+        knots.extend(std::iter::repeat_n(1.0, degree));
+        KnotVector { degree, knots }
+    }
+
+    /// The number of basis functions (control points in this direction).
+    pub fn len(&self) -> usize {
+        self.knots.len() - self.degree - 1
+    }
+
+    /// Whether the basis is empty (never, for a valid knot vector).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The knot span index s with knots[s] ≤ t < knots[s+1], clamped to the valid range so
+    /// that t = 1 (and anything outside [0, 1]) uses the end spans.
+    pub fn span(&self, t: f64) -> usize {
+        let p = self.degree;
+        let n = self.len();
+        if t >= self.knots[n] {
+            return n - 1;
+        }
+        if t <= self.knots[p] {
+            return p;
+        }
+        // knots[p..=n] is sorted; find the last index with knots[s] <= t.
+        let slice = &self.knots[p..=n];
+        p + slice.partition_point(|&k| k <= t) - 1
+    }
+
+    /// The degree + 1 non-zero basis values at t: (first function index, values).
+    pub fn values(&self, t: f64, out: &mut [f64]) -> usize {
+        let p = self.degree;
+        let s = self.span(t);
+        let mut left = [0.0; 16];
+        let mut right = [0.0; 16];
+        out[0] = 1.0;
+        for j in 1..=p {
+            left[j] = t - self.knots[s + 1 - j];
+            right[j] = self.knots[s + j] - t;
+            let mut saved = 0.0;
+            for r in 0..j {
+                let temp = out[r] / (right[r + 1] + left[j - r]);
+                out[r] = saved + right[r + 1] * temp;
+                saved = left[j - r] * temp;
+            }
+            out[j] = saved;
+        }
+        s - p
+    }
+
+    /// Values and derivatives up to order `nd` (≤ [`MAX_DERIVATIVE`]) of the degree + 1
+    /// non-zero basis functions at t: `ders[k][r]` is the k-th derivative of function
+    /// first + r. Returns first.
+    pub fn derivatives(&self, t: f64, nd: usize, ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1]) -> usize {
+        let p = self.degree;
+        let s = self.span(t);
+        let mut ndu = [[0.0f64; 16]; 16];
+        let mut left = [0.0; 16];
+        let mut right = [0.0; 16];
+        ndu[0][0] = 1.0;
+        for j in 1..=p {
+            left[j] = t - self.knots[s + 1 - j];
+            right[j] = self.knots[s + j] - t;
+            let mut saved = 0.0;
+            for r in 0..j {
+                ndu[j][r] = right[r + 1] + left[j - r];
+                let temp = ndu[r][j - 1] / ndu[j][r];
+                ndu[r][j] = saved + right[r + 1] * temp;
+                saved = left[j - r] * temp;
+            }
+            ndu[j][j] = saved;
+        }
+        for j in 0..=p {
+            ders[0][j] = ndu[j][p];
+        }
+        for row in ders.iter_mut().skip(1) {
+            row.iter_mut().for_each(|x| *x = 0.0);
+        }
+        let mut a = [[0.0f64; 16]; 2];
+        for r in 0..=p {
+            let (mut s1, mut s2) = (0usize, 1usize);
+            a[0][0] = 1.0;
+            for k in 1..=nd.min(p) {
+                let mut d = 0.0;
+                let rk = r as isize - k as isize;
+                let pk = p - k;
+                if r >= k {
+                    a[s2][0] = a[s1][0] / ndu[pk + 1][rk as usize];
+                    d = a[s2][0] * ndu[rk as usize][pk];
+                }
+                let j1 = if rk >= -1 { 1 } else { (-rk) as usize };
+                let j2 = if r as isize - 1 <= pk as isize { k - 1 } else { p - r };
+                for j in j1..=j2 {
+                    let idx = (rk + j as isize) as usize;
+                    a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][idx];
+                    d += a[s2][j] * ndu[idx][pk];
+                }
+                if r <= pk {
+                    a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r];
+                    d += a[s2][k] * ndu[r][pk];
+                }
+                ders[k][r] = d;
+                std::mem::swap(&mut s1, &mut s2);
+            }
+        }
+        let mut factor = p as f64;
+        for k in 1..=nd.min(p) {
+            for j in 0..=p {
+                ders[k][j] *= factor;
+            }
+            factor *= (p - k) as f64;
+        }
+        s - p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn binomial(n: usize, k: usize) -> f64 {
+        (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+    }
+
+    #[test]
+    fn bezier_basis_is_bernstein() {
+        for d in 1..=5 {
+            let kv = KnotVector::bezier(d);
+            for &t in &[0.0, 0.13, 0.5, 0.77, 1.0] {
+                let mut out = [0.0; 16];
+                assert_eq!(kv.values(t, &mut out), 0);
+                for i in 0..=d {
+                    let b = binomial(d, i) * t.powi(i as i32) * (1.0 - t).powi((d - i) as i32);
+                    assert!((out[i] - b).abs() < 1e-14, "d={d} t={t} i={i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let kv = KnotVector::uniform(3, 4);
+        let h = 1e-5;
+        for &t in &[0.1, 0.3, 0.62, 0.9] {
+            let mut d = [[0.0; 16]; 3];
+            let first = kv.derivatives(t, 2, &mut d);
+            let (mut lo, mut mid, mut hi) = ([0.0; 16], [0.0; 16], [0.0; 16]);
+            assert_eq!(kv.values(t - h, &mut lo), first);
+            kv.values(t, &mut mid);
+            kv.values(t + h, &mut hi);
+            for r in 0..4 {
+                assert!((d[0][r] - mid[r]).abs() < 1e-14);
+                assert!((d[1][r] - (hi[r] - lo[r]) / (2.0 * h)).abs() < 1e-6);
+                assert!((d[2][r] - (hi[r] - 2.0 * mid[r] + lo[r]) / (h * h)).abs() < 1e-3);
+            }
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! Least-squares surface fits over all m points at given parameters (DESIGN §1.6).
+//!
+//! - Bézier of bidegree (d1, d2): min Σ_k ‖S(u_k) − p_k‖², solved by a dense Householder QR of
+//!   the m × (d1+1)(d2+1) collocation matrix (faer). QR, not normal equations: the Bernstein
+//!   Gram matrix of degree 5 has a condition number near 1e10, and squaring it would lose
+//!   the exactness at true parameters.
+//! - B-spline of bidegree (d1, d2) with clamped uniform knots, 2^L intervals per direction,
+//!   minimizing Σ_k ‖S(u_k) − p_k‖² + λ·E(S) with the thin-plate energy E. The data term is a
+//!   plain sum of squares (as G+Smo's `gsFitting`, where the real test clouds come from), so
+//!   λ's effect grows as points get fewer. Solved through the normal equations
+//!   (AᵀA + λE) c = Aᵀp by Cholesky: the B-spline basis is well conditioned, each point touches
+//!   only (d1+1)(d2+1) functions, and this keeps 100k-point fits in O(m + K³) time and O(K²)
+//!   memory.
+//!
+//! An unsmoothed fit with more control points than points is refused up front
+//! ([`Error::UnderdeterminedFit`]); a rank-deficient one (parameters that leave some basis
+//! function unconstrained) is [`Error::SingularFit`].
+
+use super::basis::KnotVector;
+use super::surface::{Surface, SurfaceKind};
+use super::thin_plate::thin_plate_matrix;
+use crate::error::{Error, Result};
+use faer::linalg::solvers::{Solve, SolveLstsq};
+use faer::{Mat, Side};
+
+/// The largest degree per direction accepted.
+pub const MAX_DEGREE: usize = 10;
+/// The largest number of uniform refinement levels accepted (2^8 = 256 intervals).
+pub const MAX_LEVELS: u32 = 8;
+/// The default B-spline smoothing λ.
+pub const DEFAULT_SMOOTHING: f64 = 1e-6;
+/// The default number of B-spline refinement levels L.
+pub const DEFAULT_LEVELS: u32 = 4;
+
+/// What to fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FitSpec {
+    Bezier { degree: [usize; 2] },
+    BSpline { degree: [usize; 2], levels: u32, smoothing: f64 },
+}
+
+impl FitSpec {
+    /// Checks the degrees, levels and smoothing; errors name the request field.
+    pub fn validate(&self) -> Result<()> {
+        let degree = match *self {
+            FitSpec::Bezier { degree } => degree,
+            FitSpec::BSpline { degree, levels, smoothing } => {
+                if levels > MAX_LEVELS {
+                    return Err(Error::InvalidOption {
+                        field: "fit.levels",
+                        reason: format!("must be at most {MAX_LEVELS}, got {levels}"),
+                    });
+                }
+                if !(smoothing.is_finite() && smoothing >= 0.0) {
+                    return Err(Error::InvalidOption {
+                        field: "fit.smoothing",
+                        reason: format!("must be a finite number >= 0, got {smoothing}"),
+                    });
+                }
+                degree
+            }
+        };
+        if degree.iter().any(|&d| d == 0 || d > MAX_DEGREE) {
+            return Err(Error::InvalidOption {
+                field: "fit.degree",
+                reason: format!("each degree must be in 1..={MAX_DEGREE}, got {degree:?}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// The knot vectors of the fitted surface.
+    pub fn knots(&self) -> (KnotVector, KnotVector) {
+        match *self {
+            FitSpec::Bezier { degree } => (KnotVector::bezier(degree[0]), KnotVector::bezier(degree[1])),
+            FitSpec::BSpline { degree, levels, .. } => {
+                let intervals = 1usize << levels;
+                (KnotVector::uniform(degree[0], intervals), KnotVector::uniform(degree[1], intervals))
+            }
+        }
+    }
+}
+
+/// Fits `points` (unit-cube frame) at `params`; see the module docs.
+pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<Surface> {
+    spec.validate()?;
+    let (ku, kv) = spec.knots();
+    let unknowns = ku.len() * kv.len();
+    let smoothing = match *spec {
+        FitSpec::Bezier { .. } => 0.0,
+        FitSpec::BSpline { smoothing, .. } => smoothing,
+    };
+    if smoothing == 0.0 && unknowns > points.len() {
+        return Err(Error::UnderdeterminedFit { unknowns, points: points.len() });
+    }
+    let control = match spec {
+        FitSpec::Bezier { .. } => fit_qr(points, params, &ku, &kv)?,
+        FitSpec::BSpline { .. } => fit_normal_equations(points, params, &ku, &kv, smoothing)?,
+    };
+    let kind = match spec {
+        FitSpec::Bezier { .. } => SurfaceKind::Bezier,
+        FitSpec::BSpline { .. } => SurfaceKind::BSpline,
+    };
+    Ok(Surface { kind, u: ku, v: kv, control })
+}
+
+/// Calls `f(column, value)` for the non-zero tensor basis functions at `uv`.
+fn for_each_basis(ku: &KnotVector, kv: &KnotVector, uv: [f64; 2], mut f: impl FnMut(usize, f64)) {
+    let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);
+    let fu = ku.values(uv[0], &mut bu);
+    let fv = kv.values(uv[1], &mut bv);
+    let nu = ku.len();
+    for (b, &wv) in bv[..=kv.degree].iter().enumerate() {
+        for (a, &wu) in bu[..=ku.degree].iter().enumerate() {
+            f((fu + a) + (fv + b) * nu, wu * wv);
+        }
+    }
+}
+
+fn fit_qr(points: &[[f64; 3]], params: &[[f64; 2]], ku: &KnotVector, kv: &KnotVector) -> Result<Vec<[f64; 3]>> {
+    let (m, k) = (points.len(), ku.len() * kv.len());
+    let mut a = Mat::<f64>::zeros(m, k);
+    for (row, &uv) in params.iter().enumerate() {
+        for_each_basis(ku, kv, uv, |col, w| a[(row, col)] = w);
+    }
+    let rhs = Mat::from_fn(m, 3, |row, c| points[row][c]);
+    let qr = a.qr();
+    let r = qr.thin_R();
+    let diag_max = (0..k).map(|i| r[(i, i)].abs()).fold(0.0, f64::max);
+    let diag_min = (0..k).map(|i| r[(i, i)].abs()).fold(f64::INFINITY, f64::min);
+    if !(diag_min > 1e-13 * diag_max) {
+        return Err(Error::SingularFit { unknowns: k });
+    }
+    let x = qr.solve_lstsq(&rhs);
+    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
+}
+
+fn fit_normal_equations(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    ku: &KnotVector,
+    kv: &KnotVector,
+    smoothing: f64,
+) -> Result<Vec<[f64; 3]>> {
+    let k = ku.len() * kv.len();
+    let mut normal = if smoothing > 0.0 {
+        let e = thin_plate_matrix(ku, kv);
+        Mat::from_fn(k, k, |i, j| smoothing * e[(i, j)])
+    } else {
+        Mat::<f64>::zeros(k, k)
+    };
+    let mut rhs = Mat::<f64>::zeros(k, 3);
+    let mut cols = Vec::with_capacity(64);
+    for (p, &uv) in points.iter().zip(params) {
+        cols.clear();
+        for_each_basis(ku, kv, uv, |col, w| cols.push((col, w)));
+        for &(i, wi) in &cols {
+            for &(j, wj) in &cols {
+                normal[(i, j)] += wi * wj;
+            }
+            for c in 0..3 {
+                rhs[(i, c)] += wi * p[c];
+            }
+        }
+    }
+    let scale = (0..k).map(|i| normal[(i, i)]).fold(0.0, f64::max);
+    let llt = normal.llt(Side::Lower).map_err(|_| Error::SingularFit { unknowns: k })?;
+    // Cholesky succeeds on nearly singular matrices too; a tiny pivot means an unconstrained
+    // control point whose value would be noise.
+    let l = llt.L();
+    let pivot_min = (0..k).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min);
+    if !(pivot_min > 1e-14 * scale) {
+        return Err(Error::SingularFit { unknowns: k });
+    }
+    let x = llt.solve(&rhs);
+    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
+}

@@ -1,0 +1,96 @@
+//! A tensor-product B-spline surface S(u, v) = Σ_a Σ_b c_ab N_a(u) M_b(v) on [0, 1]², of which a
+//! Bézier surface is the one-interval case, and the error measures of DESIGN §1.6.
+
+use super::basis::{KnotVector, MAX_DERIVATIVE};
+
+/// Whether the surface was fitted as a Bézier patch or a B-spline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SurfaceKind {
+    Bezier,
+    BSpline,
+}
+
+/// A tensor-product surface; `control[a + b * nu]` is c_ab (row-major, u fastest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Surface {
+    pub kind: SurfaceKind,
+    pub u: KnotVector,
+    pub v: KnotVector,
+    pub control: Vec<[f64; 3]>,
+}
+
+/// S and its partial derivatives at one parameter (for projection and penalties).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SurfaceJet {
+    pub s: [f64; 3],
+    pub su: [f64; 3],
+    pub sv: [f64; 3],
+    pub suu: [f64; 3],
+    pub suv: [f64; 3],
+    pub svv: [f64; 3],
+}
+
+impl Surface {
+    /// S(u, v).
+    pub fn eval(&self, uv: [f64; 2]) -> [f64; 3] {
+        let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);
+        let fu = self.u.values(uv[0], &mut bu);
+        let fv = self.v.values(uv[1], &mut bv);
+        let nu = self.u.len();
+        let mut s = [0.0; 3];
+        for (b, &wv) in bv[..=self.v.degree].iter().enumerate() {
+            for (a, &wu) in bu[..=self.u.degree].iter().enumerate() {
+                let c = self.control[(fu + a) + (fv + b) * nu];
+                let w = wu * wv;
+                s[0] += w * c[0];
+                s[1] += w * c[1];
+                s[2] += w * c[2];
+            }
+        }
+        s
+    }
+
+    /// S with its first and second partial derivatives at (u, v).
+    pub fn jet(&self, uv: [f64; 2]) -> SurfaceJet {
+        let mut du = [[0.0; 16]; MAX_DERIVATIVE + 1];
+        let mut dv = [[0.0; 16]; MAX_DERIVATIVE + 1];
+        let fu = self.u.derivatives(uv[0], 2, &mut du);
+        let fv = self.v.derivatives(uv[1], 2, &mut dv);
+        let nu = self.u.len();
+        let mut j = SurfaceJet::default();
+        for b in 0..=self.v.degree {
+            for a in 0..=self.u.degree {
+                let c = self.control[(fu + a) + (fv + b) * nu];
+                for x in 0..3 {
+                    j.s[x] += du[0][a] * dv[0][b] * c[x];
+                    j.su[x] += du[1][a] * dv[0][b] * c[x];
+                    j.sv[x] += du[0][a] * dv[1][b] * c[x];
+                    j.suu[x] += du[2][a] * dv[0][b] * c[x];
+                    j.suv[x] += du[1][a] * dv[1][b] * c[x];
+                    j.svv[x] += du[0][a] * dv[2][b] * c[x];
+                }
+            }
+        }
+        j
+    }
+
+    /// The fitting error at given parameters: (MSE per coordinate, largest distance),
+    /// DESIGN §1.6: MSE = (1/3m) Σ_k ‖S(u_k) − p_k‖².
+    pub fn errors(&self, points: &[[f64; 3]], params: &[[f64; 2]]) -> (f64, f64) {
+        let mut sum = 0.0;
+        let mut max: f64 = 0.0;
+        for (p, &uv) in points.iter().zip(params) {
+            let s = self.eval(uv);
+            let d2 = (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2);
+            sum += d2;
+            max = max.max(d2.sqrt());
+        }
+        (sum / (3.0 * points.len().max(1) as f64), max)
+    }
+
+    /// The same surface with every control point mapped by `f` (e.g. back to the caller's
+    /// frame; an affine map of the control points maps the surface, by partition of unity).
+    pub fn map_control(&self, f: impl Fn([f64; 3]) -> [f64; 3]) -> Surface {
+        Surface { control: self.control.iter().map(|&c| f(c)).collect(), ..self.clone() }
+    }
+}

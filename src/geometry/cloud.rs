@@ -1,0 +1,162 @@
+//! The validated point cloud: points in the unit-cube frame, which of them are boundary points,
+//! and the boundary parameters the caller fixed (DESIGN §1.1, §5).
+//!
+//! Validation happens once, here, so that every later stage may assume finite, distinct
+//! points, at least three boundary points with distinct in-range indices, and boundary
+//! parameters in [0, 1]². Each violation is its own [`Error`] naming the point or position.
+
+use crate::error::{Error, Result};
+
+/// The affine map between the caller's coordinates and the unit-cube frame:
+/// `x_unit = (x - offset) / scale`, one scale for all axes so that shapes are not distorted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// The per-axis minimum of the caller's points.
+    pub offset: [f64; 3],
+    /// The largest per-axis extent of the caller's points.
+    pub scale: f64,
+}
+
+impl Frame {
+    /// The frame that maps `points` into the unit cube: subtract the per-axis minimum, divide
+    /// by the largest extent. A cloud of coincident points (extent 0) keeps scale 1.
+    pub fn of(points: &[[f64; 3]]) -> Frame {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in points {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        Frame { offset: lo, scale: if extent > 0.0 { extent } else { 1.0 } }
+    }
+
+    /// The caller's coordinates to the unit-cube frame.
+    pub fn to_unit(&self, p: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|a| (p[a] - self.offset[a]) / self.scale)
+    }
+
+    /// The unit-cube frame back to the caller's coordinates.
+    pub fn to_caller(&self, p: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|a| p[a] * self.scale + self.offset[a])
+    }
+}
+
+/// Where a point sits in the linear system.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The `k`-th unknown: row and column `k` of (I − Λ_II).
+    Interior(u32),
+    /// The `k`-th boundary point, whose parameter the caller fixed.
+    Boundary(u32),
+}
+
+/// A validated cloud in the unit-cube frame.
+///
+/// Indices into `points` are the caller's indices throughout the library ("global" indices);
+/// interior points are numbered 0..n in input order ("interior slots").
+#[derive(Debug, Clone)]
+pub struct Cloud {
+    /// All m points, in the unit-cube frame, in the caller's order.
+    pub points: Vec<[f64; 3]>,
+    /// The caller's frame.
+    pub frame: Frame,
+    /// For each point, its role.
+    pub roles: Vec<Role>,
+    /// Global indices of the interior points, in input order.
+    pub interior: Vec<u32>,
+    /// Global indices of the boundary points, in the caller's boundary order.
+    pub boundary: Vec<u32>,
+    /// The fixed parameters of the boundary points, parallel to `boundary`.
+    pub boundary_uv: Vec<[f64; 2]>,
+}
+
+impl Cloud {
+    /// Validates the caller's input and normalizes it to the unit cube.
+    ///
+    /// `points` in the caller's coordinates, `indices[k]` the point whose parameter is
+    /// `uv[k]`. Errors name the first offending point or position, in this order of checks:
+    /// empty cloud, non-finite coordinate, boundary lengths, index range, repeated index,
+    /// fewer than 3 boundary points, uv range, duplicate points.
+    pub fn new(points: &[[f64; 3]], indices: &[usize], uv: &[[f64; 2]]) -> Result<Cloud> {
+        if points.is_empty() {
+            return Err(Error::EmptyCloud);
+        }
+        for (i, p) in points.iter().enumerate() {
+            if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
+                return Err(Error::NonFiniteCoordinate { point: i, axis });
+            }
+        }
+        if indices.len() != uv.len() {
+            return Err(Error::BoundaryLengthMismatch { indices: indices.len(), uv: uv.len() });
+        }
+        let m = points.len();
+        let mut first_position = vec![u32::MAX; m];
+        for (position, &index) in indices.iter().enumerate() {
+            if index >= m {
+                return Err(Error::BoundaryIndexOutOfRange { position, index, points: m });
+            }
+            if first_position[index] != u32::MAX {
+                let first_position = first_position[index] as usize;
+                return Err(Error::BoundaryIndexRepeated { position, index, first_position });
+            }
+            first_position[index] = position as u32;
+        }
+        if indices.len() < 3 {
+            return Err(Error::TooFewBoundaryPoints { count: indices.len() });
+        }
+        for (position, q) in uv.iter().enumerate() {
+            if !q.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {
+                return Err(Error::UvOutOfRange { position, uv: *q });
+            }
+        }
+        if let Some((first, second)) = first_duplicate(points) {
+            return Err(Error::DuplicatePoints { first, second });
+        }
+
+        let frame = Frame::of(points);
+        let mut roles = Vec::with_capacity(m);
+        let mut interior = Vec::with_capacity(m - indices.len());
+        for (i, &fp) in first_position.iter().enumerate() {
+            if fp == u32::MAX {
+                roles.push(Role::Interior(interior.len() as u32));
+                interior.push(i as u32);
+            } else {
+                roles.push(Role::Boundary(fp));
+            }
+        }
+        Ok(Cloud {
+            points: points.iter().map(|&p| frame.to_unit(p)).collect(),
+            frame,
+            roles,
+            interior,
+            boundary: indices.iter().map(|&i| i as u32).collect(),
+            boundary_uv: uv.to_vec(),
+        })
+    }
+
+    /// The number of points m.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether the cloud has no points (never true for a validated cloud).
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+/// The first pair of points with bit-identical coordinates, as (smaller, larger) index,
+/// choosing the pair whose larger index is smallest. O(m log m).
+fn first_duplicate(points: &[[f64; 3]]) -> Option<(usize, usize)> {
+    let key = |p: &[f64; 3]| p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() });
+    let mut order: Vec<u32> = (0..points.len() as u32).collect();
+    order.sort_unstable_by_key(|&i| (key(&points[i as usize]), i));
+    order
+        .windows(2)
+        .filter(|w| key(&points[w[0] as usize]) == key(&points[w[1] as usize]))
+        .map(|w| (w[0] as usize, w[1] as usize))
+        .min_by_key(|&(_, b)| b)
+}

@@ -1,0 +1,137 @@
+//! The least-squares plane of a small point set, for the local projection of LPSP
+//! (Floater & Reimers 2001, §4): the plane through the centroid whose normal is the
+//! eigenvector of the smallest eigenvalue of the 3×3 covariance matrix.
+
+/// An orthonormal frame (e1, e2, normal) with the plane through `origin`.
+#[derive(Debug, Clone, Copy)]
+pub struct Plane {
+    pub origin: [f64; 3],
+    pub e1: [f64; 3],
+    pub e2: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+impl Plane {
+    /// The least-squares plane of `points` (at least one point; with fewer than three, or
+    /// collinear points, some plane through them).
+    pub fn fit(points: impl Iterator<Item = [f64; 3]> + Clone) -> Plane {
+        let mut c = [0.0; 3];
+        let mut count = 0.0f64;
+        for p in points.clone() {
+            for a in 0..3 {
+                c[a] += p[a];
+            }
+            count += 1.0;
+        }
+        let c = c.map(|x| x / count.max(1.0));
+        let mut cov = [[0.0; 3]; 3];
+        for p in points {
+            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+            for a in 0..3 {
+                for b in 0..3 {
+                    cov[a][b] += d[a] * d[b];
+                }
+            }
+        }
+        let (values, vectors) = symmetric_eigen3(cov);
+        let smallest = (0..3).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(2);
+        let normal = [vectors[0][smallest], vectors[1][smallest], vectors[2][smallest]];
+        let (e1, e2) = complete_basis(normal);
+        Plane { origin: c, e1, e2, normal }
+    }
+
+    /// Coordinates of `p` in the plane's (e1, e2) frame, relative to `origin`.
+    pub fn project(&self, p: [f64; 3]) -> [f64; 2] {
+        let d = [p[0] - self.origin[0], p[1] - self.origin[1], p[2] - self.origin[2]];
+        [dot(d, self.e1), dot(d, self.e2)]
+    }
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Two unit vectors completing the unit vector `n` to a right-handed orthonormal frame.
+fn complete_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    // Cross with the axis least aligned with n, so the result is well conditioned.
+    let axis = if n[0].abs() <= n[1].abs() && n[0].abs() <= n[2].abs() {
+        [1.0, 0.0, 0.0]
+    } else if n[1].abs() <= n[2].abs() {
+        [0.0, 1.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    let e1 = normalize(cross(n, axis));
+    let e2 = cross(n, e1);
+    (e1, e2)
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let l = dot(a, a).sqrt();
+    if l > 0.0 { a.map(|x| x / l) } else { [1.0, 0.0, 0.0] }
+}
+
+/// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations: eigenvalues,
+/// and eigenvectors as the columns of the returned matrix. Converges quadratically; ten
+/// sweeps reach rounding level for any input.
+fn symmetric_eigen3(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _sweep in 0..10 {
+        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    ([a[0][0], a[1][1], a[2][2]], v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_of_a_tilted_planar_set_is_found() {
+        let n = normalize([1.0, 2.0, 3.0]);
+        let (e1, e2) = complete_basis(n);
+        let pts: Vec<[f64; 3]> = (0..20)
+            .map(|k| {
+                let (s, t) = ((k as f64 * 0.37).sin(), (k as f64 * 0.91).cos());
+                std::array::from_fn(|a| 0.5 + s * e1[a] + t * e2[a])
+            })
+            .collect();
+        let plane = Plane::fit(pts.iter().copied());
+        assert!((dot(plane.normal, n).abs() - 1.0).abs() < 1e-12);
+        assert!(dot(plane.e1, plane.normal).abs() < 1e-12);
+        assert!(dot(plane.e2, plane.normal).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,39 @@
+//! The geometry of the pipeline, from a validated cloud to its parameters (DESIGN §1.1–1.5):
+//! normalization, the radius graph, closed-form weights, the sparse solve and the
+//! post-processing. It knows nothing of networks, fits or HTTP.
+
+pub mod cloud;
+pub mod delaunay;
+pub mod least_squares_plane;
+pub mod postprocess;
+pub mod radius_graph;
+pub mod shape_preserving;
+pub mod solve;
+pub mod weights;
+
+pub use cloud::{Cloud, Frame, Role};
+pub use postprocess::postprocess;
+pub use radius_graph::RadiusGraph;
+pub use solve::{ParameterSystem, Solver};
+pub use weights::{WeightMethod, Weights};
+
+use crate::error::Result;
+
+/// All m parameters: interior ones from `interior` (by slot), boundary ones as given.
+pub fn assemble_params(cloud: &Cloud, interior: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut params = vec![[0.0; 2]; cloud.len()];
+    for (k, &i) in cloud.interior.iter().enumerate() {
+        params[i as usize] = interior[k];
+    }
+    for (b, &i) in cloud.boundary.iter().enumerate() {
+        params[i as usize] = cloud.boundary_uv[b];
+    }
+    params
+}
+
+/// Solves the system of `weights` and returns all m parameters.
+pub fn solve_params(cloud: &Cloud, weights: &Weights, solver: Solver) -> Result<Vec<[f64; 2]>> {
+    let system = ParameterSystem::new(cloud, weights);
+    let interior = system.solve(cloud, weights, solver, None)?;
+    Ok(assemble_params(cloud, &interior))
+}

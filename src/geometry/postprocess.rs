@@ -1,0 +1,53 @@
+//! Post-processing of DESIGN §1.5 (paper §3.4): triangulate all m parameters with one global
+//! planar Delaunay triangulation, put shape-preserving weights on each interior point's
+//! planar 1-ring measured on the 3D points, and solve again.
+//!
+//! This replaces the (possibly poor) first weights by weights on a proper triangulation of
+//! the cloud, which is why it flattens the differences between weight methods. Interior
+//! points whose parameter landed on the hull of all parameters (open ring) follow the
+//! open-ring rule of [`super::weights`]; an interior parameter that coincides with another
+//! parameter (spade keeps one of them) is tied to that one with weight 1. Both are counted
+//! in the returned weights' `fallbacks`.
+
+use super::cloud::Cloud;
+use super::delaunay::{Ring, Triangulation};
+use super::solve::{ParameterSystem, Solver};
+use super::weights::{StarScratch, Weights, star_weights};
+use crate::error::Result;
+use rayon::prelude::*;
+
+/// The post-processing weights for parameters `params` (all m points, input order).
+pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
+    let tri = Triangulation::new(params.iter().copied());
+    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> = cloud
+        .interior
+        .par_iter()
+        .with_min_len(256)
+        .map_init(
+            || (StarScratch::default(), Ring::default()),
+            |(scratch, ring), &i| {
+                let i = i as usize;
+                if tri.vertex_of(i).is_none() {
+                    let twin = tri.index_at(params[i]).unwrap_or(i as u32);
+                    return (vec![twin], vec![1.0], true);
+                }
+                tri.ring_into(i, ring);
+                let (values, fell_back) = star_weights(&cloud.points, cloud.points[i], ring, scratch);
+                (ring.neighbours.clone(), values, fell_back)
+            },
+        )
+        .collect();
+    Weights::from_rows(rows)
+}
+
+/// Post-processes `params` (all m points) in place; returns the weights used.
+pub fn postprocess(cloud: &Cloud, params: &mut [[f64; 2]], solver: Solver) -> Result<Weights> {
+    let weights = postprocess_weights(cloud, params);
+    let system = ParameterSystem::new(cloud, &weights);
+    let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
+    let interior = system.solve(cloud, &weights, solver, Some(&guess))?;
+    for (k, &i) in cloud.interior.iter().enumerate() {
+        params[i as usize] = interior[k];
+    }
+    Ok(weights)
+}

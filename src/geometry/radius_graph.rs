@@ -1,0 +1,127 @@
+//! The radius graph of DESIGN §1.2 (paper eq. 1): for each interior point i, the neighbourhood
+//! N_i = { j : 0 < ‖p_i − p_j‖ < r }, with no cap on its size, as directed edges (i, j).
+//!
+//! Only interior points have outgoing edges; boundary points are sinks. Storage is CSR over
+//! interior slots, the edge order (row by row, neighbours by ascending global index) is the
+//! order of the network's line-graph vertices and of every per-edge array in the library.
+
+use super::cloud::{Cloud, Role};
+use crate::error::{Error, Result};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+
+/// Directed edges (i, j), i interior, in CSR form over interior slots.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RadiusGraph {
+    /// The radius r the graph was built with (unit-cube frame).
+    pub radius: f64,
+    /// Row k (interior slot k) owns edges `offsets[k]..offsets[k + 1]`; length n + 1.
+    pub offsets: Vec<usize>,
+    /// The global index j of each edge's head, ascending within a row.
+    pub targets: Vec<u32>,
+}
+
+impl RadiusGraph {
+    /// Builds the graph with a k-d tree over all m points; queries run in parallel.
+    ///
+    /// The ball is open (`‖p_i − p_j‖ < r`, exactly as eq. 1), and `j ≠ i` by `0 < ‖·‖`.
+    pub fn build(cloud: &Cloud, radius: f64) -> Result<RadiusGraph> {
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(Error::InvalidOption {
+                field: "radius",
+                reason: format!("must be a positive finite number, got {radius}"),
+            });
+        }
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&cloud.points)
+            .map_err(|e| Error::InvalidOption { field: "points", reason: e.to_string() })?;
+        let r2 = radius * radius;
+        let rows: Vec<Vec<u32>> = cloud
+            .interior
+            .par_iter()
+            .with_min_len(256)
+            .map(|&i| {
+                let mut row: Vec<u32> = tree
+                    .query(&cloud.points[i as usize])
+                    .within::<SquaredEuclidean<f64>>(r2)
+                    .exclusive_boundaries()
+                    .unsorted()
+                    .execute()
+                    .into_iter()
+                    .filter(|nb| nb.distance > 0.0)
+                    .map(|nb| nb.item as u32)
+                    .collect();
+                row.sort_unstable();
+                row
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(rows.len() + 1);
+        offsets.push(0);
+        let mut targets = Vec::with_capacity(rows.iter().map(Vec::len).sum());
+        for row in rows {
+            targets.extend_from_slice(&row);
+            offsets.push(targets.len());
+        }
+        Ok(RadiusGraph { radius, offsets, targets })
+    }
+
+    /// The number of directed edges |E|.
+    pub fn edge_count(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// The neighbours of interior slot `k` (global indices).
+    pub fn neighbours(&self, k: usize) -> &[u32] {
+        &self.targets[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    /// Fails with [`Error::CutOffPoints`] when some interior point has no path to the boundary.
+    pub fn check_reachability(&self, cloud: &Cloud) -> Result<()> {
+        let cut = cut_off_points(cloud, &self.offsets, &self.targets);
+        if cut.is_empty() {
+            return Ok(());
+        }
+        let count = cut.len();
+        Err(Error::CutOffPoints { points: cut.into_iter().take(20).collect(), count, radius: self.radius })
+    }
+}
+
+/// Global indices (ascending) of the interior points with no directed path to a boundary
+/// point in the CSR graph `offsets`/`targets` over interior slots.
+///
+/// Floater and Reimers (2001, Prop. 3.3): (I − Λ_II) is nonsingular exactly when every
+/// interior point reaches the boundary. A breadth-first search backwards from all boundary
+/// points over the reversed edges, O(|E|).
+pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<usize> {
+    let n = cloud.interior.len();
+    // Reverse adjacency: for each global j, the interior slots k with an edge k → j.
+    let m = cloud.len();
+    let mut rev_offsets = vec![0usize; m + 1];
+    for &j in targets {
+        rev_offsets[j as usize + 1] += 1;
+    }
+    for j in 0..m {
+        rev_offsets[j + 1] += rev_offsets[j];
+    }
+    let mut fill = rev_offsets.clone();
+    let mut rev = vec![0u32; targets.len()];
+    for k in 0..n {
+        for &j in &targets[offsets[k]..offsets[k + 1]] {
+            rev[fill[j as usize]] = k as u32;
+            fill[j as usize] += 1;
+        }
+    }
+    let mut reached = vec![false; n];
+    let mut queue: Vec<usize> = cloud.boundary.iter().map(|&b| b as usize).collect();
+    while let Some(j) = queue.pop() {
+        for &k in &rev[rev_offsets[j]..rev_offsets[j + 1]] {
+            if !reached[k as usize] {
+                reached[k as usize] = true;
+                queue.push(cloud.interior[k as usize] as usize);
+            }
+        }
+    }
+    let mut cut: Vec<usize> = (0..n).filter(|&k| !reached[k]).map(|k| cloud.interior[k] as usize).collect();
+    cut.sort_unstable();
+    debug_assert!(cut.iter().all(|&g| matches!(cloud.roles[g], Role::Interior(_))));
+    cut
+}

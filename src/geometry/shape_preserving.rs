@@ -1,0 +1,167 @@
+//! Floater's shape-preserving weights (Floater 1997, "Parameterization and smooth
+//! approximation of surface triangulations", §6) for one star: a centre p and its ring
+//! q_1..q_d in counter-clockwise order.
+//!
+//! The star is flattened by the geodesic polar map: ‖ũ_k‖ = ‖q_k − p‖ (3D lengths) and the
+//! angle between ũ_k and ũ_{k+1} is the 3D angle ∠(q_k − p, q_{k+1} − p) scaled so that the
+//! angles sum to 2π. For each k the ray from ũ_k through the origin leaves the flattened ring
+//! through a segment [ũ_l, ũ_{l+1}]; the barycentric coordinates of the origin in the triangle
+//! (ũ_k, ũ_l, ũ_{l+1}) give one convex combination, and λ is the mean of the d of them.
+//!
+//! A planar star flattens isometrically, so the weights then reproduce p exactly:
+//! Σ λ_k q_k = p (linear precision).
+
+/// Why a star has no shape-preserving weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StarFailure {
+    /// Fewer than three ring vertices.
+    TooSmall,
+    /// No triangle of the flattened ring contains the origin (a scaled angle ≥ π, or a
+    /// degenerate ring with a zero length).
+    OriginOutside,
+}
+
+/// Writes the shape-preserving weights of the closed star (`centre`, `ring`) into `weights`
+/// (one per ring vertex, same order, positive, summing to 1).
+///
+/// `scratch` is reused between calls to avoid allocation in the per-point loop.
+pub fn shape_preserving_weights(
+    centre: [f64; 3],
+    ring: &[[f64; 3]],
+    weights: &mut Vec<f64>,
+    scratch: &mut Vec<[f64; 2]>,
+) -> Result<(), StarFailure> {
+    let d = ring.len();
+    weights.clear();
+    weights.resize(d, 0.0);
+    if d < 3 {
+        return Err(StarFailure::TooSmall);
+    }
+    let rel: Vec<[f64; 3]> = ring.iter().map(|q| sub(*q, centre)).collect();
+    let lengths: Vec<f64> = rel.iter().map(|v| norm(*v)).collect();
+    if lengths.iter().any(|&l| l <= 0.0) {
+        return Err(StarFailure::OriginOutside);
+    }
+    let mut total = 0.0;
+    let mut angles = Vec::with_capacity(d);
+    for k in 0..d {
+        let (a, b) = (rel[k], rel[(k + 1) % d]);
+        let angle = norm(cross(a, b)).atan2(dot(a, b));
+        angles.push(angle);
+        total += angle;
+    }
+    if total <= 0.0 {
+        return Err(StarFailure::OriginOutside);
+    }
+    let scale = std::f64::consts::TAU / total;
+    scratch.clear();
+    let mut phi = 0.0f64;
+    for k in 0..d {
+        scratch.push([lengths[k] * phi.cos(), lengths[k] * phi.sin()]);
+        phi += angles[k] * scale;
+    }
+    let u = &scratch[..];
+
+    let mut used = 0usize;
+    for k in 0..d {
+        // The segment [ũ_l, ũ_{l+1}] crossed by the ray from ũ_k through the origin is the
+        // one whose endpoints lie on opposite sides of the line through ũ_k and the origin.
+        let a = u[k];
+        let mut found = false;
+        for step in 1..d - 1 {
+            let l = (k + step) % d;
+            let l1 = (l + 1) % d;
+            let (b, c) = (u[l], u[l1]);
+            let area = cross2(sub2(b, a), sub2(c, a));
+            if area <= 0.0 {
+                continue;
+            }
+            let tau_a = cross2(b, c) / area;
+            let tau_b = cross2(c, a) / area;
+            let tau_c = cross2(a, b) / area;
+            let eps = -1e-12;
+            if tau_a > 0.0 && tau_b >= eps && tau_c >= eps {
+                let (tb, tc) = (tau_b.max(0.0), tau_c.max(0.0));
+                let s = tau_a + tb + tc;
+                weights[k] += tau_a / s;
+                weights[l] += tb / s;
+                weights[l1] += tc / s;
+                found = true;
+                break;
+            }
+        }
+        used += found as usize;
+    }
+    if used == 0 {
+        weights.iter_mut().for_each(|w| *w = 0.0);
+        return Err(StarFailure::OriginOutside);
+    }
+    let inv = 1.0 / used as f64;
+    weights.iter_mut().for_each(|w| *w *= inv);
+    Ok(())
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+fn sub2(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+fn cross2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reproduce(centre: [f64; 3], ring: &[[f64; 3]]) -> [f64; 3] {
+        let (mut w, mut s) = (Vec::new(), Vec::new());
+        shape_preserving_weights(centre, ring, &mut w, &mut s).unwrap();
+        assert!(w.iter().all(|&x| x >= 0.0));
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        let mut p = [0.0; 3];
+        for (q, x) in ring.iter().zip(&w) {
+            for a in 0..3 {
+                p[a] += x * q[a];
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn planar_star_reproduces_its_centre() {
+        // An irregular star in a tilted plane.
+        let (e1, e2) = ([0.6, 0.0, 0.8], [0.0, 1.0, 0.0]);
+        let centre = [0.3, 0.2, 0.1];
+        let polar = [(0.1, 0.3), (0.9, 0.25), (1.7, 0.4), (2.6, 0.2), (3.5, 0.33), (4.4, 0.15), (5.5, 0.28)];
+        let ring: Vec<[f64; 3]> = polar
+            .iter()
+            .map(|&(t, r)| std::array::from_fn(|a| centre[a] + r * (t.cos() * e1[a] + t.sin() * e2[a])))
+            .collect();
+        let p = reproduce(centre, &ring);
+        for a in 0..3 {
+            assert!((p[a] - centre[a]).abs() < 1e-14, "{p:?} vs {centre:?}");
+        }
+    }
+
+    #[test]
+    fn triangle_star_gives_barycentric_coordinates() {
+        let ring = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let centre = [0.2, 0.3, 0.0];
+        let (mut w, mut s) = (Vec::new(), Vec::new());
+        shape_preserving_weights(centre, &ring, &mut w, &mut s).unwrap();
+        for (x, y) in w.iter().zip([0.5, 0.2, 0.3]) {
+            assert!((x - y).abs() < 1e-14);
+        }
+    }
+}

@@ -1,0 +1,332 @@
+//! The sparse solve of DESIGN §1.4 (paper eq. 2): (I − Λ_II) U_I = Λ_IB U_B, two right-hand
+//! sides (u and v), for a row-stochastic Λ.
+//!
+//! The matrix M = I − Λ_II is non-symmetric, has unit diagonal and is weakly diagonally
+//! dominant by rows; it is nonsingular when every interior point reaches the boundary
+//! (checked before solving). Two solvers:
+//!
+//! - **Sparse LU** (faer, COLAMD ordering, partial pivoting). The symbolic analysis depends
+//!   only on the pattern and is kept in [`ParameterSystem`], so weights on the same graph
+//!   (uniform, recd, the network's, every training step's) refactor numerically only. The
+//!   same factors solve the transposed system that the training adjoint needs.
+//! - **BiCGSTAB** (van der Vorst 1992), matrix-free over the weight rows, the two
+//!   right-hand sides on two threads. Jacobi preconditioning is the identity here (the
+//!   diagonal is 1), so the method runs unpreconditioned, started from a given guess.
+//!
+//! Which is faster depends on n: the LU's fill grows superlinearly on these graphs
+//! (~25 neighbours, a 2D-like layout), BiCGSTAB's cost is iterations × nnz, and the
+//! iterations grow with the graph's diameter. `pargcn bench` measures both; [`Solver::Auto`]
+//! picks by [`AUTO_LU_LIMIT`], set from those measurements.
+
+use super::cloud::{Cloud, Role};
+use super::weights::Weights;
+use crate::error::{Error, Result};
+use faer::Mat;
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use std::sync::OnceLock;
+
+/// Up to this many unknowns [`Solver::Auto`] uses the sparse LU, above it BiCGSTAB.
+pub const AUTO_LU_LIMIT: usize = 20_000;
+
+/// Relative residual ‖b − Mx‖₂ / ‖b‖₂ at which BiCGSTAB stops.
+pub const BICGSTAB_TOLERANCE: f64 = 1e-13;
+
+/// Which linear solver to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// LU up to [`AUTO_LU_LIMIT`] unknowns, BiCGSTAB above.
+    Auto,
+    /// Sparse LU.
+    Lu,
+    /// BiCGSTAB.
+    Bicgstab,
+}
+
+/// The pattern of M = I − Λ_II for one weight pattern (offsets/targets of a [`Weights`]),
+/// with its symbolic LU computed once, on first use.
+pub struct ParameterSystem {
+    n: usize,
+    /// Interior slot of each global index, `u32::MAX` for boundary points.
+    slot: Vec<u32>,
+    /// Boundary position of each global index, `u32::MAX` for interior points.
+    boundary_position: Vec<u32>,
+    symbolic: SymbolicSparseColMat<usize>,
+    /// Position in the CSC values of each weight entry, `usize::MAX` for boundary targets.
+    value_position: Vec<usize>,
+    /// Position in the CSC values of each diagonal entry.
+    diagonal_position: Vec<usize>,
+    symbolic_lu: OnceLock<std::result::Result<SymbolicLu<usize>, String>>,
+}
+
+impl ParameterSystem {
+    /// The system's pattern for weights with `pattern`'s offsets and targets.
+    pub fn new(cloud: &Cloud, pattern: &Weights) -> ParameterSystem {
+        let n = cloud.interior.len();
+        let slot: Vec<u32> = cloud
+            .roles
+            .iter()
+            .map(|r| match r {
+                Role::Interior(k) => *k,
+                Role::Boundary(_) => u32::MAX,
+            })
+            .collect();
+        let boundary_position: Vec<u32> = cloud
+            .roles
+            .iter()
+            .map(|r| match r {
+                Role::Boundary(b) => *b,
+                Role::Interior(_) => u32::MAX,
+            })
+            .collect();
+        // Column counts: one diagonal entry plus one per interior target.
+        let mut col_ptr = vec![0usize; n + 1];
+        for k in 0..n {
+            col_ptr[k + 1] += 1;
+            for &j in &pattern.targets[pattern.offsets[k]..pattern.offsets[k + 1]] {
+                let s = slot[j as usize];
+                if s != u32::MAX {
+                    col_ptr[s as usize + 1] += 1;
+                }
+            }
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        // Rows are visited in ascending order, so each column's row indices come out sorted.
+        let mut fill = col_ptr.clone();
+        let mut row_idx = vec![0usize; col_ptr[n]];
+        let mut value_position = vec![usize::MAX; pattern.targets.len()];
+        let mut diagonal_position = vec![0usize; n];
+        for k in 0..n {
+            let (lo, hi) = (pattern.offsets[k], pattern.offsets[k + 1]);
+            // The diagonal (k, k) sits in column k; it must be placed in row order among
+            // column k's entries, which are filled as rows advance, so place it now.
+            diagonal_position[k] = fill[k];
+            row_idx[fill[k]] = k;
+            fill[k] += 1;
+            for e in lo..hi {
+                let s = slot[pattern.targets[e] as usize];
+                if s != u32::MAX {
+                    value_position[e] = fill[s as usize];
+                    row_idx[fill[s as usize]] = k;
+                    fill[s as usize] += 1;
+                }
+            }
+        }
+        let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        ParameterSystem {
+            n,
+            slot,
+            boundary_position,
+            symbolic,
+            value_position,
+            diagonal_position,
+            symbolic_lu: OnceLock::new(),
+        }
+    }
+
+    /// The number of unknowns n.
+    pub fn unknowns(&self) -> usize {
+        self.n
+    }
+
+    /// M = I − Λ_II for `weights` (which must have this system's pattern).
+    pub fn matrix(&self, weights: &Weights) -> SparseColMat<usize, f64> {
+        let mut values = vec![0.0; self.symbolic.row_idx().len()];
+        for &d in &self.diagonal_position {
+            values[d] = 1.0;
+        }
+        for (e, &pos) in self.value_position.iter().enumerate() {
+            if pos != usize::MAX {
+                values[pos] = -weights.values[e];
+            }
+        }
+        SparseColMat::new(self.symbolic.clone(), values)
+    }
+
+    /// The right-hand side Λ_IB U_B, n × 2.
+    pub fn rhs(&self, cloud: &Cloud, weights: &Weights) -> Mat<f64> {
+        let mut b = Mat::<f64>::zeros(self.n, 2);
+        for k in 0..self.n {
+            let (targets, values) = weights.row(k);
+            for (&j, &w) in targets.iter().zip(values) {
+                let p = self.boundary_position[j as usize];
+                if p != u32::MAX {
+                    let uv = cloud.boundary_uv[p as usize];
+                    b[(k, 0)] += w * uv[0];
+                    b[(k, 1)] += w * uv[1];
+                }
+            }
+        }
+        b
+    }
+
+    /// The LU factorization of M for `weights`, reusing the symbolic analysis.
+    pub fn factor(&self, weights: &Weights) -> Result<Factorization> {
+        let symbolic = self
+            .symbolic_lu
+            .get_or_init(|| SymbolicLu::try_new(self.symbolic.as_ref()).map_err(|e| format!("{e:?}")))
+            .clone()
+            .map_err(|reason| Error::SolveFailed { reason })?;
+        let matrix = self.matrix(weights);
+        let lu = Lu::try_new_with_symbolic(symbolic, matrix.as_ref())
+            .map_err(|e| Error::SolveFailed { reason: format!("sparse LU failed: {e:?}") })?;
+        Ok(Factorization { lu })
+    }
+
+    /// Solves for the interior parameters; returns U_I (n rows of [u, v]).
+    ///
+    /// `guess` (n rows) starts BiCGSTAB; the LU ignores it.
+    pub fn solve(
+        &self,
+        cloud: &Cloud,
+        weights: &Weights,
+        solver: Solver,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Result<Vec<[f64; 2]>> {
+        let b = self.rhs(cloud, weights);
+        let use_lu = match solver {
+            Solver::Auto => self.n <= AUTO_LU_LIMIT,
+            Solver::Lu => true,
+            Solver::Bicgstab => false,
+        };
+        let x = if use_lu {
+            self.factor(weights)?.solve(&b)
+        } else {
+            self.bicgstab(weights, &b, guess)?
+        };
+        let out: Vec<[f64; 2]> = (0..self.n).map(|k| [x[(k, 0)], x[(k, 1)]]).collect();
+        if out.iter().any(|u| !(u[0].is_finite() && u[1].is_finite())) {
+            return Err(Error::SolveFailed { reason: "non-finite parameters".into() });
+        }
+        Ok(out)
+    }
+
+    /// y = M x for one column, over the weight rows.
+    fn apply(&self, weights: &Weights, x: &[f64], y: &mut [f64]) {
+        use rayon::prelude::*;
+        y.par_iter_mut().enumerate().with_min_len(4096).for_each(|(k, yk)| {
+            let (targets, values) = weights.row(k);
+            let mut acc = x[k];
+            for (&j, &w) in targets.iter().zip(values) {
+                let s = self.slot[j as usize];
+                if s != u32::MAX {
+                    acc -= w * x[s as usize];
+                }
+            }
+            *yk = acc;
+        });
+    }
+
+    fn bicgstab(&self, weights: &Weights, b: &Mat<f64>, guess: Option<&[[f64; 2]]>) -> Result<Mat<f64>> {
+        let n = self.n;
+        let column = |c: usize| -> Result<Vec<f64>> {
+            let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
+            let x0: Vec<f64> = match guess {
+                Some(g) => g.iter().map(|u| u[c]).collect(),
+                None => rhs.clone(),
+            };
+            bicgstab(|x, y| self.apply(weights, x, y), &rhs, x0, BICGSTAB_TOLERANCE, 20 * n.max(50))
+        };
+        let (u, v) = rayon::join(|| column(0), || column(1));
+        let (u, v) = (u?, v?);
+        Ok(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
+    }
+}
+
+/// An LU factorization of M, for forward and transposed (adjoint) solves.
+pub struct Factorization {
+    lu: Lu<usize, f64>,
+}
+
+impl Factorization {
+    /// X = M⁻¹ B.
+    pub fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+        self.lu.solve(b)
+    }
+
+    /// X = M⁻ᵀ B, the adjoint solve.
+    pub fn solve_transpose(&self, b: &Mat<f64>) -> Mat<f64> {
+        let mut x = b.clone();
+        self.lu.solve_transpose_in_place(x.as_mut());
+        x
+    }
+}
+
+/// Unpreconditioned BiCGSTAB for A x = b with A given as `apply(x, y)`: y = A x.
+/// Stops at ‖r‖ ≤ tol·‖b‖; restarts once from the current iterate on breakdown.
+fn bicgstab(
+    apply: impl Fn(&[f64], &mut [f64]),
+    b: &[f64],
+    mut x: Vec<f64>,
+    tol: f64,
+    max_iters: usize,
+) -> Result<Vec<f64>> {
+    let n = b.len();
+    let dot = |a: &[f64], c: &[f64]| a.iter().zip(c).map(|(p, q)| p * q).sum::<f64>();
+    let bnorm = dot(b, b).sqrt();
+    if bnorm == 0.0 {
+        return Ok(vec![0.0; n]);
+    }
+    let mut r = vec![0.0; n];
+    let mut v = vec![0.0; n];
+    let mut p = vec![0.0; n];
+    let mut s = vec![0.0; n];
+    let mut t = vec![0.0; n];
+    let mut iters = 0;
+    let mut restarts = 0;
+    'restart: loop {
+        apply(&x, &mut r);
+        for k in 0..n {
+            r[k] = b[k] - r[k];
+        }
+        let r_hat = r.clone();
+        let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        v.iter_mut().for_each(|e| *e = 0.0);
+        p.iter_mut().for_each(|e| *e = 0.0);
+        loop {
+            if dot(&r, &r).sqrt() <= tol * bnorm {
+                return Ok(x);
+            }
+            if iters >= max_iters {
+                return Err(Error::SolveFailed {
+                    reason: format!("BiCGSTAB did not converge in {max_iters} iterations"),
+                });
+            }
+            iters += 1;
+            let rho_new = dot(&r_hat, &r);
+            if rho_new.abs() < 1e-300 || omega == 0.0 {
+                restarts += 1;
+                if restarts > 5 {
+                    return Err(Error::SolveFailed { reason: "BiCGSTAB broke down".into() });
+                }
+                continue 'restart;
+            }
+            let beta = (rho_new / rho) * (alpha / omega);
+            rho = rho_new;
+            for k in 0..n {
+                p[k] = r[k] + beta * (p[k] - omega * v[k]);
+            }
+            apply(&p, &mut v);
+            alpha = rho / dot(&r_hat, &v);
+            for k in 0..n {
+                s[k] = r[k] - alpha * v[k];
+            }
+            if dot(&s, &s).sqrt() <= tol * bnorm {
+                for k in 0..n {
+                    x[k] += alpha * p[k];
+                }
+                return Ok(x);
+            }
+            apply(&s, &mut t);
+            let tt = dot(&t, &t);
+            omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
+            for k in 0..n {
+                x[k] += alpha * p[k] + omega * s[k];
+                r[k] = s[k] - omega * t[k];
+            }
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! Parameterization weights λ_ij (DESIGN §1.3): for each interior point a convex combination
+//! of neighbours, stored as a row-stochastic sparse matrix over interior slots.
+//!
+//! `uniform` and `recd` (reciprocal distance) live on the radius graph. `lpsp` (local
+//! projection + shape preserving, Floater & Reimers 2001 §4) projects {p_i} ∪ N_i onto its
+//! least-squares plane, triangulates the projection, and puts Floater's shape-preserving
+//! weights on i's 1-ring of that triangulation, measured on the 3D points.
+//!
+//! **Open rings.** When p_i's projection lies on the hull of its projected neighbourhood (an
+//! interior point near a gap in the boundary samples), its ring is a fan, not a star, and no
+//! convex combination of it reproduces p_i. The rule here, also used by post-processing:
+//! close the fan (its first and last neighbours are taken as consecutive, the 3D angle between
+//! them joining the angle sum) and compute shape-preserving weights of that star; should that
+//! fail too (a fan of fewer than three points, or a degenerate one), reciprocal-distance
+//! weights over the ring, or over N_i if the ring is empty. [`Weights::fallbacks`] counts
+//! the points that took any of these rules.
+
+use super::cloud::Cloud;
+use super::delaunay::{Ring, Triangulation};
+use super::least_squares_plane::Plane;
+use super::radius_graph::RadiusGraph;
+use super::shape_preserving::shape_preserving_weights;
+use rayon::prelude::*;
+
+/// The closed-form weight rules.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum WeightMethod {
+    /// λ_ij = 1/|N_i|.
+    Uniform,
+    /// λ_ij ∝ 1/‖p_i − p_j‖.
+    Recd,
+    /// Local projection + shape-preserving weights.
+    Lpsp,
+}
+
+impl WeightMethod {
+    /// All closed-form methods, in the order of the paper's tables.
+    pub const ALL: [WeightMethod; 3] = [WeightMethod::Uniform, WeightMethod::Recd, WeightMethod::Lpsp];
+
+    /// The name used in requests and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightMethod::Uniform => "uniform",
+            WeightMethod::Recd => "recd",
+            WeightMethod::Lpsp => "lpsp",
+        }
+    }
+}
+
+/// A row-stochastic sparse matrix Λ over interior slots: row k holds the convex combination
+/// for interior point `cloud.interior[k]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// Row k spans `offsets[k]..offsets[k + 1]`; length n + 1.
+    pub offsets: Vec<usize>,
+    /// Global index of each neighbour j.
+    pub targets: Vec<u32>,
+    /// λ_ij, positive, each row summing to 1.
+    pub values: Vec<f64>,
+    /// How many rows used the open-ring fallback (see the module docs).
+    pub fallbacks: usize,
+}
+
+impl Weights {
+    /// Weights on the radius graph's own edges (`values[e]` for edge e), as the network and
+    /// the training adjoint produce them.
+    pub fn on_graph(graph: &RadiusGraph, values: Vec<f64>) -> Weights {
+        assert_eq!(values.len(), graph.edge_count(), "one weight per edge");
+        Weights { offsets: graph.offsets.clone(), targets: graph.targets.clone(), values, fallbacks: 0 }
+    }
+
+    /// The closed-form weights of `method` for `cloud` on `graph`.
+    pub fn compute(method: WeightMethod, cloud: &Cloud, graph: &RadiusGraph) -> Weights {
+        match method {
+            WeightMethod::Uniform => {
+                let values = (0..cloud.interior.len())
+                    .flat_map(|k| {
+                        let d = graph.neighbours(k).len();
+                        std::iter::repeat_n(1.0 / d as f64, d)
+                    })
+                    .collect();
+                Weights::on_graph(graph, values)
+            }
+            WeightMethod::Recd => {
+                let mut values = Vec::with_capacity(graph.edge_count());
+                for (k, &i) in cloud.interior.iter().enumerate() {
+                    let p = cloud.points[i as usize];
+                    let start = values.len();
+                    values.extend(graph.neighbours(k).iter().map(|&j| 1.0 / dist(p, cloud.points[j as usize])));
+                    normalize(&mut values[start..]);
+                }
+                Weights::on_graph(graph, values)
+            }
+            WeightMethod::Lpsp => local_projection_weights(cloud, graph),
+        }
+    }
+
+    /// Assembles rows computed independently (`rows[k]` = (targets, values, fell back)).
+    pub fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>, bool)>) -> Weights {
+        let nnz = rows.iter().map(|r| r.0.len()).sum();
+        let mut w = Weights {
+            offsets: Vec::with_capacity(rows.len() + 1),
+            targets: Vec::with_capacity(nnz),
+            values: Vec::with_capacity(nnz),
+            fallbacks: 0,
+        };
+        w.offsets.push(0);
+        for (t, v, fell_back) in rows {
+            w.targets.extend_from_slice(&t);
+            w.values.extend_from_slice(&v);
+            w.offsets.push(w.targets.len());
+            w.fallbacks += fell_back as usize;
+        }
+        w
+    }
+
+    /// Row k as (targets, values).
+    pub fn row(&self, k: usize) -> (&[u32], &[f64]) {
+        let r = self.offsets[k]..self.offsets[k + 1];
+        (&self.targets[r.clone()], &self.values[r])
+    }
+}
+
+/// Scratch buffers reused across the points handled by one thread.
+#[derive(Default)]
+pub(crate) struct StarScratch {
+    ring: Ring,
+    ring_points: Vec<[f64; 3]>,
+    weights: Vec<f64>,
+    flat: Vec<[f64; 2]>,
+}
+
+/// Shape-preserving weights for the star (`centre`, ring given by global indices into
+/// `points`), with the open-ring rule of the module docs. Returns (values, fell back).
+pub(crate) fn star_weights(
+    points: &[[f64; 3]],
+    centre: [f64; 3],
+    ring: &Ring,
+    scratch: &mut StarScratch,
+) -> (Vec<f64>, bool) {
+    scratch.ring_points.clear();
+    scratch.ring_points.extend(ring.neighbours.iter().map(|&j| points[j as usize]));
+    let ok = shape_preserving_weights(centre, &scratch.ring_points, &mut scratch.weights, &mut scratch.flat).is_ok();
+    if ok {
+        return (scratch.weights.clone(), !ring.closed);
+    }
+    let mut values: Vec<f64> = scratch.ring_points.iter().map(|&q| 1.0 / dist(centre, q)).collect();
+    normalize(&mut values);
+    (values, true)
+}
+
+fn local_projection_weights(cloud: &Cloud, graph: &RadiusGraph) -> Weights {
+    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> = (0..cloud.interior.len())
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(StarScratch::default, |scratch, k| {
+            let i = cloud.interior[k];
+            let centre = cloud.points[i as usize];
+            let nbrs = graph.neighbours(k);
+            if nbrs.len() <= 2 {
+                // One or two neighbours: the only sensible convex combination is by distance.
+                let mut v: Vec<f64> = nbrs.iter().map(|&j| 1.0 / dist(centre, cloud.points[j as usize])).collect();
+                normalize(&mut v);
+                return (nbrs.to_vec(), v, nbrs.len() == 2);
+            }
+            let local = std::iter::once(centre).chain(nbrs.iter().map(|&j| cloud.points[j as usize]));
+            let plane = Plane::fit(local.clone());
+            // Vertex 0 is p_i (kept even if a neighbour projects onto it), vertex t+1 is nbrs[t].
+            let tri = Triangulation::new(local.map(|p| plane.project(p)).collect::<Vec<_>>().into_iter());
+            tri.ring_into(0, &mut scratch.ring);
+            if scratch.ring.neighbours.is_empty() {
+                let mut v: Vec<f64> = nbrs.iter().map(|&j| 1.0 / dist(centre, cloud.points[j as usize])).collect();
+                normalize(&mut v);
+                return (nbrs.to_vec(), v, true);
+            }
+            for t in scratch.ring.neighbours.iter_mut() {
+                *t = nbrs[*t as usize - 1];
+            }
+            let ring = std::mem::take(&mut scratch.ring);
+            let (values, fell_back) = star_weights(&cloud.points, centre, &ring, scratch);
+            let targets = ring.neighbours.clone();
+            scratch.ring = ring;
+            (targets, values, fell_back)
+        })
+        .collect();
+    Weights::from_rows(rows)
+}
+
+pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn normalize(v: &mut [f64]) {
+    let s: f64 = v.iter().sum();
+    v.iter_mut().for_each(|x| *x /= s);
+}

@@ -1,0 +1,46 @@
+//! pargcn: meshless parameterization of scattered point clouds and tensor-product surface
+//! fitting, after Giannelli, Imperatore, Mantzaflaris & Scholz, "Learning meshless
+//! parameterization with graph convolutional neural networks".
+//!
+//! The pipeline, one module per stage, top-down:
+//!
+//! 1. [`geometry::Cloud`] validates the caller's points and boundary parameters and
+//!    normalizes them to the unit cube.
+//! 2. [`geometry::RadiusGraph`] links each interior point to every point within radius r.
+//! 3. [`geometry::Weights`] puts convex-combination weights on it (uniform, reciprocal
+//!    distance, or local projection + Floater's shape-preserving weights).
+//! 4. [`geometry::ParameterSystem`] solves (I − Λ_II) U_I = Λ_IB U_B.
+//! 5. [`geometry::postprocess`] re-solves on a global Delaunay triangulation of the parameters.
+//! 6. [`fit::fit`] fits a Bézier or B-spline surface by least squares.
+//!
+//! [`pipeline::parameterize`] runs all of it from a [`pipeline::Request`]:
+//!
+//! ```
+//! use pargcn::pipeline::{parameterize, Request};
+//! use pargcn::synth::{bezier_cloud, CloudSpec};
+//!
+//! let cloud = bezier_cloud(&CloudSpec { degree: 2, interior: 200, noise: 0.0 }, 7);
+//! let request = Request {
+//!     points: cloud.points.clone(),
+//!     boundary: pargcn::pipeline::Boundary { indices: cloud.boundary.clone(), uv: cloud.boundary_uv() },
+//!     method: pargcn::pipeline::MethodName::Lpsp,
+//!     model: None,
+//!     radius: None,
+//!     postprocess: None,
+//!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2] }),
+//!     true_uv: None,
+//! };
+//! let response = parameterize(&request).unwrap();
+//! assert_eq!(response.params.len(), 264);
+//! assert!(response.mse.unwrap() < 1e-4);
+//! ```
+
+pub mod bench;
+pub mod error;
+pub mod eval;
+pub mod fit;
+pub mod geometry;
+pub mod pipeline;
+pub mod synth;
+
+pub use error::{Error, Result};

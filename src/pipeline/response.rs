@@ -1,0 +1,158 @@
+//! The response of DESIGN §5. Parameters in input order; control points row-major, u fastest,
+//! in the caller's coordinates; errors in the unit-cube frame.
+
+use super::run::{Diagnostics, Outcome, Timings};
+use crate::fit::{FitSpec, Surface, SurfaceKind};
+use crate::geometry::Frame;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Response {
+    pub params: Vec<[f64; 2]>,
+    pub surface: Option<SurfaceOut>,
+    pub mse: Option<f64>,
+    pub max_error: Option<f64>,
+    pub method: String,
+    pub model: Option<ModelRef>,
+    pub radius: f64,
+    pub postprocess: bool,
+    /// The fit as run, defaults filled in (the smoothing used, for instance).
+    pub fit: Option<FitOut>,
+    /// RMS and largest distance between `params` and the request's `true_uv`, if given.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub param_error: Option<ParamError>,
+    pub diagnostics: DiagnosticsOut,
+    pub timings_ms: TimingsOut,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SurfaceOut {
+    pub kind: String,
+    pub degree: [usize; 2],
+    pub knots_u: Vec<f64>,
+    pub knots_v: Vec<f64>,
+    /// nu × nv control points, index a + b·nu.
+    pub control_points: Vec<[f64; 3]>,
+    pub size: [usize; 2],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ModelRef {
+    pub name: String,
+    pub version: String,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FitOut {
+    pub kind: String,
+    pub degree: [usize; 2],
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub levels: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub smoothing: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct ParamError {
+    pub rms: f64,
+    pub max: f64,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct DiagnosticsOut {
+    pub interior: usize,
+    pub boundary: usize,
+    pub edges: usize,
+    pub fallbacks: usize,
+    pub postprocess_fallbacks: usize,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct TimingsOut {
+    pub graph: f64,
+    pub weights: f64,
+    pub solve: f64,
+    pub postprocess: f64,
+    pub fit: f64,
+    pub total: f64,
+}
+
+impl SurfaceOut {
+    /// The surface in the caller's frame.
+    pub fn new(surface: &Surface, frame: &Frame) -> SurfaceOut {
+        let s = surface.map_control(|c| frame.to_caller(c));
+        SurfaceOut {
+            kind: match s.kind {
+                SurfaceKind::Bezier => "bezier",
+                SurfaceKind::BSpline => "bspline",
+            }
+            .into(),
+            degree: [s.u.degree, s.v.degree],
+            size: [s.u.len(), s.v.len()],
+            knots_u: s.u.knots,
+            knots_v: s.v.knots,
+            control_points: s.control,
+        }
+    }
+}
+
+impl FitOut {
+    pub fn new(spec: &FitSpec) -> FitOut {
+        match *spec {
+            FitSpec::Bezier { degree } => FitOut { kind: "bezier".into(), degree, levels: None, smoothing: None },
+            FitSpec::BSpline { degree, levels, smoothing } => {
+                FitOut { kind: "bspline".into(), degree, levels: Some(levels), smoothing: Some(smoothing) }
+            }
+        }
+    }
+}
+
+impl ParamError {
+    pub fn new(params: &[[f64; 2]], truth: &[[f64; 2]]) -> ParamError {
+        let mut sum = 0.0;
+        let mut max: f64 = 0.0;
+        for (p, t) in params.iter().zip(truth) {
+            let d2 = (p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2);
+            sum += d2;
+            max = max.max(d2.sqrt());
+        }
+        ParamError { rms: (sum / params.len().max(1) as f64).sqrt(), max }
+    }
+}
+
+impl From<Diagnostics> for DiagnosticsOut {
+    fn from(d: Diagnostics) -> Self {
+        DiagnosticsOut {
+            interior: d.interior,
+            boundary: d.boundary,
+            edges: d.edges,
+            fallbacks: d.fallbacks,
+            postprocess_fallbacks: d.postprocess_fallbacks,
+        }
+    }
+}
+
+impl From<Timings> for TimingsOut {
+    fn from(t: Timings) -> Self {
+        TimingsOut { graph: t.graph, weights: t.weights, solve: t.solve, postprocess: t.postprocess, fit: t.fit, total: t.total }
+    }
+}
+
+impl Response {
+    pub(crate) fn new(outcome: Outcome, frame: &Frame, method: &str, radius: f64, postprocess: bool, fit: Option<&FitSpec>, truth: Option<&[[f64; 2]]>) -> Response {
+        Response {
+            param_error: truth.map(|t| ParamError::new(&outcome.params, t)),
+            surface: outcome.surface.as_ref().map(|s| SurfaceOut::new(s, frame)),
+            params: outcome.params,
+            mse: outcome.mse,
+            max_error: outcome.max_error,
+            method: method.into(),
+            model: None,
+            radius,
+            postprocess,
+            fit: fit.map(FitOut::new),
+            diagnostics: outcome.diagnostics.into(),
+            timings_ms: outcome.timings.into(),
+        }
+    }
+}

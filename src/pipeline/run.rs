@@ -1,0 +1,152 @@
+//! The pipeline of DESIGN §1 on a validated cloud: radius graph → weights → solve →
+//! post-processing → fit, with the time of each stage. The CLI, the evaluation, the benchmark
+//! and (later) the server all run clouds through [`run`].
+
+use crate::error::{Error, Result};
+use crate::fit::{FitSpec, Surface, fit};
+use crate::geometry::{Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params};
+use std::time::Instant;
+
+/// The default radius r of the radius graph (unit-cube frame), as in the paper.
+pub const DEFAULT_RADIUS: f64 = 0.2;
+
+/// Which weights to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// A closed-form rule.
+    Closed(WeightMethod),
+    /// The PARGCN network.
+    Pargcn,
+}
+
+impl Method {
+    /// The name used in requests and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Closed(w) => w.name(),
+            Method::Pargcn => "pargcn",
+        }
+    }
+}
+
+/// How to run the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    pub method: Method,
+    pub radius: f64,
+    pub postprocess: bool,
+    /// `None`: parameters only.
+    pub fit: Option<FitSpec>,
+    pub solver: Solver,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            method: Method::Closed(WeightMethod::Lpsp),
+            radius: DEFAULT_RADIUS,
+            postprocess: true,
+            fit: Some(FitSpec::Bezier { degree: [3, 3] }),
+            solver: Solver::Auto,
+        }
+    }
+}
+
+/// Milliseconds spent in each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    pub graph: f64,
+    pub weights: f64,
+    pub solve: f64,
+    pub postprocess: f64,
+    pub fit: f64,
+    pub total: f64,
+}
+
+/// Counts that tell how the cloud was handled.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Diagnostics {
+    pub interior: usize,
+    pub boundary: usize,
+    /// Directed edges |E| of the radius graph.
+    pub edges: usize,
+    /// Interior points whose weights took the open-ring rule (lpsp).
+    pub fallbacks: usize,
+    /// Interior points whose post-processing weights took the open-ring rule.
+    pub postprocess_fallbacks: usize,
+}
+
+/// What the pipeline produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// All m parameters, input order.
+    pub params: Vec<[f64; 2]>,
+    /// The fitted surface in the unit-cube frame, if a fit was asked for.
+    pub surface: Option<Surface>,
+    /// MSE per coordinate and largest distance at `params` (unit-cube frame).
+    pub mse: Option<f64>,
+    pub max_error: Option<f64>,
+    pub diagnostics: Diagnostics,
+    pub timings: Timings,
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// Runs the pipeline on `cloud`.
+pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
+    if let Some(spec) = &options.fit {
+        spec.validate()?;
+    }
+    let start = Instant::now();
+    let method = match options.method {
+        Method::Closed(w) => w,
+        Method::Pargcn => {
+            return Err(Error::MethodUnavailable {
+                method: "pargcn".into(),
+                reason: "no trained network is available in this build yet; use lpsp, recd or uniform".into(),
+            });
+        }
+    };
+    let mut timings = Timings::default();
+    let t = Instant::now();
+    let graph = RadiusGraph::build(cloud, options.radius)?;
+    graph.check_reachability(cloud)?;
+    timings.graph = ms(t);
+
+    let t = Instant::now();
+    let weights = Weights::compute(method, cloud, &graph);
+    timings.weights = ms(t);
+
+    let t = Instant::now();
+    let mut params = solve_params(cloud, &weights, options.solver)?;
+    timings.solve = ms(t);
+
+    let mut diagnostics = Diagnostics {
+        interior: cloud.interior.len(),
+        boundary: cloud.boundary.len(),
+        edges: graph.edge_count(),
+        fallbacks: weights.fallbacks,
+        postprocess_fallbacks: 0,
+    };
+    if options.postprocess {
+        let t = Instant::now();
+        let post = postprocess(cloud, &mut params, options.solver)?;
+        diagnostics.postprocess_fallbacks = post.fallbacks;
+        timings.postprocess = ms(t);
+    }
+
+    let (mut surface, mut mse, mut max_error) = (None, None, None);
+    if let Some(spec) = &options.fit {
+        let t = Instant::now();
+        let s = fit(&cloud.points, &params, spec)?;
+        let (e, m) = s.errors(&cloud.points, &params);
+        surface = Some(s);
+        mse = Some(e);
+        max_error = Some(m);
+        timings.fit = ms(t);
+    }
+    timings.total = ms(start);
+    Ok(Outcome { params, surface, mse, max_error, diagnostics, timings })
+}
