@@ -21,15 +21,27 @@ pub enum Error {
     /// `boundary.indices` and `boundary.uv` differ in length.
     BoundaryLengthMismatch { indices: usize, uv: usize },
     /// `boundary.indices[position]` names no point.
-    BoundaryIndexOutOfRange { position: usize, index: usize, points: usize },
+    BoundaryIndexOutOfRange {
+        position: usize,
+        index: usize,
+        points: usize,
+    },
     /// `boundary.indices[position]` repeats `boundary.indices[first_position]`.
-    BoundaryIndexRepeated { position: usize, index: usize, first_position: usize },
+    BoundaryIndexRepeated {
+        position: usize,
+        index: usize,
+        first_position: usize,
+    },
     /// `boundary.uv[position]` is not a finite pair in [0, 1]².
     UvOutOfRange { position: usize, uv: [f64; 2] },
     /// Interior points with no path to a boundary point in the neighbourhood graph
     /// (their linear system is singular). `points` is sorted; at most the first 20 are kept,
     /// `count` is the full number.
-    CutOffPoints { points: Vec<usize>, count: usize, radius: f64 },
+    CutOffPoints {
+        points: Vec<usize>,
+        count: usize,
+        radius: f64,
+    },
     /// A request option is out of its range.
     InvalidOption { field: &'static str, reason: String },
     /// A least-squares fit without smoothing has more unknowns than points.
@@ -110,12 +122,20 @@ impl fmt::Display for Error {
                 f,
                 "boundary.indices has {indices} entries but boundary.uv has {uv}; give one uv per index"
             ),
-            Error::BoundaryIndexOutOfRange { position, index, points } => write!(
+            Error::BoundaryIndexOutOfRange {
+                position,
+                index,
+                points,
+            } => write!(
                 f,
                 "boundary.indices[{position}] = {index} is out of range: the cloud has {points} points (indices 0..{})",
                 points.saturating_sub(1)
             ),
-            Error::BoundaryIndexRepeated { position, index, first_position } => write!(
+            Error::BoundaryIndexRepeated {
+                position,
+                index,
+                first_position,
+            } => write!(
                 f,
                 "boundary.indices[{position}] = {index} repeats boundary.indices[{first_position}]"
             ),
@@ -124,7 +144,11 @@ impl fmt::Display for Error {
                 "boundary.uv[{position}] = [{}, {}] is not a finite pair in [0, 1]x[0, 1]",
                 uv[0], uv[1]
             ),
-            Error::CutOffPoints { points, count, radius } => {
+            Error::CutOffPoints {
+                points,
+                count,
+                radius,
+            } => {
                 let list: Vec<String> = points.iter().map(|p| p.to_string()).collect();
                 write!(
                     f,
@@ -145,7 +169,9 @@ impl fmt::Display for Error {
             Error::MethodUnavailable { method, reason } => {
                 write!(f, "method '{method}' is not available: {reason}")
             }
-            Error::SolveFailed { reason } => write!(f, "the parameter system could not be solved: {reason}"),
+            Error::SolveFailed { reason } => {
+                write!(f, "the parameter system could not be solved: {reason}")
+            }
         }
     }
 }

@@ -1,4 +1,271 @@
-//! placeholder
-#[derive(clap::Args)]
-pub struct BenchArgs {}
-pub fn main(_: &BenchArgs) -> Result<(), String> { Ok(()) }
+//! `pargcn bench`: the time of each pipeline stage at m = 264, the whole pipeline at
+//! n = 200, 2k, 20k and 100k interior points (r = 0.2·√(200/n), about 25 neighbours), the two
+//! linear solvers side by side, and the peak memory of each size.
+//!
+//! Each size runs in a child process (`pargcn bench --one N`) so that its peak resident set
+//! (VmHWM from /proc) is its own. Times are medians over repetitions after one warm-up run.
+//! Nothing here asserts a time: it prints a table (or JSON) for people and CI logs.
+
+use crate::fit::FitSpec;
+use crate::geometry::{
+    Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, postprocess,
+};
+use crate::pipeline::{Method, Options, run};
+use crate::synth::{CloudSpec, bezier_cloud};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Interior point counts for the end-to-end rows.
+    #[arg(long, num_args = 1.., default_values_t = [200usize, 2_000, 20_000, 100_000])]
+    pub sizes: Vec<usize>,
+    /// Repetitions at m = 264 (larger sizes scale this down).
+    #[arg(long, default_value_t = 200)]
+    pub reps: usize,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Run one size in this process and print its JSON row (used by the parent run).
+    #[arg(long, hide = true)]
+    pub one: Option<usize>,
+}
+
+/// One size's measurements, milliseconds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SizeRow {
+    pub interior: usize,
+    pub points: usize,
+    pub radius: f64,
+    pub edges: usize,
+    pub reps: usize,
+    /// Median stage times of `lpsp` + post-processing + bicubic Bézier.
+    pub graph: f64,
+    pub weights: f64,
+    pub solve: f64,
+    pub postprocess: f64,
+    pub fit: f64,
+    pub total: f64,
+    /// Median end-to-end times of the other methods (with post-processing, bicubic fit).
+    pub uniform_total: f64,
+    pub recd_total: f64,
+    /// The first (lpsp) solve with each solver: time and relative residual ‖b − Mx‖/‖b‖.
+    pub lu_ms: f64,
+    pub lu_residual: f64,
+    pub bicgstab_ms: f64,
+    pub bicgstab_residual: f64,
+    /// Peak resident memory of the child process, MiB.
+    pub peak_mib: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn peak_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|k| k.parse::<f64>().ok())
+            })
+        })
+        .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+/// Relative residual of the parameter system for `x` (n × 2).
+fn residual(system: &ParameterSystem, cloud: &Cloud, weights: &Weights, x: &[[f64; 2]]) -> f64 {
+    let m = system.matrix(weights);
+    let b = system.rhs(cloud, weights);
+    let xm = faer::Mat::from_fn(x.len(), 2, |k, c| x[k][c]);
+    let r = &b - &m * &xm;
+    r.norm_l2() / b.norm_l2()
+}
+
+/// Measures one size in this process.
+pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
+    let radius = 0.2 * (200.0 / interior as f64).sqrt();
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior,
+            noise: 0.0,
+        },
+        42,
+    );
+    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).map_err(|e| e.to_string())?;
+    let options = Options {
+        method: Method::Closed(WeightMethod::Lpsp),
+        radius,
+        postprocess: true,
+        fit: Some(FitSpec::Bezier { degree: [3, 3] }),
+        solver: Solver::Auto,
+    };
+    let reps = if interior <= 1_000 {
+        reps
+    } else if interior <= 5_000 {
+        (reps / 10).max(5)
+    } else {
+        3
+    };
+    let time_method = |method: Method| -> Result<(Vec<crate::pipeline::Timings>, usize), String> {
+        let opts = Options { method, ..options };
+        let warm = run(&cloud, &opts).map_err(|e| e.to_string())?;
+        let mut t = Vec::with_capacity(reps);
+        for _ in 0..reps {
+            t.push(run(&cloud, &opts).map_err(|e| e.to_string())?.timings);
+        }
+        Ok((t, warm.diagnostics.edges))
+    };
+    let (lpsp, edges) = time_method(options.method)?;
+    let pick = |f: fn(&crate::pipeline::Timings) -> f64| median(lpsp.iter().map(f).collect());
+    let uniform_total = median(
+        time_method(Method::Closed(WeightMethod::Uniform))?
+            .0
+            .iter()
+            .map(|t| t.total)
+            .collect(),
+    );
+    let recd_total = median(
+        time_method(Method::Closed(WeightMethod::Recd))?
+            .0
+            .iter()
+            .map(|t| t.total)
+            .collect(),
+    );
+
+    // The two solvers on the first lpsp system.
+    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
+    let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);
+    let solver_reps = if interior <= 1_000 { reps } else { 3 };
+    let time_solver = |solver: Solver| -> Result<(f64, f64), String> {
+        let mut times = Vec::new();
+        let mut last = Vec::new();
+        for _ in 0..solver_reps {
+            let t = Instant::now();
+            let system = ParameterSystem::new(&cloud, &weights);
+            last = system
+                .solve(&cloud, &weights, solver, None)
+                .map_err(|e| e.to_string())?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let system = ParameterSystem::new(&cloud, &weights);
+        Ok((median(times), residual(&system, &cloud, &weights, &last)))
+    };
+    let (lu_ms, lu_residual) = time_solver(Solver::Lu)?;
+    let (bicgstab_ms, bicgstab_residual) = time_solver(Solver::Bicgstab)?;
+    let _ = postprocess; // the post-processing is timed inside `run`
+    Ok(SizeRow {
+        interior,
+        points: cloud.len(),
+        radius,
+        edges,
+        reps,
+        graph: pick(|t| t.graph),
+        weights: pick(|t| t.weights),
+        solve: pick(|t| t.solve),
+        postprocess: pick(|t| t.postprocess),
+        fit: pick(|t| t.fit),
+        total: pick(|t| t.total),
+        uniform_total,
+        recd_total,
+        lu_ms,
+        lu_residual,
+        bicgstab_ms,
+        bicgstab_residual,
+        peak_mib: peak_mib(),
+    })
+}
+
+pub fn main(args: &BenchArgs) -> Result<(), String> {
+    if let Some(n) = args.one {
+        let row = measure(n, args.reps)?;
+        println!(
+            "{}",
+            serde_json::to_string(&row).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    for &n in &args.sizes {
+        eprintln!("bench: n = {n} ...");
+        let out = std::process::Command::new(&exe)
+            .args([
+                "bench",
+                "--one",
+                &n.to_string(),
+                "--reps",
+                &args.reps.to_string(),
+            ])
+            .output()
+            .map_err(|e| e.to_string())?;
+        if !out.status.success() {
+            return Err(format!(
+                "bench at n = {n} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        let row: SizeRow = serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
+        rows.push(row);
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    println!(
+        "lpsp + post-processing + bicubic Bézier, median ms per stage (synthetic d = 3 cloud, r = 0.2·√(200/n))"
+    );
+    println!(
+        "{:>8} {:>8} {:>9} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>9}",
+        "n",
+        "m",
+        "edges",
+        "reps",
+        "graph",
+        "weights",
+        "solve",
+        "post",
+        "fit",
+        "total",
+        "uniform",
+        "recd",
+        "peak MiB"
+    );
+    for r in &rows {
+        println!(
+            "{:>8} {:>8} {:>9} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>10.3} {:>10.3} {:>10.3} {:>9.1}",
+            r.interior,
+            r.points,
+            r.edges,
+            r.reps,
+            r.graph,
+            r.weights,
+            r.solve,
+            r.postprocess,
+            r.fit,
+            r.total,
+            r.uniform_total,
+            r.recd_total,
+            r.peak_mib
+        );
+    }
+    println!("\nfirst (lpsp) solve: sparse LU vs BiCGSTAB, median ms and relative residual");
+    println!(
+        "{:>8} {:>10} {:>11} {:>10} {:>11}  auto picks",
+        "n", "LU ms", "LU res", "BiCGSTAB ms", "BiCGSTAB res"
+    );
+    for r in &rows {
+        println!(
+            "{:>8} {:>10.3} {:>11.2e} {:>10.3} {:>11.2e}  {}",
+            r.interior, r.lu_ms, r.lu_residual, r.bicgstab_ms, r.bicgstab_residual, "LU"
+        );
+    }
+    Ok(())
+}

@@ -62,7 +62,10 @@ pub struct Cell {
 pub const DEGREES: [usize; 4] = [2, 3, 4, 5];
 
 fn variants() -> Vec<(Method, bool)> {
-    WeightMethod::ALL.iter().flat_map(|&w| [(Method::Closed(w), false), (Method::Closed(w), true)]).collect()
+    WeightMethod::ALL
+        .iter()
+        .flat_map(|&w| [(Method::Closed(w), false), (Method::Closed(w), true)])
+        .collect()
 }
 
 /// The MSE (and fallbacks) of every variant on one cloud at fit degree `degree`.
@@ -74,11 +77,16 @@ fn evaluate_cloud(cloud: &Cloud, radius: f64, degree: usize) -> Result<Vec<(f64,
                 method,
                 radius,
                 postprocess,
-                fit: Some(FitSpec::Bezier { degree: [degree, degree] }),
+                fit: Some(FitSpec::Bezier {
+                    degree: [degree, degree],
+                }),
                 ..Options::default()
             };
             let out = run(cloud, &options).map_err(|e| e.to_string())?;
-            Ok((out.mse.unwrap_or(f64::NAN), out.diagnostics.fallbacks + out.diagnostics.postprocess_fallbacks))
+            Ok((
+                out.mse.unwrap_or(f64::NAN),
+                out.diagnostics.fallbacks + out.diagnostics.postprocess_fallbacks,
+            ))
         })
         .collect()
 }
@@ -89,12 +97,17 @@ pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Ce
     let mut cells = Vec::new();
     for (set, noise) in [("exact", 0.0), ("noisy", args.noise)] {
         for &d in &DEGREES {
-            let spec = CloudSpec { degree: d, interior: args.interior, noise };
+            let spec = CloudSpec {
+                degree: d,
+                interior: args.interior,
+                noise,
+            };
             let per_cloud: Vec<Vec<(f64, usize)>> = (0..args.clouds)
                 .into_par_iter()
                 .map(|c| {
                     let s = bezier_cloud(&spec, args.seed + 1_000_000 * d as u64 + c as u64);
-                    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).map_err(|e| e.to_string())?;
+                    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv())
+                        .map_err(|e| e.to_string())?;
                     let r = evaluate_cloud(&cloud, radius, d);
                     progress.inc(1);
                     r
@@ -119,21 +132,47 @@ pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Ce
 
 /// The cells of one case file.
 pub fn case_cells(path: &PathBuf, radius: Option<f64>) -> Result<Vec<Cell>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
-    let request: Request = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let (cloud, _) = request.prepare().map_err(|e| format!("{}: {e}", path.display()))?;
-    let radius = radius.or(request.radius).unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
-    let set = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
+    let request: Request =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let (cloud, _) = request
+        .prepare()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let radius = radius
+        .or(request.radius)
+        .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
+    let set = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut cells = Vec::new();
     for &d in &DEGREES {
         let results = evaluate_cloud(&cloud, radius, d)?;
         for ((mse, fallbacks), (method, postprocess)) in results.into_iter().zip(variants()) {
-            cells.push(Cell { set: set.clone(), degree: d, method: method.name().into(), postprocess, mean_mse: mse, clouds: 1, fallbacks });
+            cells.push(Cell {
+                set: set.clone(),
+                degree: d,
+                method: method.name().into(),
+                postprocess,
+                mean_mse: mse,
+                clouds: 1,
+                fallbacks,
+            });
         }
         if let Some(truth) = &request.true_uv {
-            let s = fit(&cloud.points, truth, &FitSpec::Bezier { degree: [d, d] }).map_err(|e| e.to_string())?;
+            let s = fit(&cloud.points, truth, &FitSpec::Bezier { degree: [d, d] })
+                .map_err(|e| e.to_string())?;
             let mse = s.errors(&cloud.points, truth).0;
-            cells.push(Cell { set: set.clone(), degree: d, method: "true_uv".into(), postprocess: false, mean_mse: mse, clouds: 1, fallbacks: 0 });
+            cells.push(Cell {
+                set: set.clone(),
+                degree: d,
+                method: "true_uv".into(),
+                postprocess: false,
+                mean_mse: mse,
+                clouds: 1,
+                fallbacks: 0,
+            });
         }
     }
     Ok(cells)
@@ -153,11 +192,17 @@ pub fn table(cells: &[Cell], set: &str, title: &str) -> String {
         }
     }
     for (method, post) in rows {
-        let label = if post { format!("{method} + post") } else { method.clone() };
+        let label = if post {
+            format!("{method} + post")
+        } else {
+            method.clone()
+        };
         out += &format!("{label:<16}");
         let mut fallbacks = 0;
         for d in DEGREES {
-            match cells.iter().find(|c| c.set == set && c.degree == d && c.method == method && c.postprocess == post) {
+            match cells.iter().find(|c| {
+                c.set == set && c.degree == d && c.method == method && c.postprocess == post
+            }) {
                 Some(c) => {
                     out += &format!("{:>11.3e}", c.mean_mse);
                     fallbacks += c.fallbacks;
@@ -171,7 +216,11 @@ pub fn table(cells: &[Cell], set: &str, title: &str) -> String {
 }
 
 pub fn main(args: &EvalArgs) -> Result<(), String> {
-    let total = if args.cases.is_empty() { 2 * DEGREES.len() * args.clouds } else { args.cases.len() };
+    let total = if args.cases.is_empty() {
+        2 * DEGREES.len() * args.clouds
+    } else {
+        args.cases.len()
+    };
     let progress = ProgressBar::new(total as u64);
     progress.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} clouds, {elapsed} elapsed, {eta} left")
@@ -183,14 +232,32 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
         cells = synthetic_cells(args, &progress)?;
         let r = args.radius.unwrap_or(0.2);
         let m = args.interior + 4 * (args.interior as f64).sqrt().ceil() as usize + 4;
-        text += &table(&cells, "exact", &format!("Table 1 (a): exact clouds, n = {} (m = {m}), r = {r}, {} clouds per cell; mean Bézier MSE at the cloud's degree", args.interior, args.clouds));
+        text += &table(
+            &cells,
+            "exact",
+            &format!(
+                "Table 1 (a): exact clouds, n = {} (m = {m}), r = {r}, {} clouds per cell; mean Bézier MSE at the cloud's degree",
+                args.interior, args.clouds
+            ),
+        );
         text += "\n";
-        text += &table(&cells, "noisy", &format!("Table 1 (b): noisy clouds, σ = {}, otherwise as (a)", args.noise));
+        text += &table(
+            &cells,
+            "noisy",
+            &format!(
+                "Table 1 (b): noisy clouds, σ = {}, otherwise as (a)",
+                args.noise
+            ),
+        );
     } else {
         for path in &args.cases {
             let c = case_cells(path, args.radius)?;
             let set = c.first().map(|c| c.set.clone()).unwrap_or_default();
-            text += &table(&c, &set, &format!("{}: Bézier MSE at degree (d, d)", path.display()));
+            text += &table(
+                &c,
+                &set,
+                &format!("{}: Bézier MSE at degree (d, d)", path.display()),
+            );
             text += "\n";
             cells.extend(c);
             progress.inc(1);
@@ -198,7 +265,10 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     }
     progress.finish_and_clear();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&cells).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&cells).map_err(|e| e.to_string())?
+        );
     } else {
         print!("{text}");
     }

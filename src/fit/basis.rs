@@ -79,7 +79,12 @@ impl KnotVector {
     /// Values and derivatives up to order `nd` (≤ [`MAX_DERIVATIVE`]) of the degree + 1
     /// non-zero basis functions at t: `ders[k][r]` is the k-th derivative of function
     /// first + r. Returns first.
-    pub fn derivatives(&self, t: f64, nd: usize, ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1]) -> usize {
+    pub fn derivatives(
+        &self,
+        t: f64,
+        nd: usize,
+        ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
+    ) -> usize {
         let p = self.degree;
         let s = self.span(t);
         let mut ndu = [[0.0f64; 16]; 16];
@@ -117,7 +122,11 @@ impl KnotVector {
                     d = a[s2][0] * ndu[rk as usize][pk];
                 }
                 let j1 = if rk >= -1 { 1 } else { (-rk) as usize };
-                let j2 = if r as isize - 1 <= pk as isize { k - 1 } else { p - r };
+                let j2 = if r as isize - 1 <= pk as isize {
+                    k - 1
+                } else {
+                    p - r
+                };
                 for j in j1..=j2 {
                     let idx = (rk + j as isize) as usize;
                     a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][idx];

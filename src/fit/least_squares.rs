@@ -35,8 +35,14 @@ pub const DEFAULT_LEVELS: u32 = 4;
 /// What to fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FitSpec {
-    Bezier { degree: [usize; 2] },
-    BSpline { degree: [usize; 2], levels: u32, smoothing: f64 },
+    Bezier {
+        degree: [usize; 2],
+    },
+    BSpline {
+        degree: [usize; 2],
+        levels: u32,
+        smoothing: f64,
+    },
 }
 
 impl FitSpec {
@@ -44,7 +50,11 @@ impl FitSpec {
     pub fn validate(&self) -> Result<()> {
         let degree = match *self {
             FitSpec::Bezier { degree } => degree,
-            FitSpec::BSpline { degree, levels, smoothing } => {
+            FitSpec::BSpline {
+                degree,
+                levels,
+                smoothing,
+            } => {
                 if levels > MAX_LEVELS {
                     return Err(Error::InvalidOption {
                         field: "fit.levels",
@@ -72,10 +82,15 @@ impl FitSpec {
     /// The knot vectors of the fitted surface.
     pub fn knots(&self) -> (KnotVector, KnotVector) {
         match *self {
-            FitSpec::Bezier { degree } => (KnotVector::bezier(degree[0]), KnotVector::bezier(degree[1])),
+            FitSpec::Bezier { degree } => {
+                (KnotVector::bezier(degree[0]), KnotVector::bezier(degree[1]))
+            }
             FitSpec::BSpline { degree, levels, .. } => {
                 let intervals = 1usize << levels;
-                (KnotVector::uniform(degree[0], intervals), KnotVector::uniform(degree[1], intervals))
+                (
+                    KnotVector::uniform(degree[0], intervals),
+                    KnotVector::uniform(degree[1], intervals),
+                )
             }
         }
     }
@@ -91,7 +106,10 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
         FitSpec::BSpline { smoothing, .. } => smoothing,
     };
     if smoothing == 0.0 && unknowns > points.len() {
-        return Err(Error::UnderdeterminedFit { unknowns, points: points.len() });
+        return Err(Error::UnderdeterminedFit {
+            unknowns,
+            points: points.len(),
+        });
     }
     let control = match spec {
         FitSpec::Bezier { .. } => fit_qr(points, params, &ku, &kv)?,
@@ -101,7 +119,12 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
         FitSpec::Bezier { .. } => SurfaceKind::Bezier,
         FitSpec::BSpline { .. } => SurfaceKind::BSpline,
     };
-    Ok(Surface { kind, u: ku, v: kv, control })
+    Ok(Surface {
+        kind,
+        u: ku,
+        v: kv,
+        control,
+    })
 }
 
 /// Calls `f(column, value)` for the non-zero tensor basis functions at `uv`.
@@ -117,7 +140,12 @@ fn for_each_basis(ku: &KnotVector, kv: &KnotVector, uv: [f64; 2], mut f: impl Fn
     }
 }
 
-fn fit_qr(points: &[[f64; 3]], params: &[[f64; 2]], ku: &KnotVector, kv: &KnotVector) -> Result<Vec<[f64; 3]>> {
+fn fit_qr(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    ku: &KnotVector,
+    kv: &KnotVector,
+) -> Result<Vec<[f64; 3]>> {
     let (m, k) = (points.len(), ku.len() * kv.len());
     let mut a = Mat::<f64>::zeros(m, k);
     for (row, &uv) in params.iter().enumerate() {
@@ -127,7 +155,9 @@ fn fit_qr(points: &[[f64; 3]], params: &[[f64; 2]], ku: &KnotVector, kv: &KnotVe
     let qr = a.qr();
     let r = qr.thin_R();
     let diag_max = (0..k).map(|i| r[(i, i)].abs()).fold(0.0, f64::max);
-    let diag_min = (0..k).map(|i| r[(i, i)].abs()).fold(f64::INFINITY, f64::min);
+    let diag_min = (0..k)
+        .map(|i| r[(i, i)].abs())
+        .fold(f64::INFINITY, f64::min);
     if !(diag_min > 1e-13 * diag_max) {
         return Err(Error::SingularFit { unknowns: k });
     }
@@ -164,11 +194,15 @@ fn fit_normal_equations(
         }
     }
     let scale = (0..k).map(|i| normal[(i, i)]).fold(0.0, f64::max);
-    let llt = normal.llt(Side::Lower).map_err(|_| Error::SingularFit { unknowns: k })?;
+    let llt = normal
+        .llt(Side::Lower)
+        .map_err(|_| Error::SingularFit { unknowns: k })?;
     // Cholesky succeeds on nearly singular matrices too; a tiny pivot means an unconstrained
     // control point whose value would be noise.
     let l = llt.L();
-    let pivot_min = (0..k).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min);
+    let pivot_min = (0..k)
+        .map(|i| l[(i, i)] * l[(i, i)])
+        .fold(f64::INFINITY, f64::min);
     if !(pivot_min > 1e-14 * scale) {
         return Err(Error::SingularFit { unknowns: k });
     }

@@ -91,6 +91,9 @@ impl Surface {
     /// The same surface with every control point mapped by `f` (e.g. back to the caller's
     /// frame; an affine map of the control points maps the surface, by partition of unity).
     pub fn map_control(&self, f: impl Fn([f64; 3]) -> [f64; 3]) -> Surface {
-        Surface { control: self.control.iter().map(|&c| f(c)).collect(), ..self.clone() }
+        Surface {
+            control: self.control.iter().map(|&c| f(c)).collect(),
+            ..self.clone()
+        }
     }
 }

@@ -13,7 +13,11 @@ fn gram_matrices(kv: &KnotVector) -> [Mat<f64>; 3] {
     let n = kv.len();
     let p = kv.degree;
     let (nodes, weights) = gauss_legendre(p + 1);
-    let mut g = [Mat::<f64>::zeros(n, n), Mat::<f64>::zeros(n, n), Mat::<f64>::zeros(n, n)];
+    let mut g = [
+        Mat::<f64>::zeros(n, n),
+        Mat::<f64>::zeros(n, n),
+        Mat::<f64>::zeros(n, n),
+    ];
     let mut d = [[0.0; 16]; MAX_DERIVATIVE + 1];
     for s in p..n {
         let (a, b) = (kv.knots[s], kv.knots[s + 1]);
@@ -88,23 +92,32 @@ mod tests {
     }
 
     #[test]
-    fn energy_of_a_quadratic_graph_is_known() {
-        // z = u² + uv on a cubic B-spline: control points by interpolating at Greville
-        // abscissae is exact for degree ≤ 3 in each variable only via blossoms, so instead
-        // check the bilinear null space and one value through the quadratic form.
+    fn energy_of_known_functions() {
+        // Control points from Greville abscissae (linear precision) and blossoms (quadratic
+        // precision) represent z = f(u, v) exactly; E(u + 2v) = 0, E(uv) = 2·∫∫1 = 2.
         let (u, v) = (KnotVector::uniform(3, 2), KnotVector::uniform(3, 2));
         let e = thin_plate_matrix(&u, &v);
         let (nu, nv) = (u.len(), v.len());
-        // Bilinear functions have zero energy: c_ab = greville_a * greville_b.
-        let greville = |kv: &KnotVector, a: usize| (1..=kv.degree).map(|k| kv.knots[a + k]).sum::<f64>() / kv.degree as f64;
-        let c: Vec<f64> = (0..nu * nv).map(|i| greville(&u, i % nu) * greville(&v, i / nu)).collect();
-        let mut energy = 0.0;
-        for i in 0..nu * nv {
-            for j in 0..nu * nv {
-                energy += c[i] * e[(i, j)] * c[j];
+        let greville = |kv: &KnotVector, a: usize| {
+            (1..=kv.degree).map(|k| kv.knots[a + k]).sum::<f64>() / kv.degree as f64
+        };
+        let quadratic_form = |c: &[f64]| {
+            let mut energy = 0.0;
+            for i in 0..nu * nv {
+                for j in 0..nu * nv {
+                    energy += c[i] * e[(i, j)] * c[j];
+                }
             }
-        }
-        assert!(energy.abs() < 1e-12, "{energy}");
+            energy
+        };
+        let affine: Vec<f64> = (0..nu * nv)
+            .map(|i| greville(&u, i % nu) + 2.0 * greville(&v, i / nu))
+            .collect();
+        assert!(quadratic_form(&affine).abs() < 1e-12);
+        let twist: Vec<f64> = (0..nu * nv)
+            .map(|i| greville(&u, i % nu) * greville(&v, i / nu))
+            .collect();
+        assert!((quadratic_form(&twist) - 2.0).abs() < 1e-12);
         // u²: control points are the blossom values g_a^(2) = mean of knot pairs; S_uu = 2,
         // energy = ∫∫ 4 = 4.
         let blossom = |a: usize| {
@@ -112,12 +125,7 @@ mod tests {
             (t[0] * t[1] + t[0] * t[2] + t[1] * t[2]) / 3.0
         };
         let c: Vec<f64> = (0..nu * nv).map(|i| blossom(i % nu)).collect();
-        let mut energy = 0.0;
-        for i in 0..nu * nv {
-            for j in 0..nu * nv {
-                energy += c[i] * e[(i, j)] * c[j];
-            }
-        }
+        let energy = quadratic_form(&c);
         assert!((energy - 4.0).abs() < 1e-10, "{energy}");
     }
 }

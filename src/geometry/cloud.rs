@@ -30,7 +30,10 @@ impl Frame {
             }
         }
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
-        Frame { offset: lo, scale: if extent > 0.0 { extent } else { 1.0 } }
+        Frame {
+            offset: lo,
+            scale: if extent > 0.0 { extent } else { 1.0 },
+        }
     }
 
     /// The caller's coordinates to the unit-cube frame.
@@ -90,22 +93,35 @@ impl Cloud {
             }
         }
         if indices.len() != uv.len() {
-            return Err(Error::BoundaryLengthMismatch { indices: indices.len(), uv: uv.len() });
+            return Err(Error::BoundaryLengthMismatch {
+                indices: indices.len(),
+                uv: uv.len(),
+            });
         }
         let m = points.len();
         let mut first_position = vec![u32::MAX; m];
         for (position, &index) in indices.iter().enumerate() {
             if index >= m {
-                return Err(Error::BoundaryIndexOutOfRange { position, index, points: m });
+                return Err(Error::BoundaryIndexOutOfRange {
+                    position,
+                    index,
+                    points: m,
+                });
             }
             if first_position[index] != u32::MAX {
                 let first_position = first_position[index] as usize;
-                return Err(Error::BoundaryIndexRepeated { position, index, first_position });
+                return Err(Error::BoundaryIndexRepeated {
+                    position,
+                    index,
+                    first_position,
+                });
             }
             first_position[index] = position as u32;
         }
         if indices.len() < 3 {
-            return Err(Error::TooFewBoundaryPoints { count: indices.len() });
+            return Err(Error::TooFewBoundaryPoints {
+                count: indices.len(),
+            });
         }
         for (position, q) in uv.iter().enumerate() {
             if !q.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {

@@ -4,6 +4,14 @@
 //!
 //! spade silently drops duplicate positions and renumbers, so every vertex carries its own
 //! index; a caller learns which indices were dropped from [`Triangulation::vertex_of`].
+//!
+//! LPSP needs the ring of one point in the triangulation of its ~25 projected neighbours, for
+//! every interior point. [`origin_ring`] computes exactly that ring without triangulating:
+//! inversion about the point maps circles through it to lines, so an empty circumcircle
+//! through the point and q_j becomes a supporting line of the inverted set at q_j', and the
+//! Delaunay neighbours are the vertices of the convex hull of the inverted points and the
+//! point itself (Brown 1979). The point lies on the hull of its neighbourhood exactly when it
+//! is a vertex of that hull, which opens the ring. A test checks it against spade's ring.
 
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 
@@ -45,7 +53,10 @@ impl Triangulation {
         let len = positions.len();
         let vertices: Vec<Indexed> = positions
             .enumerate()
-            .map(|(k, p)| Indexed { position: Point2::new(p[0], p[1]), index: k as u32 })
+            .map(|(k, p)| Indexed {
+                position: Point2::new(p[0], p[1]),
+                index: k as u32,
+            })
             .collect();
         // Finite inputs of magnitude far below spade's limit cannot fail to insert.
         let dt = DelaunayTriangulation::bulk_load_stable(vertices).unwrap_or_default();
@@ -58,13 +69,18 @@ impl Triangulation {
 
     /// spade's handle index of vertex `k`, or `None` if `k` was a dropped duplicate.
     pub fn vertex_of(&self, k: usize) -> Option<usize> {
-        self.handle.get(k).filter(|&&h| h != u32::MAX).map(|&h| h as usize)
+        self.handle
+            .get(k)
+            .filter(|&&h| h != u32::MAX)
+            .map(|&h| h as usize)
     }
 
     /// The caller index of the vertex at spade position `position`, for finding the
     /// survivor of a dropped duplicate.
     pub fn index_at(&self, p: [f64; 2]) -> Option<u32> {
-        self.dt.locate_vertex(Point2::new(p[0], p[1])).map(|v| v.data().index)
+        self.dt
+            .locate_vertex(Point2::new(p[0], p[1]))
+            .map(|v| v.data().index)
     }
 
     /// The 1-ring of vertex `k`, counter-clockwise; empty if `k` was dropped or the
@@ -80,7 +96,9 @@ impl Triangulation {
         ring.neighbours.clear();
         ring.closed = false;
         let Some(h) = self.vertex_of(k) else { return };
-        let v = self.dt.vertex(spade::handles::FixedVertexHandle::from_index(h));
+        let v = self
+            .dt
+            .vertex(spade::handles::FixedVertexHandle::from_index(h));
         let edges: Vec<_> = v.out_edges().collect();
         if edges.is_empty() {
             return;
@@ -93,5 +111,131 @@ impl Triangulation {
             ring.neighbours.push(e.to().data().index);
         }
         ring.closed = gap.is_none() && edges.len() >= 3;
+    }
+}
+
+/// The Delaunay 1-ring of the origin in the triangulation of {0} ∪ `points` (see the module
+/// docs), as indices into `points`, counter-clockwise. Points at the origin are ignored,
+/// as a triangulation would drop them. `scratch` holds the inverted points between calls.
+///
+/// The hull is found by gift wrapping, O(k·h) for h ≈ 6 ring vertices, from the farthest
+/// inverted point (the nearest neighbour, always a Delaunay neighbour). Wrapping picks, among
+/// candidates on one line, the farthest: collinear inverted points (cocircular ones before
+/// inversion) are left out, one valid choice among the equal Delaunay triangulations.
+pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut Vec<([f64; 2], u32)>) {
+    ring.neighbours.clear();
+    ring.closed = false;
+    scratch.clear();
+    scratch.push(([0.0, 0.0], u32::MAX));
+    let mut start = 0;
+    let mut farthest = 0.0;
+    for (k, q) in points.iter().enumerate() {
+        let r2 = q[0] * q[0] + q[1] * q[1];
+        if r2 > 0.0 {
+            let inv = [q[0] / r2, q[1] / r2];
+            if 1.0 / r2 > farthest {
+                farthest = 1.0 / r2;
+                start = scratch.len();
+            }
+            scratch.push((inv, k as u32));
+        }
+    }
+    if scratch.len() < 3 {
+        ring.neighbours.extend(scratch.iter().skip(1).map(|s| s.1));
+        return;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let d2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+    let mut hull: [usize; 64] = [0; 64];
+    let mut len = 0;
+    let mut current = start;
+    loop {
+        if len == hull.len() || len > scratch.len() {
+            break; // cannot happen for finite input; a guard against an endless wrap
+        }
+        hull[len] = current;
+        len += 1;
+        let a = scratch[current].0;
+        let mut next = if current == 0 { 1 } else { 0 };
+        for (i, s) in scratch.iter().enumerate() {
+            if i == current || i == next {
+                continue;
+            }
+            let c = cross(a, scratch[next].0, s.0);
+            // Counter-clockwise wrapping: `next` must have every point on its left.
+            if c < 0.0 || (c == 0.0 && d2(a, s.0) > d2(a, scratch[next].0)) {
+                next = i;
+            }
+        }
+        current = next;
+        if current == start {
+            break;
+        }
+    }
+    let hull = &hull[..len];
+    match hull.iter().position(|&h| h == 0) {
+        None => {
+            ring.closed = len >= 3;
+            ring.neighbours.extend(hull.iter().map(|&h| scratch[h].1));
+        }
+        Some(o) => {
+            ring.neighbours
+                .extend((1..len).map(|t| scratch[hull[(o + t) % len]].1));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::Rng;
+
+    /// Rotates a ring so that its smallest index comes first (for a closed ring) or leaves
+    /// it (open rings have a fixed start), for comparing ring orders.
+    fn canonical(r: &Ring) -> Ring {
+        let mut n = r.neighbours.clone();
+        if r.closed && !n.is_empty() {
+            let m = n
+                .iter()
+                .enumerate()
+                .min_by_key(|x| x.1)
+                .map(|x| x.0)
+                .unwrap();
+            n.rotate_left(m);
+        }
+        Ring {
+            neighbours: n,
+            closed: r.closed,
+        }
+    }
+
+    #[test]
+    fn inversion_ring_equals_spade_ring() {
+        let mut rng = Rng::new(3);
+        let mut scratch = Vec::new();
+        let mut open = 0;
+        for trial in 0..500 {
+            let k = 3 + trial % 30;
+            // Centre at the origin; an offset half of the time puts it near or on the hull.
+            let shift = if trial % 2 == 0 { 0.0 } else { 0.8 };
+            let pts: Vec<[f64; 2]> = (0..k)
+                .map(|_| [rng.uniform() * 2.0 - 1.0 + shift, rng.uniform() * 2.0 - 1.0])
+                .collect();
+            let tri = Triangulation::new(
+                std::iter::once([0.0, 0.0])
+                    .chain(pts.iter().copied())
+                    .collect::<Vec<_>>()
+                    .into_iter(),
+            );
+            let mut expected = tri.ring(0);
+            expected.neighbours.iter_mut().for_each(|t| *t -= 1);
+            let mut got = Ring::default();
+            origin_ring(&pts, &mut got, &mut scratch);
+            assert_eq!(canonical(&got), canonical(&expected), "trial {trial}");
+            open += !got.closed as usize;
+        }
+        assert!(open > 50, "the test must exercise open rings too ({open})");
     }
 }

@@ -33,16 +33,23 @@ impl Plane {
                 }
             }
         }
-        let (values, vectors) = symmetric_eigen3(cov);
-        let smallest = (0..3).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(2);
-        let normal = [vectors[0][smallest], vectors[1][smallest], vectors[2][smallest]];
+        let normal = smallest_eigenvector(cov);
         let (e1, e2) = complete_basis(normal);
-        Plane { origin: c, e1, e2, normal }
+        Plane {
+            origin: c,
+            e1,
+            e2,
+            normal,
+        }
     }
 
     /// Coordinates of `p` in the plane's (e1, e2) frame, relative to `origin`.
     pub fn project(&self, p: [f64; 3]) -> [f64; 2] {
-        let d = [p[0] - self.origin[0], p[1] - self.origin[1], p[2] - self.origin[2]];
+        let d = [
+            p[0] - self.origin[0],
+            p[1] - self.origin[1],
+            p[2] - self.origin[2],
+        ];
         [dot(d, self.e1), dot(d, self.e2)]
     }
 }
@@ -67,12 +74,59 @@ fn complete_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn normalize(a: [f64; 3]) -> [f64; 3] {
     let l = dot(a, a).sqrt();
-    if l > 0.0 { a.map(|x| x / l) } else { [1.0, 0.0, 0.0] }
+    if l > 0.0 {
+        a.map(|x| x / l)
+    } else {
+        [1.0, 0.0, 0.0]
+    }
+}
+
+/// The unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix: the eigenvalue
+/// in closed form (Smith 1961), the vector as the best-conditioned cross product of two rows
+/// of A − λI. Where that is ill-conditioned (a repeated smallest eigenvalue: collinear or
+/// coincident points), cyclic Jacobi decides.
+fn smallest_eigenvector(a: [[f64; 3]; 3]) -> [f64; 3] {
+    let p1 = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    let p2 = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if p > 0.0 {
+        let b = |i: usize, j: usize| (a[i][j] - if i == j { q } else { 0.0 }) / p;
+        let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1))
+            - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
+            + b(0, 2) * (b(1, 0) * b(2, 1) - b(1, 1) * b(2, 0));
+        let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+        let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+        let largest = q + 2.0 * p * phi.cos();
+        let r: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| a[i][j] - if i == j { smallest } else { 0.0 })
+        });
+        let candidates = [cross(r[0], r[1]), cross(r[0], r[2]), cross(r[1], r[2])];
+        let best = candidates
+            .iter()
+            .copied()
+            .max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))
+            .unwrap_or([0.0; 3]);
+        let scale = (largest - smallest).abs();
+        // A well-separated smallest eigenvalue gives a cross product of size ~ (λ1 − λ3)².
+        if dot(best, best).sqrt() > 1e-6 * scale * scale && scale > 0.0 {
+            return normalize(best);
+        }
+    }
+    let (values, vectors) = symmetric_eigen3(a);
+    let k = (0..3)
+        .min_by(|&x, &y| values[x].total_cmp(&values[y]))
+        .unwrap_or(2);
+    [vectors[0][k], vectors[1][k], vectors[2][k]]
 }
 
 /// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations: eigenvalues,
@@ -118,6 +172,31 @@ fn symmetric_eigen3(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn closed_form_agrees_with_jacobi() {
+        let mut rng = crate::synth::Rng::new(5);
+        for _ in 0..200 {
+            let pts: Vec<[f64; 3]> = (0..12)
+                .map(|_| [rng.uniform(), rng.uniform(), 0.2 * rng.uniform()])
+                .collect();
+            let mut cov = [[0.0; 3]; 3];
+            for p in &pts {
+                for a in 0..3 {
+                    for b in 0..3 {
+                        cov[a][b] += (p[a] - 0.5) * (p[b] - 0.5);
+                    }
+                }
+            }
+            let n = smallest_eigenvector(cov);
+            let (values, vectors) = symmetric_eigen3(cov);
+            let k = (0..3)
+                .min_by(|&x, &y| values[x].total_cmp(&values[y]))
+                .unwrap();
+            let j = [vectors[0][k], vectors[1][k], vectors[2][k]];
+            assert!((dot(n, j).abs() - 1.0).abs() < 1e-9, "{n:?} {j:?}");
+        }
+    }
 
     #[test]
     fn normal_of_a_tilted_planar_set_is_found() {

@@ -18,6 +18,30 @@ pub use solve::{ParameterSystem, Solver};
 pub use weights::{WeightMethod, Weights};
 
 use crate::error::Result;
+use rayon::prelude::*;
+
+/// Below this many rows the per-point stages run on the calling thread: waking rayon's
+/// workers costs tens of microseconds, more than a 264-point cloud's whole stage.
+pub const PARALLEL_ROWS: usize = 2048;
+
+/// `(0..n).map(f)` with per-thread state from `init`, in parallel when n ≥ [`PARALLEL_ROWS`].
+pub(crate) fn map_rows<T, S, I, F>(n: usize, init: I, f: F) -> Vec<T>
+where
+    T: Send,
+    I: Fn() -> S + Sync + Send,
+    F: Fn(&mut S, usize) -> T + Sync + Send,
+{
+    if n < PARALLEL_ROWS {
+        let mut state = init();
+        (0..n).map(|k| f(&mut state, k)).collect()
+    } else {
+        (0..n)
+            .into_par_iter()
+            .with_min_len(256)
+            .map_init(init, f)
+            .collect()
+    }
+}
 
 /// All m parameters: interior ones from `interior` (by slot), boundary ones as given.
 pub fn assemble_params(cloud: &Cloud, interior: &[[f64; 2]]) -> Vec<[f64; 2]> {

@@ -32,7 +32,8 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
                     return (vec![twin], vec![1.0], true);
                 }
                 tri.ring_into(i, ring);
-                let (values, fell_back) = star_weights(&cloud.points, cloud.points[i], ring, scratch);
+                let (values, fell_back) =
+                    star_weights(&cloud.points, cloud.points[i], ring, scratch);
                 (ring.neighbours.clone(), values, fell_back)
             },
         )

@@ -8,7 +8,6 @@
 use super::cloud::{Cloud, Role};
 use crate::error::{Error, Result};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use rayon::prelude::*;
 
 /// Directed edges (i, j), i interior, in CSR form over interior slots.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,7 +21,7 @@ pub struct RadiusGraph {
 }
 
 impl RadiusGraph {
-    /// Builds the graph with a k-d tree over all m points; queries run in parallel.
+    /// Builds the graph with a k-d tree over all m points; queries run in parallel for large clouds.
     ///
     /// The ball is open (`‖p_i − p_j‖ < r`, exactly as eq. 1), and `j ≠ i` by `0 < ‖·‖`.
     pub fn build(cloud: &Cloud, radius: f64) -> Result<RadiusGraph> {
@@ -33,13 +32,16 @@ impl RadiusGraph {
             });
         }
         let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&cloud.points)
-            .map_err(|e| Error::InvalidOption { field: "points", reason: e.to_string() })?;
+            .map_err(|e| Error::InvalidOption {
+                field: "points",
+                reason: e.to_string(),
+            })?;
         let r2 = radius * radius;
-        let rows: Vec<Vec<u32>> = cloud
-            .interior
-            .par_iter()
-            .with_min_len(256)
-            .map(|&i| {
+        let rows: Vec<Vec<u32>> = super::map_rows(
+            cloud.interior.len(),
+            || (),
+            |_, k| {
+                let i = cloud.interior[k];
                 let mut row: Vec<u32> = tree
                     .query(&cloud.points[i as usize])
                     .within::<SquaredEuclidean<f64>>(r2)
@@ -52,8 +54,8 @@ impl RadiusGraph {
                     .collect();
                 row.sort_unstable();
                 row
-            })
-            .collect();
+            },
+        );
         let mut offsets = Vec::with_capacity(rows.len() + 1);
         offsets.push(0);
         let mut targets = Vec::with_capacity(rows.iter().map(Vec::len).sum());
@@ -61,7 +63,11 @@ impl RadiusGraph {
             targets.extend_from_slice(&row);
             offsets.push(targets.len());
         }
-        Ok(RadiusGraph { radius, offsets, targets })
+        Ok(RadiusGraph {
+            radius,
+            offsets,
+            targets,
+        })
     }
 
     /// The number of directed edges |E|.
@@ -81,7 +87,11 @@ impl RadiusGraph {
             return Ok(());
         }
         let count = cut.len();
-        Err(Error::CutOffPoints { points: cut.into_iter().take(20).collect(), count, radius: self.radius })
+        Err(Error::CutOffPoints {
+            points: cut.into_iter().take(20).collect(),
+            count,
+            radius: self.radius,
+        })
     }
 }
 
@@ -120,8 +130,14 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
             }
         }
     }
-    let mut cut: Vec<usize> = (0..n).filter(|&k| !reached[k]).map(|k| cloud.interior[k] as usize).collect();
+    let mut cut: Vec<usize> = (0..n)
+        .filter(|&k| !reached[k])
+        .map(|k| cloud.interior[k] as usize)
+        .collect();
     cut.sort_unstable();
-    debug_assert!(cut.iter().all(|&g| matches!(cloud.roles[g], Role::Interior(_))));
+    debug_assert!(
+        cut.iter()
+            .all(|&g| matches!(cloud.roles[g], Role::Interior(_)))
+    );
     cut
 }

@@ -108,7 +108,11 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
@@ -143,10 +147,20 @@ mod tests {
         // An irregular star in a tilted plane.
         let (e1, e2) = ([0.6, 0.0, 0.8], [0.0, 1.0, 0.0]);
         let centre = [0.3, 0.2, 0.1];
-        let polar = [(0.1, 0.3), (0.9, 0.25), (1.7, 0.4), (2.6, 0.2), (3.5, 0.33), (4.4, 0.15), (5.5, 0.28)];
+        let polar: [(f64, f64); 7] = [
+            (0.1, 0.3),
+            (0.9, 0.25),
+            (1.7, 0.4),
+            (2.6, 0.2),
+            (3.5, 0.33),
+            (4.4, 0.15),
+            (5.5, 0.28),
+        ];
         let ring: Vec<[f64; 3]> = polar
             .iter()
-            .map(|&(t, r)| std::array::from_fn(|a| centre[a] + r * (t.cos() * e1[a] + t.sin() * e2[a])))
+            .map(|&(t, r)| {
+                std::array::from_fn(|a| centre[a] + r * (t.cos() * e1[a] + t.sin() * e2[a]))
+            })
             .collect();
         let p = reproduce(centre, &ring);
         for a in 0..3 {

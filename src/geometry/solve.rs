@@ -13,10 +13,20 @@
 //!   right-hand sides on two threads. Jacobi preconditioning is the identity here (the
 //!   diagonal is 1), so the method runs unpreconditioned, started from a given guess.
 //!
-//! Which is faster depends on n: the LU's fill grows superlinearly on these graphs
-//! (~25 neighbours, a 2D-like layout), BiCGSTAB's cost is iterations × nnz, and the
-//! iterations grow with the graph's diameter. `pargcn bench` measures both; [`Solver::Auto`]
-//! picks by [`AUTO_LU_LIMIT`], set from those measurements.
+//! Measured by `pargcn bench` on the first LPSP system of synthetic clouds (2 cores, one
+//! thread for faer; r = 0.2·√(200/n)), median ms:
+//!
+//! | n       | sparse LU | BiCGSTAB (to 1e-13) |
+//! |---------|-----------|---------------------|
+//! | 200     | 0.32      | 0.30                |
+//! | 2,000   | 6.6       | 14                  |
+//! | 20,000  | 99        | 500                 |
+//! | 100,000 | 730       | 7,900               |
+//!
+//! BiCGSTAB's iterations grow with the graph's diameter (~1/r hops) and there is no cheap
+//! preconditioner for it (the Jacobi one is the identity), while COLAMD keeps the LU's fill
+//! moderate on these 2D-like graphs, so the LU wins at every size but the smallest, where the
+//! two tie: [`Solver::Auto`] is the LU, with BiCGSTAB as the fallback should the LU fail.
 
 use super::cloud::{Cloud, Role};
 use super::weights::Weights;
@@ -27,16 +37,13 @@ use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use std::sync::OnceLock;
 
-/// Up to this many unknowns [`Solver::Auto`] uses the sparse LU, above it BiCGSTAB.
-pub const AUTO_LU_LIMIT: usize = 20_000;
-
 /// Relative residual ‖b − Mx‖₂ / ‖b‖₂ at which BiCGSTAB stops.
 pub const BICGSTAB_TOLERANCE: f64 = 1e-13;
 
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
-    /// LU up to [`AUTO_LU_LIMIT`] unknowns, BiCGSTAB above.
+    /// The sparse LU, falling back to BiCGSTAB if the factorization fails.
     Auto,
     /// Sparse LU.
     Lu,
@@ -167,12 +174,17 @@ impl ParameterSystem {
     pub fn factor(&self, weights: &Weights) -> Result<Factorization> {
         let symbolic = self
             .symbolic_lu
-            .get_or_init(|| SymbolicLu::try_new(self.symbolic.as_ref()).map_err(|e| format!("{e:?}")))
+            .get_or_init(|| {
+                SymbolicLu::try_new(self.symbolic.as_ref()).map_err(|e| format!("{e:?}"))
+            })
             .clone()
             .map_err(|reason| Error::SolveFailed { reason })?;
         let matrix = self.matrix(weights);
-        let lu = Lu::try_new_with_symbolic(symbolic, matrix.as_ref())
-            .map_err(|e| Error::SolveFailed { reason: format!("sparse LU failed: {e:?}") })?;
+        let lu = Lu::try_new_with_symbolic(symbolic, matrix.as_ref()).map_err(|e| {
+            Error::SolveFailed {
+                reason: format!("sparse LU failed: {e:?}"),
+            }
+        })?;
         Ok(Factorization { lu })
     }
 
@@ -187,19 +199,19 @@ impl ParameterSystem {
         guess: Option<&[[f64; 2]]>,
     ) -> Result<Vec<[f64; 2]>> {
         let b = self.rhs(cloud, weights);
-        let use_lu = match solver {
-            Solver::Auto => self.n <= AUTO_LU_LIMIT,
-            Solver::Lu => true,
-            Solver::Bicgstab => false,
-        };
-        let x = if use_lu {
-            self.factor(weights)?.solve(&b)
-        } else {
-            self.bicgstab(weights, &b, guess)?
+        let x = match solver {
+            Solver::Lu => self.factor(weights)?.solve(&b),
+            Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
+            Solver::Auto => match self.factor(weights) {
+                Ok(f) => f.solve(&b),
+                Err(_) => self.bicgstab(weights, &b, guess)?,
+            },
         };
         let out: Vec<[f64; 2]> = (0..self.n).map(|k| [x[(k, 0)], x[(k, 1)]]).collect();
         if out.iter().any(|u| !(u[0].is_finite() && u[1].is_finite())) {
-            return Err(Error::SolveFailed { reason: "non-finite parameters".into() });
+            return Err(Error::SolveFailed {
+                reason: "non-finite parameters".into(),
+            });
         }
         Ok(out)
     }
@@ -207,7 +219,7 @@ impl ParameterSystem {
     /// y = M x for one column, over the weight rows.
     fn apply(&self, weights: &Weights, x: &[f64], y: &mut [f64]) {
         use rayon::prelude::*;
-        y.par_iter_mut().enumerate().with_min_len(4096).for_each(|(k, yk)| {
+        let row = |(k, yk): (usize, &mut f64)| {
             let (targets, values) = weights.row(k);
             let mut acc = x[k];
             for (&j, &w) in targets.iter().zip(values) {
@@ -217,10 +229,23 @@ impl ParameterSystem {
                 }
             }
             *yk = acc;
-        });
+        };
+        if self.n < super::PARALLEL_ROWS {
+            y.iter_mut().enumerate().for_each(row);
+        } else {
+            y.par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(row);
+        }
     }
 
-    fn bicgstab(&self, weights: &Weights, b: &Mat<f64>, guess: Option<&[[f64; 2]]>) -> Result<Mat<f64>> {
+    fn bicgstab(
+        &self,
+        weights: &Weights,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Result<Mat<f64>> {
         let n = self.n;
         let column = |c: usize| -> Result<Vec<f64>> {
             let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
@@ -228,9 +253,19 @@ impl ParameterSystem {
                 Some(g) => g.iter().map(|u| u[c]).collect(),
                 None => rhs.clone(),
             };
-            bicgstab(|x, y| self.apply(weights, x, y), &rhs, x0, BICGSTAB_TOLERANCE, 20 * n.max(50))
+            bicgstab(
+                |x, y| self.apply(weights, x, y),
+                &rhs,
+                x0,
+                BICGSTAB_TOLERANCE,
+                20 * n.max(50),
+            )
         };
-        let (u, v) = rayon::join(|| column(0), || column(1));
+        let (u, v) = if n < super::PARALLEL_ROWS {
+            (column(0), column(1))
+        } else {
+            rayon::join(|| column(0), || column(1))
+        };
         let (u, v) = (u?, v?);
         Ok(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
     }
@@ -300,7 +335,9 @@ fn bicgstab(
             if rho_new.abs() < 1e-300 || omega == 0.0 {
                 restarts += 1;
                 if restarts > 5 {
-                    return Err(Error::SolveFailed { reason: "BiCGSTAB broke down".into() });
+                    return Err(Error::SolveFailed {
+                        reason: "BiCGSTAB broke down".into(),
+                    });
                 }
                 continue 'restart;
             }

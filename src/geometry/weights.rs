@@ -3,8 +3,9 @@
 //!
 //! `uniform` and `recd` (reciprocal distance) live on the radius graph. `lpsp` (local
 //! projection + shape preserving, Floater & Reimers 2001 §4) projects {p_i} ∪ N_i onto its
-//! least-squares plane, triangulates the projection, and puts Floater's shape-preserving
-//! weights on i's 1-ring of that triangulation, measured on the 3D points.
+//! least-squares plane, takes i's 1-ring in the Delaunay triangulation of the projection
+//! ([`origin_ring`], equal to spade's ring without building the triangulation), and puts
+//! Floater's shape-preserving weights on it, measured on the 3D points.
 //!
 //! **Open rings.** When p_i's projection lies on the hull of its projected neighbourhood (an
 //! interior point near a gap in the boundary samples), its ring is a fan, not a star, and no
@@ -16,11 +17,10 @@
 //! the points that took any of these rules.
 
 use super::cloud::Cloud;
-use super::delaunay::{Ring, Triangulation};
+use super::delaunay::{Ring, origin_ring};
 use super::least_squares_plane::Plane;
 use super::radius_graph::RadiusGraph;
 use super::shape_preserving::shape_preserving_weights;
-use rayon::prelude::*;
 
 /// The closed-form weight rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -35,7 +35,11 @@ pub enum WeightMethod {
 
 impl WeightMethod {
     /// All closed-form methods, in the order of the paper's tables.
-    pub const ALL: [WeightMethod; 3] = [WeightMethod::Uniform, WeightMethod::Recd, WeightMethod::Lpsp];
+    pub const ALL: [WeightMethod; 3] = [
+        WeightMethod::Uniform,
+        WeightMethod::Recd,
+        WeightMethod::Lpsp,
+    ];
 
     /// The name used in requests and tables.
     pub fn name(self) -> &'static str {
@@ -66,7 +70,12 @@ impl Weights {
     /// the training adjoint produce them.
     pub fn on_graph(graph: &RadiusGraph, values: Vec<f64>) -> Weights {
         assert_eq!(values.len(), graph.edge_count(), "one weight per edge");
-        Weights { offsets: graph.offsets.clone(), targets: graph.targets.clone(), values, fallbacks: 0 }
+        Weights {
+            offsets: graph.offsets.clone(),
+            targets: graph.targets.clone(),
+            values,
+            fallbacks: 0,
+        }
     }
 
     /// The closed-form weights of `method` for `cloud` on `graph`.
@@ -86,7 +95,12 @@ impl Weights {
                 for (k, &i) in cloud.interior.iter().enumerate() {
                     let p = cloud.points[i as usize];
                     let start = values.len();
-                    values.extend(graph.neighbours(k).iter().map(|&j| 1.0 / dist(p, cloud.points[j as usize])));
+                    values.extend(
+                        graph
+                            .neighbours(k)
+                            .iter()
+                            .map(|&j| 1.0 / dist(p, cloud.points[j as usize])),
+                    );
                     normalize(&mut values[start..]);
                 }
                 Weights::on_graph(graph, values)
@@ -128,6 +142,8 @@ pub(crate) struct StarScratch {
     ring_points: Vec<[f64; 3]>,
     weights: Vec<f64>,
     flat: Vec<[f64; 2]>,
+    projected: Vec<[f64; 2]>,
+    inverted: Vec<([f64; 2], u32)>,
 }
 
 /// Shape-preserving weights for the star (`centre`, ring given by global indices into
@@ -139,50 +155,70 @@ pub(crate) fn star_weights(
     scratch: &mut StarScratch,
 ) -> (Vec<f64>, bool) {
     scratch.ring_points.clear();
-    scratch.ring_points.extend(ring.neighbours.iter().map(|&j| points[j as usize]));
-    let ok = shape_preserving_weights(centre, &scratch.ring_points, &mut scratch.weights, &mut scratch.flat).is_ok();
+    scratch
+        .ring_points
+        .extend(ring.neighbours.iter().map(|&j| points[j as usize]));
+    let ok = shape_preserving_weights(
+        centre,
+        &scratch.ring_points,
+        &mut scratch.weights,
+        &mut scratch.flat,
+    )
+    .is_ok();
     if ok {
         return (scratch.weights.clone(), !ring.closed);
     }
-    let mut values: Vec<f64> = scratch.ring_points.iter().map(|&q| 1.0 / dist(centre, q)).collect();
+    let mut values: Vec<f64> = scratch
+        .ring_points
+        .iter()
+        .map(|&q| 1.0 / dist(centre, q))
+        .collect();
     normalize(&mut values);
     (values, true)
 }
 
 fn local_projection_weights(cloud: &Cloud, graph: &RadiusGraph) -> Weights {
-    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> = (0..cloud.interior.len())
-        .into_par_iter()
-        .with_min_len(64)
-        .map_init(StarScratch::default, |scratch, k| {
+    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> =
+        super::map_rows(cloud.interior.len(), StarScratch::default, |scratch, k| {
             let i = cloud.interior[k];
             let centre = cloud.points[i as usize];
             let nbrs = graph.neighbours(k);
             if nbrs.len() <= 2 {
                 // One or two neighbours: the only sensible convex combination is by distance.
-                let mut v: Vec<f64> = nbrs.iter().map(|&j| 1.0 / dist(centre, cloud.points[j as usize])).collect();
+                let mut v: Vec<f64> = nbrs
+                    .iter()
+                    .map(|&j| 1.0 / dist(centre, cloud.points[j as usize]))
+                    .collect();
                 normalize(&mut v);
                 return (nbrs.to_vec(), v, nbrs.len() == 2);
             }
-            let local = std::iter::once(centre).chain(nbrs.iter().map(|&j| cloud.points[j as usize]));
-            let plane = Plane::fit(local.clone());
-            // Vertex 0 is p_i (kept even if a neighbour projects onto it), vertex t+1 is nbrs[t].
-            let tri = Triangulation::new(local.map(|p| plane.project(p)).collect::<Vec<_>>().into_iter());
-            tri.ring_into(0, &mut scratch.ring);
+            let plane = Plane::fit(
+                std::iter::once(centre).chain(nbrs.iter().map(|&j| cloud.points[j as usize])),
+            );
+            let c = plane.project(centre);
+            scratch.projected.clear();
+            scratch.projected.extend(nbrs.iter().map(|&j| {
+                let q = plane.project(cloud.points[j as usize]);
+                [q[0] - c[0], q[1] - c[1]]
+            }));
+            origin_ring(&scratch.projected, &mut scratch.ring, &mut scratch.inverted);
             if scratch.ring.neighbours.is_empty() {
-                let mut v: Vec<f64> = nbrs.iter().map(|&j| 1.0 / dist(centre, cloud.points[j as usize])).collect();
+                let mut v: Vec<f64> = nbrs
+                    .iter()
+                    .map(|&j| 1.0 / dist(centre, cloud.points[j as usize]))
+                    .collect();
                 normalize(&mut v);
                 return (nbrs.to_vec(), v, true);
             }
             for t in scratch.ring.neighbours.iter_mut() {
-                *t = nbrs[*t as usize - 1];
+                *t = nbrs[*t as usize];
             }
             let ring = std::mem::take(&mut scratch.ring);
             let (values, fell_back) = star_weights(&cloud.points, centre, &ring, scratch);
             let targets = ring.neighbours.clone();
             scratch.ring = ring;
             (targets, values, fell_back)
-        })
-        .collect();
+        });
     Weights::from_rows(rows)
 }
 

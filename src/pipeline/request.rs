@@ -87,7 +87,11 @@ impl FitRequest {
     pub fn spec(self) -> FitSpec {
         match self {
             FitRequest::Bezier { degree } => FitSpec::Bezier { degree },
-            FitRequest::Bspline { degree, levels, smoothing } => FitSpec::BSpline {
+            FitRequest::Bspline {
+                degree,
+                levels,
+                smoothing,
+            } => FitSpec::BSpline {
                 degree,
                 levels: levels.unwrap_or(DEFAULT_LEVELS),
                 smoothing: smoothing.unwrap_or(DEFAULT_SMOOTHING),
@@ -101,10 +105,14 @@ fn default_degree() -> [usize; 2] {
 }
 
 fn default_fit() -> Option<FitRequest> {
-    Some(FitRequest::Bezier { degree: default_degree() })
+    Some(FitRequest::Bezier {
+        degree: default_degree(),
+    })
 }
 
-fn present_or_null<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<Option<FitRequest>, D::Error> {
+fn present_or_null<'de, D: Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<FitRequest>, D::Error> {
     Option::<FitRequest>::deserialize(d)
 }
 

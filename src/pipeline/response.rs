@@ -99,10 +99,22 @@ impl SurfaceOut {
 impl FitOut {
     pub fn new(spec: &FitSpec) -> FitOut {
         match *spec {
-            FitSpec::Bezier { degree } => FitOut { kind: "bezier".into(), degree, levels: None, smoothing: None },
-            FitSpec::BSpline { degree, levels, smoothing } => {
-                FitOut { kind: "bspline".into(), degree, levels: Some(levels), smoothing: Some(smoothing) }
-            }
+            FitSpec::Bezier { degree } => FitOut {
+                kind: "bezier".into(),
+                degree,
+                levels: None,
+                smoothing: None,
+            },
+            FitSpec::BSpline {
+                degree,
+                levels,
+                smoothing,
+            } => FitOut {
+                kind: "bspline".into(),
+                degree,
+                levels: Some(levels),
+                smoothing: Some(smoothing),
+            },
         }
     }
 }
@@ -116,7 +128,10 @@ impl ParamError {
             sum += d2;
             max = max.max(d2.sqrt());
         }
-        ParamError { rms: (sum / params.len().max(1) as f64).sqrt(), max }
+        ParamError {
+            rms: (sum / params.len().max(1) as f64).sqrt(),
+            max,
+        }
     }
 }
 
@@ -134,12 +149,27 @@ impl From<Diagnostics> for DiagnosticsOut {
 
 impl From<Timings> for TimingsOut {
     fn from(t: Timings) -> Self {
-        TimingsOut { graph: t.graph, weights: t.weights, solve: t.solve, postprocess: t.postprocess, fit: t.fit, total: t.total }
+        TimingsOut {
+            graph: t.graph,
+            weights: t.weights,
+            solve: t.solve,
+            postprocess: t.postprocess,
+            fit: t.fit,
+            total: t.total,
+        }
     }
 }
 
 impl Response {
-    pub(crate) fn new(outcome: Outcome, frame: &Frame, method: &str, radius: f64, postprocess: bool, fit: Option<&FitSpec>, truth: Option<&[[f64; 2]]>) -> Response {
+    pub(crate) fn new(
+        outcome: Outcome,
+        frame: &Frame,
+        method: &str,
+        radius: f64,
+        postprocess: bool,
+        fit: Option<&FitSpec>,
+        truth: Option<&[[f64; 2]]>,
+    ) -> Response {
         Response {
             param_error: truth.map(|t| ParamError::new(&outcome.params, t)),
             surface: outcome.surface.as_ref().map(|s| SurfaceOut::new(s, frame)),

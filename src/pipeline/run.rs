@@ -4,7 +4,9 @@
 
 use crate::error::{Error, Result};
 use crate::fit::{FitSpec, Surface, fit};
-use crate::geometry::{Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params};
+use crate::geometry::{
+    Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params,
+};
 use std::time::Instant;
 
 /// The default radius r of the radius graph (unit-cube frame), as in the paper.
@@ -105,7 +107,9 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
         Method::Pargcn => {
             return Err(Error::MethodUnavailable {
                 method: "pargcn".into(),
-                reason: "no trained network is available in this build yet; use lpsp, recd or uniform".into(),
+                reason:
+                    "no trained network is available in this build yet; use lpsp, recd or uniform"
+                        .into(),
             });
         }
     };
@@ -148,5 +152,12 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
         timings.fit = ms(t);
     }
     timings.total = ms(start);
-    Ok(Outcome { params, surface, mse, max_error, diagnostics, timings })
+    Ok(Outcome {
+        params,
+        surface,
+        mse,
+        max_error,
+        diagnostics,
+        timings,
+    })
 }

@@ -56,16 +56,28 @@ pub fn bezier_cloud(spec: &CloudSpec, seed: u64) -> SyntheticCloud {
     }
     let rotation = random_rotation(&mut rng);
     let control: Vec<[f64; 3]> = control.iter().map(|&c| apply(&rotation, c)).collect();
-    let surface = Surface { kind: SurfaceKind::Bezier, u: KnotVector::bezier(d), v: KnotVector::bezier(d), control };
+    let surface = Surface {
+        kind: SurfaceKind::Bezier,
+        u: KnotVector::bezier(d),
+        v: KnotVector::bezier(d),
+        control,
+    };
 
-    let mut params: Vec<[f64; 2]> = (0..spec.interior).map(|_| [rng.uniform_open(), rng.uniform_open()]).collect();
+    let mut params: Vec<[f64; 2]> = (0..spec.interior)
+        .map(|_| [rng.uniform_open(), rng.uniform_open()])
+        .collect();
     let per_edge = (spec.interior as f64).sqrt().ceil() as usize;
     let edge = |rng: &mut Rng| {
         let mut t: Vec<f64> = (0..per_edge).map(|_| rng.uniform_open()).collect();
         t.sort_by(f64::total_cmp);
         t
     };
-    let (bottom, right, top, left) = (edge(&mut rng), edge(&mut rng), edge(&mut rng), edge(&mut rng));
+    let (bottom, right, top, left) = (
+        edge(&mut rng),
+        edge(&mut rng),
+        edge(&mut rng),
+        edge(&mut rng),
+    );
     let first_boundary = params.len();
     params.push([0.0, 0.0]);
     params.extend(bottom.iter().map(|&t| [t, 0.0]));
@@ -87,7 +99,12 @@ pub fn bezier_cloud(spec: &CloudSpec, seed: u64) -> SyntheticCloud {
             }
         }
     }
-    SyntheticCloud { points, boundary: (first_boundary..params.len()).collect(), params, surface }
+    SyntheticCloud {
+        points,
+        boundary: (first_boundary..params.len()).collect(),
+        params,
+        surface,
+    }
 }
 
 /// A rotation matrix about an axis uniform on the sphere by an angle uniform in [0, π].

@@ -1,0 +1,157 @@
+//! The `pargcn` binary as a user runs it: exit codes, stdout, one-line errors.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn pargcn() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pargcn"))
+}
+
+fn shiphull() -> String {
+    format!(
+        "{}/../shared/cases/real/shiphull-264.json",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+#[test]
+fn parameterize_prints_a_response() {
+    let out = pargcn()
+        .args(["parameterize", &shiphull(), "--method", "lpsp"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let response: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(response["params"].as_array().unwrap().len(), 264);
+    assert_eq!(response["method"], "lpsp");
+    let mse = response["mse"].as_f64().unwrap();
+    assert!(
+        (mse / 1.185e-5 - 1.0).abs() < 0.03,
+        "bicubic lpsp + post on the ship hull: {mse}"
+    );
+    assert_eq!(
+        response["surface"]["control_points"]
+            .as_array()
+            .unwrap()
+            .len(),
+        16
+    );
+    assert!(response["param_error"]["rms"].as_f64().unwrap() < 0.1);
+}
+
+#[test]
+fn parameterize_reads_stdin() {
+    let body = r#"{"points": [[0,0,0],[1,0,0],[1,1,0],[0,1,0],[0.5,0.5,0.2]],
+                   "boundary": {"indices": [0,1,2,3], "uv": [[0,0],[1,0],[1,1],[0,1]]},
+                   "method": "recd", "radius": 2.0, "fit": null}"#;
+    let mut child = pargcn()
+        .args(["parameterize", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(body.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let response: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let uv = &response["params"][4];
+    assert!(
+        (uv[0].as_f64().unwrap() - 0.5).abs() < 1e-12
+            && (uv[1].as_f64().unwrap() - 0.5).abs() < 1e-12
+    );
+}
+
+#[test]
+fn bad_input_is_a_one_line_error_and_a_failure() {
+    for (body, needle) in [
+        (
+            r#"{"points": [[0,0,0]], "boundary": {"indices": [0, 0, 0], "uv": [[0,0],[1,0],[0,1]]}}"#,
+            "boundary.indices[1]",
+        ),
+        (
+            r#"{"points": [[0,0,0],[1,0,0],[0,1,0]], "boundary": {"indices": [0,1,2], "uv": [[0,0],[1,0],[0,1]]}}"#,
+            "method 'pargcn' is not available",
+        ),
+        (r#"{"points": "#, "malformed request"),
+    ] {
+        let mut child = pargcn()
+            .args(["parameterize", "-"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(body.as_bytes())
+            .unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert!(!out.status.success());
+        assert!(out.stdout.is_empty());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{err}");
+    }
+    let out = pargcn()
+        .args(["parameterize", "/nonexistent.json"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+}
+
+#[test]
+fn eval_prints_table_one_and_json() {
+    let out = pargcn()
+        .args(["eval", "--clouds", "2", "--interior", "60"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("Table 1 (a)") && text.contains("Table 1 (b)"));
+    for row in ["uniform", "recd + post", "lpsp + post"] {
+        assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
+    }
+    let out = pargcn()
+        .args(["eval", "--json", "--cases", &shiphull()])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let cells: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    // 6 variants + true_uv at 4 degrees.
+    assert_eq!(cells.len(), 28);
+    let recd = cells
+        .iter()
+        .find(|c| c["method"] == "recd" && c["degree"] == 2 && c["postprocess"] == false)
+        .unwrap();
+    assert!((recd["mean_mse"].as_f64().unwrap() / 7.893e-4 - 1.0).abs() < 0.01);
+}
+
+#[test]
+fn bench_prints_its_table() {
+    let out = pargcn()
+        .args(["bench", "--sizes", "200", "--reps", "3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("peak MiB") && text.contains("BiCGSTAB"));
+}

@@ -1,0 +1,118 @@
+//! The cheap rules of ARCHITECTURE.md that grep can check: every file says why it exists,
+//! the geometry and the fit know nothing of networks, serialization or HTTP, no test is
+//! skipped, and the README's test command is the one CI runs.
+
+use std::path::{Path, PathBuf};
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn sources() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for dir in ["src", "tests", "benches"] {
+        let d = root().join(dir);
+        if d.is_dir() {
+            rust_files(&d, &mut files);
+        }
+    }
+    files
+}
+
+#[test]
+fn every_file_starts_with_a_module_doc() {
+    for path in sources() {
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with("//!"),
+            "{} must open with a //! comment saying why it exists",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
+    let forbidden = [
+        "burn",
+        "axum",
+        "tokio",
+        "hyper",
+        "tower",
+        "serde",
+        "crate::pipeline",
+        "crate::eval",
+        "crate::bench",
+    ];
+    for stage in ["src/geometry", "src/fit", "src/synth"] {
+        let mut files = Vec::new();
+        rust_files(&root().join(stage), &mut files);
+        assert!(!files.is_empty());
+        for path in files {
+            let text = std::fs::read_to_string(&path).unwrap();
+            for line in text
+                .lines()
+                .filter(|l| l.trim_start().starts_with("use ") || l.contains("::"))
+            {
+                for word in forbidden {
+                    assert!(
+                        !line.contains(word),
+                        "{} uses {word}: {line}",
+                        path.display()
+                    );
+                }
+            }
+        }
+    }
+    // The fit does not know how parameters were found.
+    let mut files = Vec::new();
+    rust_files(&root().join("src/fit"), &mut files);
+    for path in files {
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            !text.contains("crate::geometry"),
+            "{} depends on the geometry",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn no_test_is_skipped_and_no_file_is_a_grab_bag() {
+    let me = root().join("tests/tidy.rs");
+    for path in sources().into_iter().filter(|p| *p != me) {
+        let text = std::fs::read_to_string(&path).unwrap();
+        for marker in ["#[ignore", "#[should_panic"] {
+            assert!(!text.contains(marker), "{} has {marker}", path.display());
+        }
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert!(
+            !["utils.rs", "helpers.rs", "misc.rs"].contains(&name.as_ref()),
+            "{}",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn ci_runs_the_readme_test_command() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let ci = std::fs::read_to_string(root().join(".ci/run")).unwrap();
+    let command = "cargo test --release";
+    assert!(readme.contains(command), "README.md must give `{command}`");
+    assert!(
+        ci.lines().any(|l| l.trim_start().starts_with(command)),
+        ".ci/run must run `{command}`"
+    );
+}
