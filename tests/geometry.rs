@@ -66,7 +66,7 @@ fn lpsp_has_linear_precision_with_and_without_postprocessing() {
         let mut params = solve_params(&cloud, &lpsp, Solver::Lu).unwrap();
         let err = max_param_error(&params, &truth);
         assert!(err < 1e-9, "lpsp, seed {seed}: {err}");
-        postprocess(&cloud, &mut params, Solver::Lu).unwrap();
+        postprocess(&cloud, &mut params, Solver::Lu, None).unwrap();
         let err = max_param_error(&params, &truth);
         assert!(err < 1e-9, "lpsp + post, seed {seed}: {err}");
     }
@@ -89,7 +89,7 @@ fn postprocessing_has_linear_precision_and_corrects_poor_parameters() {
         q[1] += 1e-4 * (2.0 * rng.uniform() - 1.0);
     }
     assert!(max_param_error(&params, &truth) > 5e-5);
-    postprocess(&cloud, &mut params, Solver::Lu).unwrap();
+    postprocess(&cloud, &mut params, Solver::Lu, None).unwrap();
     let err = max_param_error(&params, &truth);
     assert!(err < 1e-9, "perturbed truth + post: {err}");
 
@@ -120,7 +120,7 @@ fn postprocessing_has_linear_precision_and_corrects_poor_parameters() {
         let weights = Weights::compute(method, &cloud, &graph);
         let mut params = solve_params(&cloud, &weights, Solver::Lu).unwrap();
         let before = max_param_error(&params, &uv);
-        postprocess(&cloud, &mut params, Solver::Lu).unwrap();
+        postprocess(&cloud, &mut params, Solver::Lu, None).unwrap();
         let after = max_param_error(&params, &uv);
         eprintln!(
             "{method:?}: max parameter error {before:.2e} before, {after:.2e} after post-processing"
@@ -298,7 +298,7 @@ fn solver_residual_is_at_rounding_level_at_100k_unknowns() {
 }
 
 #[test]
-fn lu_and_bicgstab_agree_and_the_adjoint_solves_the_transpose() {
+fn the_three_solvers_agree_and_the_adjoint_solves_the_transpose() {
     let s = bezier_cloud(
         &CloudSpec {
             degree: 2,

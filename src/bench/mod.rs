@@ -52,8 +52,12 @@ pub struct SizeRow {
     /// The first (lpsp) solve with each solver: time and relative residual ‖b − Mx‖/‖b‖.
     pub lu_ms: f64,
     pub lu_residual: f64,
+    pub faer_lu_ms: f64,
+    pub faer_lu_residual: f64,
     pub bicgstab_ms: f64,
     pub bicgstab_residual: f64,
+    /// The solver that `Solver::Auto` picks for this system.
+    pub auto: String,
     /// Peak resident memory of the child process, MiB.
     pub peak_mib: f64,
 }
@@ -156,7 +160,13 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         Ok((median(times), residual(&system, &cloud, &weights, &last)))
     };
     let (lu_ms, lu_residual) = time_solver(Solver::Lu)?;
+    let (faer_lu_ms, faer_lu_residual) = time_solver(Solver::FaerLu)?;
     let (bicgstab_ms, bicgstab_residual) = time_solver(Solver::Bicgstab)?;
+    let auto = if ParameterSystem::new(&cloud, &weights).prefers_mmatrix_lu() {
+        "M-LU"
+    } else {
+        "faer LU"
+    };
     let _ = postprocess; // the post-processing is timed inside `run`
     Ok(SizeRow {
         interior,
@@ -174,8 +184,11 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         recd_total,
         lu_ms,
         lu_residual,
+        faer_lu_ms,
+        faer_lu_residual,
         bicgstab_ms,
         bicgstab_residual,
+        auto: auto.into(),
         peak_mib: peak_mib(),
     })
 }
@@ -256,15 +269,22 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
             r.peak_mib
         );
     }
-    println!("\nfirst (lpsp) solve: sparse LU vs BiCGSTAB, median ms and relative residual");
+    println!("\nfirst (lpsp) solve, median ms and relative residual ‖b − Mx‖/‖b‖");
     println!(
-        "{:>8} {:>10} {:>11} {:>10} {:>11}  auto picks",
-        "n", "LU ms", "LU res", "BiCGSTAB ms", "BiCGSTAB res"
+        "{:>8} {:>10} {:>10} {:>11} {:>11} {:>12} {:>12}  auto picks",
+        "n", "M-LU ms", "M-LU res", "faer LU ms", "faer res", "BiCGSTAB ms", "BiCGSTAB res"
     );
     for r in &rows {
         println!(
-            "{:>8} {:>10.3} {:>11.2e} {:>10.3} {:>11.2e}  {}",
-            r.interior, r.lu_ms, r.lu_residual, r.bicgstab_ms, r.bicgstab_residual, "LU"
+            "{:>8} {:>10.3} {:>10.2e} {:>11.3} {:>11.2e} {:>12.3} {:>12.2e}  {}",
+            r.interior,
+            r.lu_ms,
+            r.lu_residual,
+            r.faer_lu_ms,
+            r.faer_lu_residual,
+            r.bicgstab_ms,
+            r.bicgstab_residual,
+            r.auto
         );
     }
     Ok(())

@@ -1,9 +1,11 @@
 //! Least-squares surface fits over all m points at given parameters (DESIGN §1.6).
 //!
 //! - Bézier of bidegree (d1, d2): min Σ_k ‖S(u_k) − p_k‖², solved by a dense Householder QR of
-//!   the m × (d1+1)(d2+1) collocation matrix (faer). QR, not normal equations: the Bernstein
-//!   Gram matrix of degree 5 has a condition number near 1e10, and squaring it would lose
-//!   the exactness at true parameters.
+//!   the m × (d1+1)(d2+1) collocation matrix. QR, not normal equations: the Bernstein Gram
+//!   matrix of degree 5 has a condition number near 1e10, and squaring it would lose the
+//!   exactness at true parameters. The QR is a plain unblocked one over contiguous columns:
+//!   for these tall, narrow matrices (16 to 36 columns) it took a quarter of faer's time,
+//!   whose blocking pays only for wide ones.
 //! - B-spline of bidegree (d1, d2) with clamped uniform knots, 2^L intervals per direction,
 //!   minimizing Σ_k ‖S(u_k) − p_k‖² + λ·E(S) with the thin-plate energy E. The data term is a
 //!   plain sum of squares (as G+Smo's `gsFitting`, where the real test clouds come from), so
@@ -20,7 +22,7 @@ use super::basis::KnotVector;
 use super::surface::{Surface, SurfaceKind};
 use super::thin_plate::thin_plate_matrix;
 use crate::error::{Error, Result};
-use faer::linalg::solvers::{Solve, SolveLstsq};
+use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
 /// The largest degree per direction accepted.
@@ -147,22 +149,69 @@ fn fit_qr(
     kv: &KnotVector,
 ) -> Result<Vec<[f64; 3]>> {
     let (m, k) = (points.len(), ku.len() * kv.len());
-    let mut a = Mat::<f64>::zeros(m, k);
+    // Column-major collocation matrix A (m × k) and right-hand sides B (m × 3).
+    let mut a = vec![0.0; m * k];
     for (row, &uv) in params.iter().enumerate() {
-        for_each_basis(ku, kv, uv, |col, w| a[(row, col)] = w);
+        for_each_basis(ku, kv, uv, |col, w| a[col * m + row] = w);
     }
-    let rhs = Mat::from_fn(m, 3, |row, c| points[row][c]);
-    let qr = a.qr();
-    let r = qr.thin_R();
-    let diag_max = (0..k).map(|i| r[(i, i)].abs()).fold(0.0, f64::max);
-    let diag_min = (0..k)
-        .map(|i| r[(i, i)].abs())
-        .fold(f64::INFINITY, f64::min);
-    if !(diag_min > 1e-13 * diag_max) {
-        return Err(Error::SingularFit { unknowns: k });
+    let mut b: Vec<f64> = (0..3)
+        .flat_map(|c| points.iter().map(move |p| p[c]))
+        .collect();
+    householder_least_squares(&mut a, m, k, &mut b, 3).ok_or(Error::SingularFit { unknowns: k })?;
+    Ok((0..k).map(|i| [b[i], b[m + i], b[2 * m + i]]).collect())
+}
+
+/// Solves min ‖A x − B‖ for column-major A (m × k, m ≥ k) and B (m × r) by Householder QR,
+/// overwriting the first k rows of each column of B with x. `None` when A is numerically
+/// rank-deficient (|R_jj| ≤ 1e-13 · max |R_ii|).
+fn householder_least_squares(
+    a: &mut [f64],
+    m: usize,
+    k: usize,
+    b: &mut [f64],
+    r: usize,
+) -> Option<()> {
+    let mut diag = vec![0.0; k];
+    for j in 0..k {
+        let (done, rest) = a.split_at_mut((j + 1) * m);
+        let col = &mut done[j * m..];
+        let norm = col[j..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            return None;
+        }
+        let alpha = if col[j] > 0.0 { -norm } else { norm };
+        col[j] -= alpha;
+        let vnorm2 = col[j..].iter().map(|x| x * x).sum::<f64>();
+        diag[j] = alpha;
+        let v = &col[j..];
+        let reflect = |target: &mut [f64]| {
+            let t = &mut target[j..m];
+            let dot: f64 = v.iter().zip(t.iter()).map(|(x, y)| x * y).sum();
+            let s = 2.0 * dot / vnorm2;
+            t.iter_mut().zip(v).for_each(|(y, x)| *y -= s * x);
+        };
+        for c in 0..k - j - 1 {
+            reflect(&mut rest[c * m..(c + 1) * m]);
+        }
+        for c in 0..r {
+            reflect(&mut b[c * m..(c + 1) * m]);
+        }
     }
-    let x = qr.solve_lstsq(&rhs);
-    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
+    let largest = diag.iter().fold(0.0f64, |acc, d| acc.max(d.abs()));
+    if diag.iter().any(|d| !(d.abs() > 1e-13 * largest)) {
+        return None;
+    }
+    for c in 0..r {
+        let x = &mut b[c * m..c * m + k];
+        for i in (0..k).rev() {
+            let mut s = x[i];
+            for j in i + 1..k {
+                s -= a[j * m + i] * x[j];
+            }
+            x[i] = s / diag[i];
+        }
+    }
+    Some(())
 }
 
 fn fit_normal_equations(

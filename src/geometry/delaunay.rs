@@ -116,57 +116,64 @@ impl Triangulation {
 
 /// The Delaunay 1-ring of the origin in the triangulation of {0} ∪ `points` (see the module
 /// docs), as indices into `points`, counter-clockwise. Points at the origin are ignored,
-/// as a triangulation would drop them. `scratch` holds the inverted points between calls.
+/// as a triangulation would drop them.
 ///
 /// The hull is found by gift wrapping, O(k·h) for h ≈ 6 ring vertices, from the farthest
 /// inverted point (the nearest neighbour, always a Delaunay neighbour). Wrapping picks, among
 /// candidates on one line, the farthest: collinear inverted points (cocircular ones before
 /// inversion) are left out, one valid choice among the equal Delaunay triangulations.
-pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut Vec<([f64; 2], u32)>) {
+pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedPoints) {
     ring.neighbours.clear();
     ring.closed = false;
-    scratch.clear();
-    scratch.push(([0.0, 0.0], u32::MAX));
+    let InvertedPoints { x, y, index } = scratch;
+    x.clear();
+    y.clear();
+    index.clear();
+    // Entry 0 is the origin itself.
+    x.push(0.0);
+    y.push(0.0);
+    index.push(u32::MAX);
     let mut start = 0;
     let mut farthest = 0.0;
     for (k, q) in points.iter().enumerate() {
         let r2 = q[0] * q[0] + q[1] * q[1];
         if r2 > 0.0 {
-            let inv = [q[0] / r2, q[1] / r2];
             if 1.0 / r2 > farthest {
                 farthest = 1.0 / r2;
-                start = scratch.len();
+                start = x.len();
             }
-            scratch.push((inv, k as u32));
+            x.push(q[0] / r2);
+            y.push(q[1] / r2);
+            index.push(k as u32);
         }
     }
-    if scratch.len() < 3 {
-        ring.neighbours.extend(scratch.iter().skip(1).map(|s| s.1));
+    let n = x.len();
+    if n < 3 {
+        ring.neighbours.extend(index.iter().skip(1));
         return;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
-    let d2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
     let mut hull: [usize; 64] = [0; 64];
     let mut len = 0;
     let mut current = start;
     loop {
-        if len == hull.len() || len > scratch.len() {
+        if len == hull.len() || len > n {
             break; // cannot happen for finite input; a guard against an endless wrap
         }
         hull[len] = current;
         len += 1;
-        let a = scratch[current].0;
+        let (ax, ay) = (x[current], y[current]);
         let mut next = if current == 0 { 1 } else { 0 };
-        for (i, s) in scratch.iter().enumerate() {
-            if i == current || i == next {
-                continue;
-            }
-            let c = cross(a, scratch[next].0, s.0);
-            // Counter-clockwise wrapping: `next` must have every point on its left.
-            if c < 0.0 || (c == 0.0 && d2(a, s.0) > d2(a, scratch[next].0)) {
+        let (mut nx, mut ny) = (x[next] - ax, y[next] - ay);
+        for i in 0..n {
+            let (sx, sy) = (x[i] - ax, y[i] - ay);
+            let c = nx * sy - ny * sx;
+            // Counter-clockwise wrapping: `next` must have every point on its left; on a tie,
+            // the farther point.
+            let better = c < 0.0 || (c == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny);
+            if better && i != current {
                 next = i;
+                nx = sx;
+                ny = sy;
             }
         }
         current = next;
@@ -178,13 +185,21 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut Vec<([f64
     match hull.iter().position(|&h| h == 0) {
         None => {
             ring.closed = len >= 3;
-            ring.neighbours.extend(hull.iter().map(|&h| scratch[h].1));
+            ring.neighbours.extend(hull.iter().map(|&h| index[h]));
         }
         Some(o) => {
             ring.neighbours
-                .extend((1..len).map(|t| scratch[hull[(o + t) % len]].1));
+                .extend((1..len).map(|t| index[hull[(o + t) % len]]));
         }
     }
+}
+
+/// The inverted points of [`origin_ring`], kept between calls to avoid allocation.
+#[derive(Debug, Clone, Default)]
+pub struct InvertedPoints {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    index: Vec<u32>,
 }
 
 #[cfg(test)]
@@ -214,7 +229,7 @@ mod tests {
     #[test]
     fn inversion_ring_equals_spade_ring() {
         let mut rng = Rng::new(3);
-        let mut scratch = Vec::new();
+        let mut scratch = InvertedPoints::default();
         let mut open = 0;
         for trial in 0..500 {
             let k = 3 + trial % 30;

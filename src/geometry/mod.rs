@@ -5,6 +5,7 @@
 pub mod cloud;
 pub mod delaunay;
 pub mod least_squares_plane;
+pub mod mmatrix_lu;
 pub mod postprocess;
 pub mod radius_graph;
 pub mod shape_preserving;
@@ -57,7 +58,17 @@ pub fn assemble_params(cloud: &Cloud, interior: &[[f64; 2]]) -> Vec<[f64; 2]> {
 
 /// Solves the system of `weights` and returns all m parameters.
 pub fn solve_params(cloud: &Cloud, weights: &Weights, solver: Solver) -> Result<Vec<[f64; 2]>> {
+    Ok(solve_params_with_ordering(cloud, weights, solver)?.0)
+}
+
+/// [`solve_params`], also returning the elimination order used (if the M-matrix LU ran), for
+/// [`postprocess`] to reuse.
+pub fn solve_params_with_ordering(
+    cloud: &Cloud,
+    weights: &Weights,
+    solver: Solver,
+) -> Result<(Vec<[f64; 2]>, Option<Vec<usize>>)> {
     let system = ParameterSystem::new(cloud, weights);
     let interior = system.solve(cloud, weights, solver, None)?;
-    Ok(assemble_params(cloud, &interior))
+    Ok((assemble_params(cloud, &interior), system.ordering()))
 }

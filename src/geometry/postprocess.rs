@@ -42,9 +42,17 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
 }
 
 /// Post-processes `params` (all m points) in place; returns the weights used.
-pub fn postprocess(cloud: &Cloud, params: &mut [[f64; 2]], solver: Solver) -> Result<Weights> {
+///
+/// `ordering`, the first system's elimination order when known, spares the second solve its
+/// own ordering step (the two graphs triangulate the same points).
+pub fn postprocess(
+    cloud: &Cloud,
+    params: &mut [[f64; 2]],
+    solver: Solver,
+    ordering: Option<Vec<usize>>,
+) -> Result<Weights> {
     let weights = postprocess_weights(cloud, params);
-    let system = ParameterSystem::new(cloud, &weights);
+    let system = ParameterSystem::new(cloud, &weights).with_ordering(ordering);
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
     let interior = system.solve(cloud, &weights, solver, Some(&guess))?;
     for (k, &i) in cloud.interior.iter().enumerate() {

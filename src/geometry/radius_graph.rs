@@ -37,31 +37,46 @@ impl RadiusGraph {
                 reason: e.to_string(),
             })?;
         let r2 = radius * radius;
-        let rows: Vec<Vec<u32>> = super::map_rows(
-            cloud.interior.len(),
-            || (),
-            |_, k| {
-                let i = cloud.interior[k];
-                let mut row: Vec<u32> = tree
-                    .query(&cloud.points[i as usize])
+        let row = |k: usize, out: &mut Vec<u32>| {
+            let start = out.len();
+            let i = cloud.interior[k];
+            out.extend(
+                tree.query(&cloud.points[i as usize])
                     .within::<SquaredEuclidean<f64>>(r2)
                     .exclusive_boundaries()
                     .unsorted()
+                    .with_result_capacity(64)
                     .execute()
                     .into_iter()
                     .filter(|nb| nb.distance > 0.0)
-                    .map(|nb| nb.item as u32)
-                    .collect();
-                row.sort_unstable();
-                row
-            },
-        );
-        let mut offsets = Vec::with_capacity(rows.len() + 1);
+                    .map(|nb| nb.item as u32),
+            );
+            out[start..].sort_unstable();
+        };
+        let n = cloud.interior.len();
+        let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);
-        let mut targets = Vec::with_capacity(rows.iter().map(Vec::len).sum());
-        for row in rows {
-            targets.extend_from_slice(&row);
-            offsets.push(targets.len());
+        let mut targets = Vec::new();
+        if n < super::PARALLEL_ROWS {
+            for k in 0..n {
+                row(k, &mut targets);
+                offsets.push(targets.len());
+            }
+        } else {
+            let rows: Vec<Vec<u32>> = super::map_rows(
+                n,
+                || (),
+                |_, k| {
+                    let mut v = Vec::new();
+                    row(k, &mut v);
+                    v
+                },
+            );
+            targets.reserve(rows.iter().map(Vec::len).sum());
+            for r in rows {
+                targets.extend_from_slice(&r);
+                offsets.push(targets.len());
+            }
         }
         Ok(RadiusGraph {
             radius,

@@ -21,15 +21,22 @@ pub enum StarFailure {
     OriginOutside,
 }
 
+/// Buffers reused between stars, so that the per-point loop does not allocate.
+#[derive(Debug, Clone, Default)]
+pub struct StarBuffers {
+    rel: Vec<[f64; 3]>,
+    lengths: Vec<f64>,
+    angles: Vec<f64>,
+    flat: Vec<[f64; 2]>,
+}
+
 /// Writes the shape-preserving weights of the closed star (`centre`, `ring`) into `weights`
 /// (one per ring vertex, same order, positive, summing to 1).
-///
-/// `scratch` is reused between calls to avoid allocation in the per-point loop.
 pub fn shape_preserving_weights(
     centre: [f64; 3],
     ring: &[[f64; 3]],
     weights: &mut Vec<f64>,
-    scratch: &mut Vec<[f64; 2]>,
+    buffers: &mut StarBuffers,
 ) -> Result<(), StarFailure> {
     let d = ring.len();
     weights.clear();
@@ -37,13 +44,21 @@ pub fn shape_preserving_weights(
     if d < 3 {
         return Err(StarFailure::TooSmall);
     }
-    let rel: Vec<[f64; 3]> = ring.iter().map(|q| sub(*q, centre)).collect();
-    let lengths: Vec<f64> = rel.iter().map(|v| norm(*v)).collect();
+    let StarBuffers {
+        rel,
+        lengths,
+        angles,
+        flat: scratch,
+    } = buffers;
+    rel.clear();
+    rel.extend(ring.iter().map(|q| sub(*q, centre)));
+    lengths.clear();
+    lengths.extend(rel.iter().map(|v| norm(*v)));
     if lengths.iter().any(|&l| l <= 0.0) {
         return Err(StarFailure::OriginOutside);
     }
     let mut total = 0.0;
-    let mut angles = Vec::with_capacity(d);
+    angles.clear();
     for k in 0..d {
         let (a, b) = (rel[k], rel[(k + 1) % d]);
         let angle = norm(cross(a, b)).atan2(dot(a, b));
@@ -129,7 +144,7 @@ mod tests {
     use super::*;
 
     fn reproduce(centre: [f64; 3], ring: &[[f64; 3]]) -> [f64; 3] {
-        let (mut w, mut s) = (Vec::new(), Vec::new());
+        let (mut w, mut s) = (Vec::new(), StarBuffers::default());
         shape_preserving_weights(centre, ring, &mut w, &mut s).unwrap();
         assert!(w.iter().all(|&x| x >= 0.0));
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-14);
@@ -172,7 +187,7 @@ mod tests {
     fn triangle_star_gives_barycentric_coordinates() {
         let ring = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
         let centre = [0.2, 0.3, 0.0];
-        let (mut w, mut s) = (Vec::new(), Vec::new());
+        let (mut w, mut s) = (Vec::new(), StarBuffers::default());
         shape_preserving_weights(centre, &ring, &mut w, &mut s).unwrap();
         for (x, y) in w.iter().zip([0.5, 0.2, 0.3]) {
             assert!((x - y).abs() < 1e-14);

@@ -3,50 +3,64 @@
 //!
 //! The matrix M = I − Λ_II is non-symmetric, has unit diagonal and is weakly diagonally
 //! dominant by rows; it is nonsingular when every interior point reaches the boundary
-//! (checked before solving). Two solvers:
+//! (checked before solving). Three solvers:
 //!
-//! - **Sparse LU** (faer, COLAMD ordering, partial pivoting). The symbolic analysis depends
-//!   only on the pattern and is kept in [`ParameterSystem`], so weights on the same graph
-//!   (uniform, recd, the network's, every training step's) refactor numerically only. The
-//!   same factors solve the transposed system that the training adjoint needs.
+//! - **M-matrix LU** ([`super::mmatrix_lu`]): no pivoting, AMD ordering, a cheap symbolic
+//!   analysis.
+//! - **faer's sparse LU** (COLAMD ordering, partial pivoting, supernodal when it pays).
 //! - **BiCGSTAB** (van der Vorst 1992), matrix-free over the weight rows, the two
-//!   right-hand sides on two threads. Jacobi preconditioning is the identity here (the
-//!   diagonal is 1), so the method runs unpreconditioned, started from a given guess.
+//!   right-hand sides on two threads, for comparison and as the last resort.
 //!
-//! Measured by `pargcn bench` on the first LPSP system of synthetic clouds (2 cores, one
-//! thread for faer; r = 0.2·√(200/n)), median ms:
+//! Both LUs keep their symbolic analysis in [`ParameterSystem`], so weights on the same graph
+//! (uniform, recd, the network's, every training step's) refactor numerically only, and both
+//! solve the transposed system that the training adjoint needs from the same factors.
 //!
-//! | n       | sparse LU | BiCGSTAB (to 1e-13) |
-//! |---------|-----------|---------------------|
-//! | 200     | 0.32      | 0.30                |
-//! | 2,000   | 6.6       | 14                  |
-//! | 20,000  | 99        | 500                 |
-//! | 100,000 | 730       | 7,900               |
+//! Measured on the first system of synthetic clouds (2 cores, faer on one thread, which was
+//! faster than two; r = 0.2·√(200/n)), median ms of the whole solve:
 //!
-//! BiCGSTAB's iterations grow with the graph's diameter (~1/r hops) and there is no cheap
-//! preconditioner for it (the Jacobi one is the identity), while COLAMD keeps the LU's fill
-//! moderate on these 2D-like graphs, so the LU wins at every size but the smallest, where the
-//! two tie: [`Solver::Auto`] is the LU, with BiCGSTAB as the fallback should the LU fail.
+//! | n       | rows  | M-matrix LU | faer LU | BiCGSTAB (to 1e-13) |
+//! |---------|-------|-------------|---------|---------------------|
+//! | 200     | 6/row | 0.15        | 0.32    | 0.28                |
+//! | 2,000   | 6/row | 2.8         | 8.4     | 23                  |
+//! | 20,000  | 6/row | 76          | 92      | 370                 |
+//! | 100,000 | 6/row | 960         | 705     | 7,900               |
+//! | 20,000  | 37/row| 1,410       | 736     |                     |
+//!
+//! (6 nonzeros a row: LPSP and post-processing systems; 37: the radius graph of uniform,
+//! recd and network weights.) BiCGSTAB's iterations grow with the graph's diameter and there
+//! is no cheap preconditioner (the Jacobi one is the identity here), so a factorization wins
+//! everywhere. The M-matrix LU's cheap analysis wins on small and sparse systems, faer's
+//! supernodal kernels on large or denser ones: [`Solver::Auto`] follows this table.
 
 use super::cloud::{Cloud, Role};
+use super::mmatrix_lu::{MLu, SymbolicMLu};
 use super::weights::Weights;
 use crate::error::{Error, Result};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 /// Relative residual ‖b − Mx‖₂ / ‖b‖₂ at which BiCGSTAB stops.
 pub const BICGSTAB_TOLERANCE: f64 = 1e-13;
 
+/// [`Solver::Auto`] uses the M-matrix LU up to this many unknowns whatever the density ...
+pub const AUTO_MLU_SMALL: usize = 5_000;
+/// ... and up to this many when rows are sparse (at most [`AUTO_MLU_SPARSE_ROW`] nonzeros).
+pub const AUTO_MLU_SPARSE: usize = 50_000;
+pub const AUTO_MLU_SPARSE_ROW: f64 = 12.0;
+
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
-    /// The sparse LU, falling back to BiCGSTAB if the factorization fails.
+    /// The fastest measured (module docs): [`Solver::Lu`] on small or sparse-and-medium
+    /// systems, [`Solver::FaerLu`] otherwise; BiCGSTAB if a factorization fails.
     Auto,
-    /// Sparse LU.
+    /// The pivot-free M-matrix LU of [`super::mmatrix_lu`] (AMD ordering).
     Lu,
+    /// faer's general sparse LU (COLAMD ordering, partial pivoting, supernodal when it pays).
+    FaerLu,
     /// BiCGSTAB.
     Bicgstab,
 }
@@ -65,6 +79,9 @@ pub struct ParameterSystem {
     /// Position in the CSC values of each diagonal entry.
     diagonal_position: Vec<usize>,
     symbolic_lu: OnceLock<std::result::Result<SymbolicLu<usize>, String>>,
+    symbolic_mlu: OnceLock<std::result::Result<Arc<SymbolicMLu>, String>>,
+    /// An elimination order to use instead of AMD (see [`SymbolicMLu::new`]).
+    ordering: Option<Vec<usize>>,
 }
 
 impl ParameterSystem {
@@ -131,7 +148,30 @@ impl ParameterSystem {
             value_position,
             diagonal_position,
             symbolic_lu: OnceLock::new(),
+            symbolic_mlu: OnceLock::new(),
+            ordering: None,
         }
+    }
+
+    /// This system, eliminating its unknowns in `ordering` (from [`ParameterSystem::ordering`]
+    /// of a system on a similar graph of the same cloud) instead of computing a new one.
+    pub fn with_ordering(mut self, ordering: Option<Vec<usize>>) -> ParameterSystem {
+        self.ordering = ordering.filter(|o| o.len() == self.n);
+        self
+    }
+
+    /// The M-matrix LU's elimination order, once it has factored.
+    pub fn ordering(&self) -> Option<Vec<usize>> {
+        self.symbolic_mlu
+            .get()
+            .and_then(|s| s.as_ref().ok())
+            .map(|s| s.ordering().to_vec())
+    }
+
+    /// Whether [`Solver::Auto`] picks the M-matrix LU for this pattern (module docs).
+    pub fn prefers_mmatrix_lu(&self) -> bool {
+        let per_row = self.symbolic.row_idx().len() as f64 / self.n.max(1) as f64;
+        self.n <= AUTO_MLU_SMALL || (self.n <= AUTO_MLU_SPARSE && per_row <= AUTO_MLU_SPARSE_ROW)
     }
 
     /// The number of unknowns n.
@@ -141,6 +181,11 @@ impl ParameterSystem {
 
     /// M = I − Λ_II for `weights` (which must have this system's pattern).
     pub fn matrix(&self, weights: &Weights) -> SparseColMat<usize, f64> {
+        SparseColMat::new(self.symbolic.clone(), self.values(weights))
+    }
+
+    /// The CSC values of M, parallel to the pattern's row indices.
+    fn values(&self, weights: &Weights) -> Vec<f64> {
         let mut values = vec![0.0; self.symbolic.row_idx().len()];
         for &d in &self.diagonal_position {
             values[d] = 1.0;
@@ -150,7 +195,7 @@ impl ParameterSystem {
                 values[pos] = -weights.values[e];
             }
         }
-        SparseColMat::new(self.symbolic.clone(), values)
+        values
     }
 
     /// The right-hand side Λ_IB U_B, n × 2.
@@ -170,8 +215,23 @@ impl ParameterSystem {
         b
     }
 
-    /// The LU factorization of M for `weights`, reusing the symbolic analysis.
+    /// The M-matrix LU of M for `weights`, reusing the symbolic analysis.
     pub fn factor(&self, weights: &Weights) -> Result<Factorization> {
+        let symbolic = self
+            .symbolic_mlu
+            .get_or_init(|| {
+                SymbolicMLu::new(self.symbolic.as_ref(), self.ordering.as_deref())
+                    .map(Arc::new)
+                    .map_err(|e| e.to_string())
+            })
+            .clone()
+            .map_err(|reason| Error::SolveFailed { reason })?;
+        let lu = MLu::factor(symbolic, self.symbolic.as_ref(), &self.values(weights))?;
+        Ok(Factorization::MMatrix(lu))
+    }
+
+    /// faer's LU of M for `weights`, reusing the symbolic analysis.
+    pub fn factor_faer(&self, weights: &Weights) -> Result<Factorization> {
         let symbolic = self
             .symbolic_lu
             .get_or_init(|| {
@@ -185,12 +245,12 @@ impl ParameterSystem {
                 reason: format!("sparse LU failed: {e:?}"),
             }
         })?;
-        Ok(Factorization { lu })
+        Ok(Factorization::Faer(lu))
     }
 
     /// Solves for the interior parameters; returns U_I (n rows of [u, v]).
     ///
-    /// `guess` (n rows) starts BiCGSTAB; the LU ignores it.
+    /// `guess` (n rows) starts BiCGSTAB; the factorizations ignore it.
     pub fn solve(
         &self,
         cloud: &Cloud,
@@ -201,11 +261,19 @@ impl ParameterSystem {
         let b = self.rhs(cloud, weights);
         let x = match solver {
             Solver::Lu => self.factor(weights)?.solve(&b),
+            Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
-            Solver::Auto => match self.factor(weights) {
-                Ok(f) => f.solve(&b),
-                Err(_) => self.bicgstab(weights, &b, guess)?,
-            },
+            Solver::Auto => {
+                let f = if self.prefers_mmatrix_lu() {
+                    self.factor(weights)
+                } else {
+                    self.factor_faer(weights)
+                };
+                match f {
+                    Ok(f) => f.solve(&b),
+                    Err(_) => self.bicgstab(weights, &b, guess)?,
+                }
+            }
         };
         let out: Vec<[f64; 2]> = (0..self.n).map(|k| [x[(k, 0)], x[(k, 1)]]).collect();
         if out.iter().any(|u| !(u[0].is_finite() && u[1].is_finite())) {
@@ -272,22 +340,48 @@ impl ParameterSystem {
 }
 
 /// An LU factorization of M, for forward and transposed (adjoint) solves.
-pub struct Factorization {
-    lu: Lu<usize, f64>,
+pub enum Factorization {
+    MMatrix(MLu),
+    Faer(Lu<usize, f64>),
 }
 
 impl Factorization {
     /// X = M⁻¹ B.
     pub fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
-        self.lu.solve(b)
+        match self {
+            Factorization::Faer(lu) => lu.solve(b),
+            Factorization::MMatrix(lu) => by_columns(b, |col, work| lu.solve_in_place(col, work)),
+        }
     }
 
     /// X = M⁻ᵀ B, the adjoint solve.
     pub fn solve_transpose(&self, b: &Mat<f64>) -> Mat<f64> {
-        let mut x = b.clone();
-        self.lu.solve_transpose_in_place(x.as_mut());
-        x
+        match self {
+            Factorization::Faer(lu) => {
+                let mut x = b.clone();
+                lu.solve_transpose_in_place(x.as_mut());
+                x
+            }
+            Factorization::MMatrix(lu) => {
+                by_columns(b, |col, work| lu.solve_transpose_in_place(col, work))
+            }
+        }
     }
+}
+
+fn by_columns(b: &Mat<f64>, f: impl Fn(&mut [f64], &mut Vec<f64>)) -> Mat<f64> {
+    let (n, c) = (b.nrows(), b.ncols());
+    let mut out = Mat::<f64>::zeros(n, c);
+    let mut col = vec![0.0; n];
+    let mut work = Vec::with_capacity(n);
+    for j in 0..c {
+        col.iter_mut().enumerate().for_each(|(i, x)| *x = b[(i, j)]);
+        f(&mut col, &mut work);
+        for (i, &x) in col.iter().enumerate() {
+            out[(i, j)] = x;
+        }
+    }
+    out
 }
 
 /// Unpreconditioned BiCGSTAB for A x = b with A given as `apply(x, y)`: y = A x.

@@ -17,10 +17,10 @@
 //! the points that took any of these rules.
 
 use super::cloud::Cloud;
-use super::delaunay::{Ring, origin_ring};
+use super::delaunay::{InvertedPoints, Ring, origin_ring};
 use super::least_squares_plane::Plane;
 use super::radius_graph::RadiusGraph;
-use super::shape_preserving::shape_preserving_weights;
+use super::shape_preserving::{StarBuffers, shape_preserving_weights};
 
 /// The closed-form weight rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -141,9 +141,9 @@ pub(crate) struct StarScratch {
     ring: Ring,
     ring_points: Vec<[f64; 3]>,
     weights: Vec<f64>,
-    flat: Vec<[f64; 2]>,
+    flat: StarBuffers,
     projected: Vec<[f64; 2]>,
-    inverted: Vec<([f64; 2], u32)>,
+    inverted: InvertedPoints,
 }
 
 /// Shape-preserving weights for the star (`centre`, ring given by global indices into

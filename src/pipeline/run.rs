@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use crate::fit::{FitSpec, Surface, fit};
 use crate::geometry::{
-    Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params,
+    Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params_with_ordering,
 };
 use std::time::Instant;
 
@@ -124,7 +124,7 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     timings.weights = ms(t);
 
     let t = Instant::now();
-    let mut params = solve_params(cloud, &weights, options.solver)?;
+    let (mut params, ordering) = solve_params_with_ordering(cloud, &weights, options.solver)?;
     timings.solve = ms(t);
 
     let mut diagnostics = Diagnostics {
@@ -136,7 +136,7 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     };
     if options.postprocess {
         let t = Instant::now();
-        let post = postprocess(cloud, &mut params, options.solver)?;
+        let post = postprocess(cloud, &mut params, options.solver, ordering)?;
         diagnostics.postprocess_fallbacks = post.fallbacks;
         timings.postprocess = ms(t);
     }
