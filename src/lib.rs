@@ -28,6 +28,7 @@
 //!     radius: None,
 //!     postprocess: None,
 //!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2] }),
+//!     correction: None,
 //!     true_uv: None,
 //! };
 //! let response = parameterize(&request).unwrap();

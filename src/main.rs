@@ -8,11 +8,6 @@ use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-// glibc's allocator returns freed pages to the kernel and faults them back in on the next
-// cloud; mimalloc keeps them, which took a third off the 264-point pipeline.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 #[derive(Parser)]
 #[command(
     name = "pargcn",

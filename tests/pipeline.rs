@@ -26,6 +26,7 @@ fn synthetic_request(seed: u64) -> Request {
         radius: None,
         postprocess: None,
         fit: Some(FitRequest::Bezier { degree: [2, 2] }),
+        correction: None,
         true_uv: Some(s.params),
     }
 }

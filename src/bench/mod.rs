@@ -58,7 +58,7 @@ pub struct SizeRow {
     pub bicgstab_residual: f64,
     /// The solver that `Solver::Auto` picks for this system.
     pub auto: String,
-    /// Peak resident memory of the child process, MiB.
+    /// Peak resident memory of the child process after the lpsp runs, MiB.
     pub peak_mib: f64,
 }
 
@@ -106,7 +106,8 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         radius,
         postprocess: true,
         fit: Some(FitSpec::Bezier { degree: [3, 3] }),
-        solver: Solver::Auto,
+        closest: false,
+        ..Options::default()
     };
     let reps = if interior <= 1_000 {
         reps
@@ -125,6 +126,8 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         Ok((t, warm.diagnostics.edges))
     };
     let (lpsp, edges) = time_method(options.method)?;
+    // The peak of the lpsp pipeline alone, before the denser uniform/recd systems run.
+    let peak_lpsp = peak_mib();
     let pick = |f: fn(&crate::pipeline::Timings) -> f64| median(lpsp.iter().map(f).collect());
     let uniform_total = median(
         time_method(Method::Closed(WeightMethod::Uniform))?
@@ -189,7 +192,7 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         bicgstab_ms,
         bicgstab_residual,
         auto: auto.into(),
-        peak_mib: peak_mib(),
+        peak_mib: peak_lpsp,
     })
 }
 

@@ -258,3 +258,92 @@ fn fit_normal_equations(
     let x = llt.solve(&rhs);
     Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
 }
+
+/// The largest number of control points for which [`fit_tangent_distance`] is used during
+/// correction: its coupled 3K × 3K system is solved densely, 1.2e8 flops at K = 200.
+pub const MAX_TANGENT_DISTANCE_UNKNOWNS: usize = 200;
+
+/// A fit minimizing the tangent-distance error of Wang, Pottmann & Liu (2006):
+/// Σ_k (S(u_k) − p_k)ᵀ Q_k (S(u_k) − p_k) + λ·E(S), with Q_k = n_k n_kᵀ + w (I − n_k n_kᵀ):
+/// the distance along the normal n_k of the current surface at the foot point counts fully,
+/// the tangential one with weight w. Near the optimum of the closest-point error this is a
+/// Gauss–Newton step for the control points that lets foot points slide, which is why
+/// correction converges in a handful of iterations instead of hundreds. The three coordinates
+/// couple, so the system is 3K × 3K (K control points), solved by Cholesky.
+pub fn fit_tangent_distance(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    normals: &[[f64; 3]],
+    spec: &FitSpec,
+    tangential_weight: f64,
+) -> Result<Surface> {
+    spec.validate()?;
+    let (ku, kv) = spec.knots();
+    let k = ku.len() * kv.len();
+    let smoothing = match *spec {
+        FitSpec::Bezier { .. } => 0.0,
+        FitSpec::BSpline { smoothing, .. } => smoothing,
+    };
+    let n3 = 3 * k;
+    let mut normal = Mat::<f64>::zeros(n3, n3);
+    if smoothing > 0.0 {
+        let e = thin_plate_matrix(&ku, &kv);
+        for i in 0..k {
+            for j in 0..k {
+                for c in 0..3 {
+                    normal[(3 * i + c, 3 * j + c)] = smoothing * e[(i, j)];
+                }
+            }
+        }
+    }
+    let mut rhs = Mat::<f64>::zeros(n3, 1);
+    let mut cols = Vec::with_capacity(64);
+    let w = tangential_weight;
+    for ((p, &uv), n) in points.iter().zip(params).zip(normals) {
+        let q: [[f64; 3]; 3] = std::array::from_fn(|a| {
+            std::array::from_fn(|b| (1.0 - w) * n[a] * n[b] + if a == b { w } else { 0.0 })
+        });
+        let qp: [f64; 3] =
+            std::array::from_fn(|a| q[a][0] * p[0] + q[a][1] * p[1] + q[a][2] * p[2]);
+        cols.clear();
+        for_each_basis(&ku, &kv, uv, |col, x| cols.push((col, x)));
+        for &(i, wi) in &cols {
+            for &(j, wj) in &cols {
+                let f = wi * wj;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        normal[(3 * i + a, 3 * j + b)] += f * q[a][b];
+                    }
+                }
+            }
+            for a in 0..3 {
+                rhs[(3 * i + a, 0)] += wi * qp[a];
+            }
+        }
+    }
+    let scale = (0..n3).map(|i| normal[(i, i)]).fold(0.0, f64::max);
+    let llt = normal
+        .llt(Side::Lower)
+        .map_err(|_| Error::SingularFit { unknowns: k })?;
+    let l = llt.L();
+    let pivot_min = (0..n3)
+        .map(|i| l[(i, i)] * l[(i, i)])
+        .fold(f64::INFINITY, f64::min);
+    if !(pivot_min > 1e-14 * scale) {
+        return Err(Error::SingularFit { unknowns: k });
+    }
+    let x = llt.solve(&rhs);
+    let control = (0..k)
+        .map(|i| [x[(3 * i, 0)], x[(3 * i + 1, 0)], x[(3 * i + 2, 0)]])
+        .collect();
+    let kind = match spec {
+        FitSpec::Bezier { .. } => SurfaceKind::Bezier,
+        FitSpec::BSpline { .. } => SurfaceKind::BSpline,
+    };
+    Ok(Surface {
+        kind,
+        u: ku,
+        v: kv,
+        control,
+    })
+}

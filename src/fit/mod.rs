@@ -1,12 +1,16 @@
 //! Tensor-product surface fitting (DESIGN §1.6): the basis, the surface and its error
-//! measures, the thin-plate penalty and the least-squares fits. It knows nothing of how the
-//! parameters were found.
+//! measures, the thin-plate penalty, the least-squares fits, orthogonal projection and
+//! parameter correction. It knows nothing of how the parameters were found.
 
 pub mod basis;
+pub mod correction;
 pub mod least_squares;
+pub mod projection;
 pub mod surface;
 pub mod thin_plate;
 
 pub use basis::KnotVector;
+pub use correction::{Corrected, Correction, correct, edge_freedom};
 pub use least_squares::{FitSpec, fit};
+pub use projection::{Freedom, Projection, closest_points, project};
 pub use surface::{Surface, SurfaceKind};

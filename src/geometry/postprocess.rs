@@ -41,10 +41,16 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
     Weights::from_rows(rows)
 }
 
+/// The most unknowns for which post-processing reuses the first system's ordering.
+pub const REUSE_ORDERING_LIMIT: usize = 1_000;
+
 /// Post-processes `params` (all m points) in place; returns the weights used.
 ///
-/// `ordering`, the first system's elimination order when known, spares the second solve its
-/// own ordering step (the two graphs triangulate the same points).
+/// `ordering`, the first system's elimination order when known, spares a small second solve
+/// its own ordering step (the two graphs triangulate the same points). Above
+/// [`REUSE_ORDERING_LIMIT`] unknowns it is ignored: the graphs differ enough that a fresh
+/// ordering pays for itself (measured at 20k unknowns: the reused one made the solve 6x
+/// slower; at 264 points reuse saves a third of it).
 pub fn postprocess(
     cloud: &Cloud,
     params: &mut [[f64; 2]],
@@ -52,6 +58,7 @@ pub fn postprocess(
     ordering: Option<Vec<usize>>,
 ) -> Result<Weights> {
     let weights = postprocess_weights(cloud, params);
+    let ordering = ordering.filter(|_| cloud.interior.len() <= REUSE_ORDERING_LIMIT);
     let system = ParameterSystem::new(cloud, &weights).with_ordering(ordering);
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
     let interior = system.solve(cloud, &weights, solver, Some(&guess))?;

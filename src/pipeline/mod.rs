@@ -5,7 +5,7 @@ pub mod request;
 pub mod response;
 pub mod run;
 
-pub use request::{Boundary, FitRequest, MethodName, Request};
+pub use request::{Boundary, BoundaryMode, CorrectionRequest, FitRequest, MethodName, Request};
 pub use response::Response;
 pub use run::{DEFAULT_RADIUS, Diagnostics, Method, Options, Outcome, Timings, run};
 

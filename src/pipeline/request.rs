@@ -5,12 +5,13 @@
 //! `fit` a bicubic Bézier patch (`"fit": null` asks for parameters only), B-spline `levels` 4
 //! and `smoothing` 1e-6. Unknown keys are ignored, so the test clouds' extra keys (`source`,
 //! `description`) pass; `true_uv`, when present, must have one entry per point and is used to
-//! report the parameter error.
+//! report the parameter error. `correction`, when present, runs parameter correction with
+//! 20 iterations, tolerance 1e-4 and fixed boundary parameters unless it says otherwise.
 
 use super::run::{DEFAULT_RADIUS, Method, Options};
 use crate::error::{Error, Result};
-use crate::fit::FitSpec;
 use crate::fit::least_squares::{DEFAULT_LEVELS, DEFAULT_SMOOTHING};
+use crate::fit::{Correction, FitSpec};
 use crate::geometry::{Cloud, Solver, WeightMethod};
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -30,6 +31,9 @@ pub struct Request {
     /// Absent: the default fit; `null`: no fit.
     #[serde(default = "default_fit", deserialize_with = "present_or_null")]
     pub fit: Option<FitRequest>,
+    /// Parameter correction after the fit; absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correction: Option<CorrectionRequest>,
     /// The true parameters of every point, when known (test clouds carry them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_uv: Option<Vec<[f64; 2]>>,
@@ -41,6 +45,36 @@ pub struct Boundary {
     pub indices: Vec<usize>,
     pub uv: Vec<[f64; 2]>,
 }
+
+/// `correction` in a request: alternate projection and refitting.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CorrectionRequest {
+    /// At most this many iterations (default 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<usize>,
+    /// Stop when the relative improvement falls below this (default 1e-4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// "fixed" (default): boundary points keep their parameters; "slide": they move along
+    /// their edge of [0, 1]².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boundary: Option<BoundaryMode>,
+}
+
+/// How boundary parameters move during correction.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BoundaryMode {
+    #[default]
+    Fixed,
+    Slide,
+}
+
+/// The default number of correction iterations.
+pub const DEFAULT_CORRECTION_ITERATIONS: usize = 20;
+/// The default relative-improvement tolerance of correction.
+pub const DEFAULT_CORRECTION_TOLERANCE: f64 = 1e-4;
 
 /// The weight method's name in a request.
 #[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
@@ -134,7 +168,22 @@ impl Request {
             postprocess: self.postprocess.unwrap_or(true),
             fit: self.fit.map(FitRequest::spec),
             solver: Solver::Auto,
+            closest: true,
+            correction: self.correction.map(|c| Correction {
+                iterations: c.iterations.unwrap_or(DEFAULT_CORRECTION_ITERATIONS),
+                tolerance: c.tolerance.unwrap_or(DEFAULT_CORRECTION_TOLERANCE),
+            }),
+            slide_boundary: self.correction.and_then(|c| c.boundary) == Some(BoundaryMode::Slide),
         };
+        if let Some(c) = &options.correction {
+            c.validate()?;
+            if options.fit.is_none() {
+                return Err(Error::InvalidOption {
+                    field: "correction",
+                    reason: "needs a fit; `fit` is null".into(),
+                });
+            }
+        }
         if let Some(spec) = &options.fit {
             spec.validate()?;
         }

@@ -12,6 +12,12 @@ pub struct Response {
     pub surface: Option<SurfaceOut>,
     pub mse: Option<f64>,
     pub max_error: Option<f64>,
+    /// Closest-point (orthogonal) errors, unit-cube frame.
+    pub closest_mse: Option<f64>,
+    pub closest_max_error: Option<f64>,
+    /// Present when correction was asked for.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub correction: Option<CorrectionOut>,
     pub method: String,
     pub model: Option<ModelRef>,
     pub radius: f64,
@@ -34,6 +40,13 @@ pub struct SurfaceOut {
     /// nu × nv control points, index a + b·nu.
     pub control_points: Vec<[f64; 3]>,
     pub size: [usize; 2],
+}
+
+/// The iterations of correction that were kept, and the closest-point MSE after each.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CorrectionOut {
+    pub iterations: usize,
+    pub closest_mse: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -74,6 +87,7 @@ pub struct TimingsOut {
     pub solve: f64,
     pub postprocess: f64,
     pub fit: f64,
+    pub correction: f64,
     pub total: f64,
 }
 
@@ -155,6 +169,7 @@ impl From<Timings> for TimingsOut {
             solve: t.solve,
             postprocess: t.postprocess,
             fit: t.fit,
+            correction: t.correction,
             total: t.total,
         }
     }
@@ -176,6 +191,12 @@ impl Response {
             params: outcome.params,
             mse: outcome.mse,
             max_error: outcome.max_error,
+            closest_mse: outcome.closest_mse,
+            closest_max_error: outcome.closest_max_error,
+            correction: outcome.correction.map(|h| CorrectionOut {
+                iterations: h.len(),
+                closest_mse: h,
+            }),
             method: method.into(),
             model: None,
             radius,

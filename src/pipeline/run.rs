@@ -3,7 +3,8 @@
 //! and (later) the server all run clouds through [`run`].
 
 use crate::error::{Error, Result};
-use crate::fit::{FitSpec, Surface, fit};
+use crate::fit::{Correction, FitSpec, Freedom, Surface, correct, edge_freedom, fit};
+use crate::geometry::Role;
 use crate::geometry::{
     Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params_with_ordering,
 };
@@ -40,6 +41,13 @@ pub struct Options {
     /// `None`: parameters only.
     pub fit: Option<FitSpec>,
     pub solver: Solver,
+    /// Measure the closest-point error of the fit (orthogonal projection of every point).
+    pub closest: bool,
+    /// Parameter correction after the fit (implies `closest`).
+    pub correction: Option<Correction>,
+    /// During correction, boundary points slide along their edge instead of keeping the
+    /// caller's parameters.
+    pub slide_boundary: bool,
 }
 
 impl Default for Options {
@@ -50,6 +58,9 @@ impl Default for Options {
             postprocess: true,
             fit: Some(FitSpec::Bezier { degree: [3, 3] }),
             solver: Solver::Auto,
+            closest: true,
+            correction: None,
+            slide_boundary: false,
         }
     }
 }
@@ -62,6 +73,8 @@ pub struct Timings {
     pub solve: f64,
     pub postprocess: f64,
     pub fit: f64,
+    /// Closest-point projection and parameter correction.
+    pub correction: f64,
     pub total: f64,
 }
 
@@ -88,6 +101,11 @@ pub struct Outcome {
     /// MSE per coordinate and largest distance at `params` (unit-cube frame).
     pub mse: Option<f64>,
     pub max_error: Option<f64>,
+    /// Closest-point MSE and largest distance (unit-cube frame), if measured.
+    pub closest_mse: Option<f64>,
+    pub closest_max_error: Option<f64>,
+    /// Closest-point MSE after each kept correction iteration, if correction ran.
+    pub correction: Option<Vec<f64>>,
     pub diagnostics: Diagnostics,
     pub timings: Timings,
 }
@@ -100,6 +118,9 @@ fn ms(since: Instant) -> f64 {
 pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     if let Some(spec) = &options.fit {
         spec.validate()?;
+    }
+    if let Some(c) = &options.correction {
+        c.validate()?;
     }
     let start = Instant::now();
     let method = match options.method {
@@ -142,14 +163,42 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     }
 
     let (mut surface, mut mse, mut max_error) = (None, None, None);
+    let (mut closest_mse, mut closest_max_error, mut correction) = (None, None, None);
     if let Some(spec) = &options.fit {
         let t = Instant::now();
-        let s = fit(&cloud.points, &params, spec)?;
+        let mut s = fit(&cloud.points, &params, spec)?;
+        timings.fit = ms(t);
+        if options.closest || options.correction.is_some() {
+            let t = Instant::now();
+            let freedom: Vec<Freedom> = cloud
+                .roles
+                .iter()
+                .map(|role| match role {
+                    Role::Interior(_) => Freedom::Free,
+                    Role::Boundary(b) if options.slide_boundary => {
+                        edge_freedom(cloud.boundary_uv[*b as usize])
+                    }
+                    Role::Boundary(_) => Freedom::Fixed,
+                })
+                .collect();
+            let c = options.correction.unwrap_or(Correction {
+                iterations: 0,
+                tolerance: 0.0,
+            });
+            let corrected = correct(&cloud.points, &params, &freedom, spec, s, &c)?;
+            closest_mse = Some(corrected.closest_mse);
+            closest_max_error = Some(corrected.closest_max_error);
+            if options.correction.is_some() {
+                correction = Some(corrected.history);
+            }
+            params = corrected.params;
+            s = corrected.surface;
+            timings.correction = ms(t);
+        }
         let (e, m) = s.errors(&cloud.points, &params);
         surface = Some(s);
         mse = Some(e);
         max_error = Some(m);
-        timings.fit = ms(t);
     }
     timings.total = ms(start);
     Ok(Outcome {
@@ -157,6 +206,9 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
         surface,
         mse,
         max_error,
+        closest_mse,
+        closest_max_error,
+        correction,
         diagnostics,
         timings,
     })

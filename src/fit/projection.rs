@@ -1,0 +1,158 @@
+//! Orthogonal projection of points onto a fitted surface: the closest-point error that CAD
+//! tools report, and the projection step of parameter correction (Hoschek 1988).
+//!
+//! For a point p and a start parameter u₀, Newton's method minimizes f(u) = ½‖S(u) − p‖²
+//! over the box [0, 1]² (or along one edge, for a boundary point that slides). The full
+//! Hessian (with the S_uu·r terms) is used where it is positive definite, the Gauss–Newton
+//! one otherwise; every step is a backtracking line search on f, coordinates at a bound with
+//! the gradient pushing outwards are held, and the result is never worse than u₀.
+
+use super::surface::Surface;
+
+/// Where a parameter may move during projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Freedom {
+    /// Anywhere in [0, 1]².
+    Free,
+    /// Nowhere: the parameter is kept.
+    Fixed,
+    /// Along its edge: coordinate `axis` (0 for u, 1 for v) is kept, the other moves in [0, 1].
+    Slide { axis: usize },
+}
+
+/// A projection result: the parameter and the squared distance ‖S(u) − p‖².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    pub uv: [f64; 2],
+    pub distance2: f64,
+}
+
+const MAX_ITERATIONS: usize = 30;
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn residual(surface: &Surface, p: [f64; 3], uv: [f64; 2]) -> f64 {
+    let s = surface.eval(uv);
+    (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2)
+}
+
+/// Projects `p` onto `surface` starting from `start`, moving as `freedom` allows.
+pub fn project(surface: &Surface, p: [f64; 3], start: [f64; 2], freedom: Freedom) -> Projection {
+    let start = [start[0].clamp(0.0, 1.0), start[1].clamp(0.0, 1.0)];
+    let f0 = residual(surface, p, start);
+    if freedom == Freedom::Fixed {
+        return Projection {
+            uv: start,
+            distance2: f0,
+        };
+    }
+    let mut uv = start;
+    let mut f = f0;
+    for _ in 0..MAX_ITERATIONS {
+        let j = surface.jet(uv);
+        let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
+        let g = [dot(j.su, r), dot(j.sv, r)];
+        let gn = [
+            [dot(j.su, j.su), dot(j.su, j.sv)],
+            [dot(j.su, j.sv), dot(j.sv, j.sv)],
+        ];
+        let full = [
+            [gn[0][0] + dot(j.suu, r), gn[0][1] + dot(j.suv, r)],
+            [gn[1][0] + dot(j.suv, r), gn[1][1] + dot(j.svv, r)],
+        ];
+        // Which coordinates move: not the one an edge fixes, nor one at a bound whose
+        // descent direction points out of the box.
+        let mut active = [true, true];
+        if let Freedom::Slide { axis } = freedom {
+            active[axis] = false;
+        }
+        for a in 0..2 {
+            if (uv[a] <= 0.0 && g[a] > 0.0) || (uv[a] >= 1.0 && g[a] < 0.0) {
+                active[a] = false;
+            }
+        }
+        let step = newton_step(&full, &g, active).or_else(|| newton_step(&gn, &g, active));
+        let Some(delta) = step else { break };
+        // Backtracking: halve until f decreases (the box is enforced by clamping).
+        let mut t = 1.0;
+        let mut improved = false;
+        for _ in 0..30 {
+            let trial = [
+                (uv[0] + t * delta[0]).clamp(0.0, 1.0),
+                (uv[1] + t * delta[1]).clamp(0.0, 1.0),
+            ];
+            let ft = residual(surface, p, trial);
+            if ft < f {
+                let moved = ((trial[0] - uv[0]).powi(2) + (trial[1] - uv[1]).powi(2)).sqrt();
+                uv = trial;
+                f = ft;
+                improved = moved > 1e-15;
+                break;
+            }
+            t *= 0.5;
+        }
+        if !improved {
+            break;
+        }
+    }
+    if f <= f0 {
+        Projection { uv, distance2: f }
+    } else {
+        Projection {
+            uv: start,
+            distance2: f0,
+        }
+    }
+}
+
+/// The descent step −H⁻¹g restricted to the active coordinates, if H is positive definite
+/// there.
+fn newton_step(h: &[[f64; 2]; 2], g: &[f64; 2], active: [bool; 2]) -> Option<[f64; 2]> {
+    match active {
+        [true, true] => {
+            let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+            if !(h[0][0] > 0.0 && det > 1e-14 * h[0][0] * h[1][1].abs().max(1e-300)) {
+                return None;
+            }
+            Some([
+                -(h[1][1] * g[0] - h[0][1] * g[1]) / det,
+                -(h[0][0] * g[1] - h[1][0] * g[0]) / det,
+            ])
+        }
+        [true, false] => (h[0][0] > 0.0).then(|| [-g[0] / h[0][0], 0.0]),
+        [false, true] => (h[1][1] > 0.0).then(|| [0.0, -g[1] / h[1][1]]),
+        [false, false] => None,
+    }
+}
+
+/// Closest-point errors of `points` with projections started at `params`, every point free:
+/// (the projected parameters, MSE per coordinate (1/3m)·Σ d², the largest distance).
+///
+/// Large clouds project in parallel (each projection is independent).
+pub fn closest_points(
+    surface: &Surface,
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+) -> (Vec<Projection>, f64, f64) {
+    use rayon::prelude::*;
+    let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(surface, p, uv, Freedom::Free);
+    let projections: Vec<Projection> = if points.len() < 2048 {
+        points.iter().zip(params).map(one).collect()
+    } else {
+        points
+            .par_iter()
+            .zip(params.par_iter())
+            .with_min_len(256)
+            .map(one)
+            .collect()
+    };
+    let sum: f64 = projections.iter().map(|q| q.distance2).sum();
+    let max = projections
+        .iter()
+        .map(|q| q.distance2)
+        .fold(0.0, f64::max)
+        .sqrt();
+    (projections, sum / (3.0 * points.len().max(1) as f64), max)
+}
