@@ -2,6 +2,18 @@
 //! projecting every point onto the current surface and refitting at the projected
 //! parameters, until the closest-point error stops improving.
 //!
+//! Each iteration projects, then tries in turn, keeping the first that lowers the error:
+//! 1. a **Gauss–Newton step on the parameters** of the separable problem
+//!    min_{u, c} Σ ‖S(u_k; c) − p_k‖² (variable projection, Golub & Pereyra 1973, with
+//!    Kaufman's Jacobian and Levenberg–Marquardt damping), which converges quadratically on
+//!    clouds the surface can fit exactly, where alternating methods crawl;
+//! 2. a **tangent-distance refit** (Wang, Pottmann & Liu 2006);
+//! 3. the plain **point-distance refit** (Hoschek's alternation).
+//!
+//! 1 and 2 solve systems coupled across coordinates and are used up to
+//! [`MAX_TANGENT_DISTANCE_UNKNOWNS`] control points; larger B-splines (19 × 19) use 3, whose
+//! cost per iteration is one K × K Cholesky.
+//!
 //! The error tracked is the closest-point MSE (every point projected freely, per coordinate,
 //! unit-cube frame). An iteration is kept only if it lowers that error, so the error never
 //! increases from one iteration to the next; the loop stops after `iterations`, when the
@@ -9,10 +21,14 @@
 //! improve. Boundary points keep the parameters the caller gave them (default) or slide along
 //! their edge of [0, 1]² ([`Freedom`]).
 
-use super::least_squares::{FitSpec, MAX_TANGENT_DISTANCE_UNKNOWNS, fit, fit_tangent_distance};
+use super::least_squares::{
+    FitSpec, MAX_TANGENT_DISTANCE_UNKNOWNS, fit, fit_tangent_distance, for_each_basis,
+};
 use super::projection::{Freedom, closest_points};
 use super::surface::Surface;
 use crate::error::{Error, Result};
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
 
 /// The largest number of correction iterations accepted.
 pub const MAX_ITERATIONS: usize = 1000;
@@ -99,7 +115,23 @@ pub fn correct(
         // does not improve) the plain point-distance refit.
         let (ku, kv) = spec.knots();
         let mut step = None;
-        if ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS {
+        let small = ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS;
+        let plain = fit(points, &moved, spec)?;
+        if small {
+            for mu in DAMPING {
+                let Some(stepped) = gauss_newton_params(points, &moved, freedom, &plain, mu) else {
+                    continue;
+                };
+                if let Ok(surface) = fit(points, &stepped, spec) {
+                    let (p, e, m) = closest_points(&surface, points, &stepped);
+                    if e < error {
+                        step = Some((surface, p, e, m, stepped));
+                        break;
+                    }
+                }
+            }
+        }
+        if step.is_none() && small {
             let normals: Vec<[f64; 3]> = moved
                 .iter()
                 .map(|&uv| unit_normal(&current.surface, uv))
@@ -108,20 +140,19 @@ pub fn correct(
                 if let Ok(surface) = fit_tangent_distance(points, &moved, &normals, spec, w) {
                     let (p, e, m) = closest_points(&surface, points, &moved);
                     if e < error {
-                        step = Some((surface, p, e, m));
+                        step = Some((surface, p, e, m, moved.clone()));
                         break;
                     }
                 }
             }
         }
         if step.is_none() {
-            let surface = fit(points, &moved, spec)?;
-            let (p, e, m) = closest_points(&surface, points, &moved);
+            let (p, e, m) = closest_points(&plain, points, &moved);
             if e < error {
-                step = Some((surface, p, e, m));
+                step = Some((plain, p, e, m, moved));
             }
         }
-        let Some((surface, p, e, m)) = step else {
+        let Some((surface, p, e, m, moved)) = step else {
             break;
         };
         let improvement = (error - e) / error;
@@ -170,4 +201,158 @@ fn unit_normal(surface: &Surface, uv: [f64; 2]) -> [f64; 3] {
     ];
     let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if l > 0.0 { n.map(|x| x / l) } else { [0.0; 3] }
+}
+
+/// Levenberg–Marquardt damping factors μ tried in turn for the Gauss–Newton step.
+const DAMPING: [f64; 3] = [1e-8, 1e-3, 1e-1];
+
+/// One damped Gauss–Newton step for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖², at the
+/// least-squares surface `surface` = c*(u) for `params` = u (variable projection with
+/// Kaufman's Jacobian J = (I − A A⁺) ∂(A c)/∂u).
+///
+/// With T_k = [S_u, S_v] at u_k (3 × 2), D = blockdiag(T_kᵀ T_k) and Ĝ = Aᵀ ∂(A c)/∂u, the
+/// normal matrix is H = D − Ĝᵀ (AᵀA)⁻¹ Ĝ; with damping (1 + μ) D instead of D, Woodbury's
+/// identity reduces the 2n × 2n solve to a 3K × 3K one. Parameters that `freedom` holds do not
+/// move; a sliding one moves along its edge. Returns the stepped parameters, clamped to
+/// [0, 1]², or `None` if the damped system is not positive definite.
+fn gauss_newton_params(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    freedom: &[Freedom],
+    surface: &Surface,
+    mu: f64,
+) -> Option<Vec<[f64; 2]>> {
+    let (ku, kv) = (&surface.u, &surface.v);
+    let k = ku.len() * kv.len();
+    let n3 = 3 * k;
+    // Per point: basis (column, value) pairs, tangents, D_k⁻¹ (damped) and gradient g_k.
+    struct Row {
+        cols: Vec<(usize, f64)>,
+        t: [[f64; 3]; 2],
+        dinv: [[f64; 2]; 2],
+        g: [f64; 2],
+    }
+    let mut rows: Vec<Option<Row>> = Vec::with_capacity(points.len());
+    let mut normal = Mat::<f64>::zeros(k, k);
+    for (idx, (p, &uv)) in points.iter().zip(params).enumerate() {
+        let mut cols = Vec::with_capacity(36);
+        for_each_basis(ku, kv, uv, |c, w| cols.push((c, w)));
+        for &(i, wi) in &cols {
+            for &(j, wj) in &cols {
+                normal[(i, j)] += wi * wj;
+            }
+        }
+        let active: [bool; 2] = match freedom[idx] {
+            Freedom::Free => [true, true],
+            Freedom::Fixed => [false, false],
+            Freedom::Slide { axis } => [axis != 0, axis != 1],
+        };
+        if !active[0] && !active[1] {
+            rows.push(None);
+            continue;
+        }
+        let j = surface.jet(uv);
+        let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
+        let mut t = [j.su, j.sv];
+        for a in 0..2 {
+            if !active[a] {
+                t[a] = [0.0; 3];
+            }
+        }
+        let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+        let scale = 1.0 + mu;
+        let d = [
+            [scale * dot(t[0], t[0]), scale * dot(t[0], t[1])],
+            [scale * dot(t[1], t[0]), scale * dot(t[1], t[1])],
+        ];
+        let dinv = match active {
+            [true, true] => {
+                let det = d[0][0] * d[1][1] - d[0][1] * d[1][0];
+                if !(det > 1e-300) {
+                    rows.push(None);
+                    continue;
+                }
+                [
+                    [d[1][1] / det, -d[0][1] / det],
+                    [-d[1][0] / det, d[0][0] / det],
+                ]
+            }
+            [true, false] if d[0][0] > 0.0 => [[1.0 / d[0][0], 0.0], [0.0, 0.0]],
+            [false, true] if d[1][1] > 0.0 => [[0.0, 0.0], [0.0, 1.0 / d[1][1]]],
+            _ => {
+                rows.push(None);
+                continue;
+            }
+        };
+        rows.push(Some(Row {
+            cols,
+            t,
+            dinv,
+            g: [dot(t[0], r), dot(t[1], r)],
+        }));
+    }
+    // W = (AᵀA) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ and y = Ĝ D⁻¹ g, index 3·i + c.
+    let mut w = Mat::<f64>::zeros(n3, n3);
+    for i in 0..k {
+        for j in 0..k {
+            for c in 0..3 {
+                w[(3 * i + c, 3 * j + c)] = normal[(i, j)];
+            }
+        }
+    }
+    let mut y = Mat::<f64>::zeros(n3, 1);
+    for row in rows.iter().flatten() {
+        // u_a = Σ_b D⁻¹_ab t_b (a 3-vector per a), so that Ĝ D⁻¹ Ĝᵀ adds A_ki A_kj Σ_a t_a ⊗ u_a.
+        let u: [[f64; 3]; 2] = std::array::from_fn(|a| {
+            std::array::from_fn(|c| row.dinv[a][0] * row.t[0][c] + row.dinv[a][1] * row.t[1][c])
+        });
+        let mut outer = [[0.0; 3]; 3];
+        for a in 0..2 {
+            for c in 0..3 {
+                for c2 in 0..3 {
+                    outer[c][c2] += row.t[a][c] * u[a][c2];
+                }
+            }
+        }
+        let dg = [
+            row.dinv[0][0] * row.g[0] + row.dinv[0][1] * row.g[1],
+            row.dinv[1][0] * row.g[0] + row.dinv[1][1] * row.g[1],
+        ];
+        for &(i, wi) in &row.cols {
+            for &(j, wj) in &row.cols {
+                let f = wi * wj;
+                for c in 0..3 {
+                    for c2 in 0..3 {
+                        w[(3 * i + c, 3 * j + c2)] -= f * outer[c][c2];
+                    }
+                }
+            }
+            for c in 0..3 {
+                y[(3 * i + c, 0)] += wi * (row.t[0][c] * dg[0] + row.t[1][c] * dg[1]);
+            }
+        }
+    }
+    let llt = w.llt(Side::Lower).ok()?;
+    let z = llt.solve(&y);
+    // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z).
+    let mut out = params.to_vec();
+    for (row, uv) in rows.iter().zip(out.iter_mut()) {
+        let Some(row) = row else { continue };
+        let mut gz = [0.0; 2];
+        for &(i, wi) in &row.cols {
+            for a in 0..2 {
+                for c in 0..3 {
+                    gz[a] += wi * row.t[a][c] * z[(3 * i + c, 0)];
+                }
+            }
+        }
+        let h = [row.g[0] + gz[0], row.g[1] + gz[1]];
+        let delta = [
+            -(row.dinv[0][0] * h[0] + row.dinv[0][1] * h[1]),
+            -(row.dinv[1][0] * h[0] + row.dinv[1][1] * h[1]),
+        ];
+        uv[0] = (uv[0] + delta[0]).clamp(0.0, 1.0);
+        uv[1] = (uv[1] + delta[1]).clamp(0.0, 1.0);
+    }
+    Some(out)
 }

@@ -130,7 +130,12 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
 }
 
 /// Calls `f(column, value)` for the non-zero tensor basis functions at `uv`.
-fn for_each_basis(ku: &KnotVector, kv: &KnotVector, uv: [f64; 2], mut f: impl FnMut(usize, f64)) {
+pub(crate) fn for_each_basis(
+    ku: &KnotVector,
+    kv: &KnotVector,
+    uv: [f64; 2],
+    mut f: impl FnMut(usize, f64),
+) {
     let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);
     let fu = ku.values(uv[0], &mut bu);
     let fv = kv.values(uv[1], &mut bv);
