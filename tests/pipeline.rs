@@ -313,3 +313,35 @@ fn every_case_file_parameterizes_with_lpsp() {
     }
     assert!(count >= 2);
 }
+
+#[test]
+fn a_radius_that_links_everything_is_refused_not_an_out_of_memory() {
+    // 7,200 points with a radius larger than the cloud: 7,136 × 7,199 > 50M edges.
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 2,
+            interior: 7_136,
+            noise: 0.0,
+        },
+        3,
+    );
+    let request = Request {
+        boundary: Boundary {
+            indices: s.boundary.clone(),
+            uv: s.boundary_uv(),
+        },
+        points: s.points,
+        method: MethodName::Uniform,
+        model: None,
+        radius: Some(10.0),
+        postprocess: None,
+        fit: None,
+        correction: None,
+        true_uv: None,
+    };
+    let Err(e) = parameterize(&request) else {
+        panic!("a radius of 10 was accepted")
+    };
+    assert_eq!((e.kind(), e.field().as_str()), ("invalid-option", "radius"));
+    assert!(e.to_string().contains("smaller radius"), "{e}");
+}

@@ -270,6 +270,7 @@ fn evaluate_cloud(cloud: &Cloud, radius: f64, degree: usize) -> Result<Vec<(f64,
                 fit: Some(FitSpec::Bezier {
                     degree: [degree, degree],
                 }),
+                closest: false,
                 ..Options::default()
             };
             let out = run(cloud, &options).map_err(|e| e.to_string())?;

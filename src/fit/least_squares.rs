@@ -27,8 +27,11 @@ use faer::{Mat, Side};
 
 /// The largest degree per direction accepted.
 pub const MAX_DEGREE: usize = 10;
-/// The largest number of uniform refinement levels accepted (2^8 = 256 intervals).
-pub const MAX_LEVELS: u32 = 8;
+/// The largest number of uniform refinement levels accepted (2^6 = 64 intervals).
+pub const MAX_LEVELS: u32 = 6;
+/// The most control points a fit may have: the normal equations are dense, 2,500 unknowns
+/// take 50 MB and about a second to factor.
+pub const MAX_CONTROL_POINTS: usize = 2_500;
 /// The default B-spline smoothing λ.
 pub const DEFAULT_SMOOTHING: f64 = 1e-6;
 /// The default number of B-spline refinement levels L.
@@ -76,6 +79,16 @@ impl FitSpec {
             return Err(Error::InvalidOption {
                 field: "fit.degree",
                 reason: format!("each degree must be in 1..={MAX_DEGREE}, got {degree:?}"),
+            });
+        }
+        let (ku, kv) = self.knots();
+        let k = ku.len() * kv.len();
+        if k > MAX_CONTROL_POINTS {
+            return Err(Error::InvalidOption {
+                field: "fit",
+                reason: format!(
+                    "{k} control points exceed the limit of {MAX_CONTROL_POINTS}; lower the levels or the degree"
+                ),
             });
         }
         Ok(())

@@ -125,7 +125,7 @@ impl Triangulation {
 pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedPoints) {
     ring.neighbours.clear();
     ring.closed = false;
-    let InvertedPoints { x, y, index } = scratch;
+    let InvertedPoints { x, y, index, hull } = scratch;
     x.clear();
     y.clear();
     index.clear();
@@ -152,15 +152,13 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
         ring.neighbours.extend(index.iter().skip(1));
         return;
     }
-    let mut hull: [usize; 64] = [0; 64];
-    let mut len = 0;
+    hull.clear();
     let mut current = start;
     loop {
-        if len == hull.len() || len > n {
+        if hull.len() > n {
             break; // cannot happen for finite input; a guard against an endless wrap
         }
-        hull[len] = current;
-        len += 1;
+        hull.push(current);
         let (ax, ay) = (x[current], y[current]);
         let mut next = if current == 0 { 1 } else { 0 };
         let (mut nx, mut ny) = (x[next] - ax, y[next] - ay);
@@ -181,7 +179,7 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
             break;
         }
     }
-    let hull = &hull[..len];
+    let len = hull.len();
     match hull.iter().position(|&h| h == 0) {
         None => {
             ring.closed = len >= 3;
@@ -200,6 +198,7 @@ pub struct InvertedPoints {
     x: Vec<f64>,
     y: Vec<f64>,
     index: Vec<u32>,
+    hull: Vec<usize>,
 }
 
 #[cfg(test)]

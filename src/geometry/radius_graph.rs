@@ -9,6 +9,11 @@ use super::cloud::{Cloud, Role};
 use crate::error::{Error, Result};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
+/// The most directed edges a radius graph may have: beyond it the radius is refused (a
+/// radius near the cloud's size would link every pair and exhaust memory). 50M edges take
+/// 200 MB here and about ten times that in the stages after.
+pub const MAX_EDGES: usize = 50_000_000;
+
 /// Directed edges (i, j), i interior, in CSR form over interior slots.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RadiusGraph {
@@ -54,12 +59,20 @@ impl RadiusGraph {
             out[start..].sort_unstable();
         };
         let n = cloud.interior.len();
+        let total = std::sync::atomic::AtomicUsize::new(0);
+        let too_many = |added: usize| {
+            total.fetch_add(added, std::sync::atomic::Ordering::Relaxed) + added > MAX_EDGES
+        };
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);
         let mut targets = Vec::new();
         if n < super::PARALLEL_ROWS {
             for k in 0..n {
+                let before = targets.len();
                 row(k, &mut targets);
+                if too_many(targets.len() - before) {
+                    break;
+                }
                 offsets.push(targets.len());
             }
         } else {
@@ -68,7 +81,10 @@ impl RadiusGraph {
                 || (),
                 |_, k| {
                     let mut v = Vec::new();
-                    row(k, &mut v);
+                    if total.load(std::sync::atomic::Ordering::Relaxed) <= MAX_EDGES {
+                        row(k, &mut v);
+                        too_many(v.len());
+                    }
                     v
                 },
             );
@@ -77,6 +93,17 @@ impl RadiusGraph {
                 targets.extend_from_slice(&r);
                 offsets.push(targets.len());
             }
+        }
+        let edges = total.load(std::sync::atomic::Ordering::Relaxed);
+        if edges > MAX_EDGES {
+            return Err(Error::InvalidOption {
+                field: "radius",
+                reason: format!(
+                    "radius {radius} links more than {MAX_EDGES} pairs of points ({} points); use a smaller radius (typical: 0.2·√(264/m) = {:.3})",
+                    cloud.len(),
+                    0.2 * (264.0 / cloud.len() as f64).sqrt()
+                ),
+            });
         }
         Ok(RadiusGraph {
             radius,
