@@ -9,7 +9,8 @@
 //! Steps (Davis, *Direct Methods for Sparse Linear Systems*, ch. 4 and 6):
 //! 1. **Ordering**: approximate minimum degree (faer's AMD) on the pattern of M + Mᵀ.
 //! 2. **Symbolic**: the elimination tree of the permuted symmetric pattern; row k of L and
-//!    column k of U share the pattern ereach(k), the nodes of the row subtree of k.
+//!    column k of U share the pattern ereach(k), the nodes of the row subtree of k, listed
+//!    in topological order (no sort needed).
 //! 3. **Numeric**, up-looking (bordering): for k = 0..n, row k of L from Uᵀ x = B[k, :k] and
 //!    column k of U from L y = B[:k, k], two sparse triangular solves over the same pattern,
 //!    then U[k, k] = B[k, k] − x·y.
@@ -29,7 +30,8 @@ pub struct SymbolicMLu {
     perm: Vec<usize>,
     /// `perm_inv[i]`: the elimination position of original index i.
     perm_inv: Vec<usize>,
-    /// Row k of L (and column k of U) has pattern `pattern[ptr[k]..ptr[k + 1]]`, ascending.
+    /// Row k of L (and column k of U) has pattern `pattern[ptr[k]..ptr[k + 1]]`, in
+    /// topological order of the elimination tree.
     ptr: Vec<usize>,
     pattern: Vec<u32>,
 }
@@ -123,26 +125,34 @@ impl SymbolicMLu {
                 }
             }
         }
-        // Row patterns: ereach(k), the union of the tree paths from each lower neighbour to k.
+        // Row patterns: ereach(k), the union of the tree paths from each lower neighbour to k,
+        // in topological order (every node after its descendants), which is all the numeric
+        // phase needs: each path is stacked in front of the earlier ones, whose nodes are its
+        // ancestors (Davis, cs_ereach).
         let mut mark = vec![usize::MAX; n];
         let mut ptr = Vec::with_capacity(n + 1);
         ptr.push(0);
         let mut pattern: Vec<u32> = Vec::new();
+        let mut stack = vec![0u32; n];
+        let mut path: Vec<u32> = Vec::new();
         for k in 0..n {
             mark[k] = k;
-            let start = pattern.len();
+            let mut top = n;
             for &j in lower(k) {
                 let mut i = j as usize;
+                path.clear();
                 while mark[i] != k {
                     mark[i] = k;
-                    pattern.push(i as u32);
+                    path.push(i as u32);
                     i = parent[i];
                     if i == usize::MAX {
                         break;
                     }
                 }
+                top -= path.len();
+                stack[top..top + path.len()].copy_from_slice(&path);
             }
-            pattern[start..].sort_unstable();
+            pattern.extend_from_slice(&stack[top..n]);
             ptr.push(pattern.len());
         }
         Ok(SymbolicMLu {
