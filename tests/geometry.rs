@@ -149,6 +149,11 @@ fn radius_graph_equals_brute_force() {
         let cloud = Cloud::new(&points, &boundary, &uv).unwrap();
         let r = 0.15 + 0.01 * seed as f64;
         let graph = RadiusGraph::build(&cloud, r).unwrap();
+        assert_eq!(
+            graph,
+            RadiusGraph::build(&cloud, r).unwrap(),
+            "the edge order is deterministic"
+        );
         for (k, &i) in cloud.interior.iter().enumerate() {
             let p = cloud.points[i as usize];
             let expected: Vec<u32> = (0..m as u32)
@@ -159,7 +164,9 @@ fn radius_graph_equals_brute_force() {
                     0.0 < d && d < r
                 })
                 .collect();
-            assert_eq!(graph.neighbours(k), &expected[..], "seed {seed}, point {i}");
+            let mut got = graph.neighbours(k).to_vec();
+            got.sort_unstable();
+            assert_eq!(got, expected, "seed {seed}, point {i}");
         }
     }
 }

@@ -2,7 +2,8 @@
 //! N_i = { j : 0 < ‖p_i − p_j‖ < r }, with no cap on its size, as directed edges (i, j).
 //!
 //! Only interior points have outgoing edges; boundary points are sinks. Storage is CSR over
-//! interior slots, the edge order (row by row, neighbours by ascending global index) is the
+//! interior slots, the edge order (row by row; within a row the k-d tree's visiting order,
+//! deterministic for a given cloud, not sorted: sorting cost a third of the stage) is the
 //! order of the network's line-graph vertices and of every per-edge array in the library.
 
 use super::cloud::{Cloud, Role};
@@ -21,7 +22,7 @@ pub struct RadiusGraph {
     pub radius: f64,
     /// Row k (interior slot k) owns edges `offsets[k]..offsets[k + 1]`; length n + 1.
     pub offsets: Vec<usize>,
-    /// The global index j of each edge's head, ascending within a row.
+    /// The global index j of each edge's head, in k-d tree order within a row.
     pub targets: Vec<u32>,
 }
 
@@ -43,20 +44,16 @@ impl RadiusGraph {
             })?;
         let r2 = radius * radius;
         let row = |k: usize, out: &mut Vec<u32>| {
-            let start = out.len();
             let i = cloud.interior[k];
-            out.extend(
-                tree.query(&cloud.points[i as usize])
-                    .within::<SquaredEuclidean<f64>>(r2)
-                    .exclusive_boundaries()
-                    .unsorted()
-                    .with_result_capacity(64)
-                    .execute()
-                    .into_iter()
-                    .filter(|nb| nb.distance > 0.0)
-                    .map(|nb| nb.item as u32),
-            );
-            out[start..].sort_unstable();
+            tree.query(&cloud.points[i as usize])
+                .within::<SquaredEuclidean<f64>>(r2)
+                .exclusive_boundaries()
+                .unsorted()
+                .visit(|nb| {
+                    if nb.distance > 0.0 {
+                        out.push(nb.item as u32);
+                    }
+                });
         };
         let n = cloud.interior.len();
         let total = std::sync::atomic::AtomicUsize::new(0);

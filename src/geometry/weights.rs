@@ -143,6 +143,7 @@ pub(crate) struct StarScratch {
     weights: Vec<f64>,
     flat: StarBuffers,
     projected: Vec<[f64; 2]>,
+    local: Vec<[f64; 3]>,
     inverted: InvertedPoints,
 }
 
@@ -192,13 +193,17 @@ fn local_projection_weights(cloud: &Cloud, graph: &RadiusGraph) -> Weights {
                 normalize(&mut v);
                 return (nbrs.to_vec(), v, nbrs.len() == 2);
             }
-            let plane = Plane::fit(
-                std::iter::once(centre).chain(nbrs.iter().map(|&j| cloud.points[j as usize])),
-            );
-            let c = plane.project(centre);
+            // The neighbourhood relative to p_i, gathered once for the plane and the projection.
+            scratch.local.clear();
+            scratch.local.extend(nbrs.iter().map(|&j| {
+                let q = cloud.points[j as usize];
+                [q[0] - centre[0], q[1] - centre[1], q[2] - centre[2]]
+            }));
+            let plane = Plane::fit(std::iter::once([0.0; 3]).chain(scratch.local.iter().copied()));
+            let c = plane.project([0.0; 3]);
             scratch.projected.clear();
-            scratch.projected.extend(nbrs.iter().map(|&j| {
-                let q = plane.project(cloud.points[j as usize]);
+            scratch.projected.extend(scratch.local.iter().map(|&q| {
+                let q = plane.project(q);
                 [q[0] - c[0], q[1] - c[1]]
             }));
             origin_ring(&scratch.projected, &mut scratch.ring, &mut scratch.inverted);
