@@ -182,21 +182,9 @@ fn correction_cells(
     };
     match case {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| format!("reading {}: {e}", path.display()))?;
-            let request: Request =
-                serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-            let (cloud, _) = request
-                .prepare()
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-            let radius = args
-                .radius
-                .or(request.radius)
-                .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
-            let set = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
+            let Case {
+                cloud, radius, set, ..
+            } = Case::load(path, args.radius)?;
             for (label, spec) in case_fits() {
                 let r = correct_cloud(&cloud, radius, spec, args.slide)?;
                 push(&set, &label, &[r]);
@@ -321,22 +309,48 @@ pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Ce
     Ok(cells)
 }
 
+/// A case file, validated, with the radius to use (`--radius`, else the request's, else
+/// 0.2·√(264/m)) and its name for the tables.
+struct Case {
+    request: Request,
+    cloud: Cloud,
+    radius: f64,
+    set: String,
+}
+
+impl Case {
+    fn load(path: &PathBuf, radius: Option<f64>) -> Result<Case, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("reading {}: {e}", path.display()))?;
+        let request: Request =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let (cloud, _) = request
+            .prepare()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let radius = radius
+            .or(request.radius)
+            .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
+        let set = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(Case {
+            request,
+            cloud,
+            radius,
+            set,
+        })
+    }
+}
+
 /// The cells of one case file.
 pub fn case_cells(path: &PathBuf, radius: Option<f64>) -> Result<Vec<Cell>, String> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
-    let request: Request =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let (cloud, _) = request
-        .prepare()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let radius = radius
-        .or(request.radius)
-        .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
-    let set = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let Case {
+        request,
+        cloud,
+        radius,
+        set,
+    } = Case::load(path, radius)?;
     let mut cells = Vec::new();
     for &d in &DEGREES {
         let results = evaluate_cloud(&cloud, radius, d)?;

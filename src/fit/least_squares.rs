@@ -94,6 +94,22 @@ impl FitSpec {
         Ok(())
     }
 
+    /// The kind of surface this fit produces.
+    pub fn kind(&self) -> SurfaceKind {
+        match self {
+            FitSpec::Bezier { .. } => SurfaceKind::Bezier,
+            FitSpec::BSpline { .. } => SurfaceKind::BSpline,
+        }
+    }
+
+    /// The thin-plate smoothing λ (0 for Bézier fits).
+    pub fn smoothing(&self) -> f64 {
+        match *self {
+            FitSpec::Bezier { .. } => 0.0,
+            FitSpec::BSpline { smoothing, .. } => smoothing,
+        }
+    }
+
     /// The knot vectors of the fitted surface.
     pub fn knots(&self) -> (KnotVector, KnotVector) {
         match *self {
@@ -116,10 +132,7 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
     spec.validate()?;
     let (ku, kv) = spec.knots();
     let unknowns = ku.len() * kv.len();
-    let smoothing = match *spec {
-        FitSpec::Bezier { .. } => 0.0,
-        FitSpec::BSpline { smoothing, .. } => smoothing,
-    };
+    let smoothing = spec.smoothing();
     if smoothing == 0.0 && unknowns > points.len() {
         return Err(Error::UnderdeterminedFit {
             unknowns,
@@ -130,10 +143,7 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
         FitSpec::Bezier { .. } => fit_qr(points, params, &ku, &kv)?,
         FitSpec::BSpline { .. } => fit_normal_equations(points, params, &ku, &kv, smoothing)?,
     };
-    let kind = match spec {
-        FitSpec::Bezier { .. } => SurfaceKind::Bezier,
-        FitSpec::BSpline { .. } => SurfaceKind::BSpline,
-    };
+    let kind = spec.kind();
     Ok(Surface {
         kind,
         u: ku,
@@ -260,21 +270,28 @@ fn fit_normal_equations(
             }
         }
     }
-    let scale = (0..k).map(|i| normal[(i, i)]).fold(0.0, f64::max);
+    let x = cholesky_solve(normal, &rhs, k)?;
+    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
+}
+
+/// Solves the symmetric positive definite `normal` · X = `rhs` by Cholesky, refusing it as
+/// [`Error::SingularFit`] (with `unknowns` control points) when it is numerically singular:
+/// Cholesky succeeds on nearly singular matrices too, and a tiny pivot means an unconstrained
+/// control point whose value would be noise.
+fn cholesky_solve(normal: Mat<f64>, rhs: &Mat<f64>, unknowns: usize) -> Result<Mat<f64>> {
+    let n = normal.nrows();
+    let scale = (0..n).map(|i| normal[(i, i)]).fold(0.0, f64::max);
     let llt = normal
         .llt(Side::Lower)
-        .map_err(|_| Error::SingularFit { unknowns: k })?;
-    // Cholesky succeeds on nearly singular matrices too; a tiny pivot means an unconstrained
-    // control point whose value would be noise.
+        .map_err(|_| Error::SingularFit { unknowns })?;
     let l = llt.L();
-    let pivot_min = (0..k)
+    let pivot_min = (0..n)
         .map(|i| l[(i, i)] * l[(i, i)])
         .fold(f64::INFINITY, f64::min);
     if !(pivot_min > 1e-14 * scale) {
-        return Err(Error::SingularFit { unknowns: k });
+        return Err(Error::SingularFit { unknowns });
     }
-    let x = llt.solve(&rhs);
-    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
+    Ok(llt.solve(rhs))
 }
 
 /// The largest number of control points for which [`fit_tangent_distance`] is used during
@@ -298,10 +315,7 @@ pub fn fit_tangent_distance(
     spec.validate()?;
     let (ku, kv) = spec.knots();
     let k = ku.len() * kv.len();
-    let smoothing = match *spec {
-        FitSpec::Bezier { .. } => 0.0,
-        FitSpec::BSpline { smoothing, .. } => smoothing,
-    };
+    let smoothing = spec.smoothing();
     let n3 = 3 * k;
     let mut normal = Mat::<f64>::zeros(n3, n3);
     if smoothing > 0.0 {
@@ -339,25 +353,11 @@ pub fn fit_tangent_distance(
             }
         }
     }
-    let scale = (0..n3).map(|i| normal[(i, i)]).fold(0.0, f64::max);
-    let llt = normal
-        .llt(Side::Lower)
-        .map_err(|_| Error::SingularFit { unknowns: k })?;
-    let l = llt.L();
-    let pivot_min = (0..n3)
-        .map(|i| l[(i, i)] * l[(i, i)])
-        .fold(f64::INFINITY, f64::min);
-    if !(pivot_min > 1e-14 * scale) {
-        return Err(Error::SingularFit { unknowns: k });
-    }
-    let x = llt.solve(&rhs);
+    let x = cholesky_solve(normal, &rhs, k)?;
     let control = (0..k)
         .map(|i| [x[(3 * i, 0)], x[(3 * i + 1, 0)], x[(3 * i + 2, 0)]])
         .collect();
-    let kind = match spec {
-        FitSpec::Bezier { .. } => SurfaceKind::Bezier,
-        FitSpec::BSpline { .. } => SurfaceKind::BSpline,
-    };
+    let kind = spec.kind();
     Ok(Surface {
         kind,
         u: ku,
