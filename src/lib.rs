@@ -41,6 +41,7 @@ pub mod error;
 pub mod eval;
 pub mod fit;
 pub mod geometry;
+pub mod model;
 pub mod pipeline;
 pub mod synth;
 

@@ -1,0 +1,12 @@
+//! The PARGCN network (DESIGN §2, paper §3.2): Chebyshev graph convolutions on the line graph
+//! of the radius graph, predicting one weight per directed edge. Written once in burn, for
+//! inference here and for training later; it knows the geometry only through the radius
+//! graph's edge list and the unit-cube points.
+
+pub mod cheb_conv;
+pub mod line_graph;
+pub mod pargcn;
+
+pub use cheb_conv::{ChebConv, ChebConvConfig};
+pub use line_graph::LineGraph;
+pub use pargcn::{Pargcn, PargcnConfig, edge_features};

@@ -1,0 +1,156 @@
+//! The PARGCN network (DESIGN §2): edge features e_ij = [p_i, p_i − p_j] on the line graph,
+//! four Chebyshev convolutions 6 → 64 → 64 → 64 → 64 with ReLU and K = 2d + 1, the
+//! concatenation of the input and the four outputs (262 columns), an MLP
+//! 262 → 64 (BatchNorm, ReLU) → 1, and a softmax over each interior point's outgoing edges.
+//! For d = 2 that is 80,641 learnable parameters, the paper's figure.
+//!
+//! The first MLP layer is applied block by block to the input and to each layer's output as
+//! soon as it exists, so the 262-wide concatenation is never held and each activation can be
+//! dropped when the next layer has consumed it.
+
+use super::cheb_conv::{ChebConv, ChebConvConfig};
+use super::line_graph::LineGraph;
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, IndexingUpdateOp, Tensor, TensorData};
+
+/// The network's shape; saved beside every checkpoint.
+#[derive(Config, Debug)]
+pub struct PargcnConfig {
+    /// The training degree d; the convolutions use K = 2d + 1 terms.
+    #[config(default = 2)]
+    pub degree: usize,
+    /// Input features per edge.
+    #[config(default = 6)]
+    pub features: usize,
+    /// Width of every convolution and of the hidden MLP layer.
+    #[config(default = 64)]
+    pub hidden: usize,
+    /// Number of Chebyshev convolutions.
+    #[config(default = 4)]
+    pub layers: usize,
+}
+
+/// The PARGCN model.
+#[derive(Module, Debug)]
+pub struct Pargcn {
+    pub convs: Vec<ChebConv>,
+    /// 262 → 64, applied block by block.
+    pub mlp_in: Linear,
+    pub norm: BatchNorm,
+    pub mlp_out: Linear,
+}
+
+impl PargcnConfig {
+    /// Chebyshev terms K = 2d + 1.
+    pub fn cheb_k(&self) -> usize {
+        2 * self.degree + 1
+    }
+
+    /// Width of the concatenation: input plus every layer's output.
+    pub fn concat_width(&self) -> usize {
+        self.features + self.layers * self.hidden
+    }
+
+    pub fn init(&self, device: &Device) -> Pargcn {
+        let k = self.cheb_k();
+        let convs = (0..self.layers)
+            .map(|l| {
+                let d_in = if l == 0 { self.features } else { self.hidden };
+                ChebConvConfig::new(d_in, self.hidden, k).init(device)
+            })
+            .collect();
+        Pargcn {
+            convs,
+            mlp_in: LinearConfig::new(self.concat_width(), self.hidden).init(device),
+            norm: BatchNormConfig::new(self.hidden).init(device),
+            mlp_out: LinearConfig::new(self.hidden, 1).init(device),
+        }
+    }
+}
+
+impl Pargcn {
+    /// The number of learned parameters, the paper's count: burn's `num_params` also counts
+    /// the BatchNorm running mean and variance, which are statistics, not learned.
+    pub fn parameter_count(&self) -> usize {
+        let running = 2 * self.norm.gamma.shape().num_elements();
+        self.num_params() - running
+    }
+
+    /// The weight logits, one per edge, before the softmax.
+    ///
+    /// # Shapes
+    /// - `features`: [E, 6]
+    /// - output: [E]
+    pub fn logits(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        let weight = self.mlp_in.weight.val();
+        let [width, hidden] = weight.dims();
+        let mut offset = features.dims()[1];
+        let mut z = features
+            .clone()
+            .matmul(weight.clone().slice([0..offset, 0..hidden]));
+        let mut h = features;
+        for conv in &self.convs {
+            h = relu(conv.forward(graph, h));
+            let f = h.dims()[1];
+            z = z + h
+                .clone()
+                .matmul(weight.clone().slice([offset..offset + f, 0..hidden]));
+            offset += f;
+        }
+        debug_assert_eq!(offset, width);
+        if let Some(bias) = &self.mlp_in.bias {
+            z = z + bias.val().unsqueeze_dim(0);
+        }
+        let z = relu(self.norm.forward(z));
+        self.mlp_out.forward(z).squeeze_dim(1)
+    }
+
+    /// The parameterization weights λ_ij, one per edge, positive and summing to 1 over each
+    /// interior point's outgoing edges.
+    ///
+    /// # Shapes
+    /// - `features`: [E, 6]
+    /// - output: [E]
+    pub fn forward(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        segment_softmax(self.logits(graph, features), graph)
+    }
+}
+
+/// Softmax of `logits` over the edges sharing a tail i (each interior point's outgoing edges).
+/// The segment maximum is subtracted for stability; it carries no gradient (softmax is
+/// invariant to it).
+pub fn segment_softmax(logits: Tensor<1>, graph: &LineGraph) -> Tensor<1> {
+    let device = logits.device();
+    let floor = Tensor::<1>::full([graph.points], -1e30f32, &device);
+    let max = floor.select_assign(
+        0,
+        graph.src.clone(),
+        logits.clone().detach(),
+        IndexingUpdateOp::Max,
+    );
+    let shifted = logits - max.select(0, graph.src.clone());
+    let e = shifted.exp();
+    let sums = Tensor::<1>::zeros([graph.points], &device).select_assign(
+        0,
+        graph.src.clone(),
+        e.clone(),
+        IndexingUpdateOp::Add,
+    );
+    e / sums.select(0, graph.src.clone())
+}
+
+/// The edge features e_ij = [p_i, p_i − p_j] (unit-cube frame, f32) of `edges`.
+///
+/// # Shapes
+/// - output: [E, 6]
+pub fn edge_features(points: &[[f64; 3]], edges: &[(u32, u32)], device: &Device) -> Tensor<2> {
+    let mut data = Vec::with_capacity(edges.len() * 6);
+    for &(i, j) in edges {
+        let (p, q) = (points[i as usize], points[j as usize]);
+        data.extend([p[0], p[1], p[2], p[0] - q[0], p[1] - q[1], p[2] - q[2]].map(|x| x as f32));
+    }
+    Tensor::from_data(TensorData::new(data, [edges.len(), 6]), device)
+}

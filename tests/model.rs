@@ -1,0 +1,184 @@
+//! The network's building blocks against independent dense computations: the implicit
+//! line-graph Laplacian, one Chebyshev convolution, the segment softmax, the parameter count.
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use pargcn::geometry::{Cloud, RadiusGraph};
+use pargcn::model::{ChebConvConfig, LineGraph, PargcnConfig, edge_features};
+use pargcn::synth::{CloudSpec, Rng, bezier_cloud};
+
+fn small_graph(seed: u64, interior: usize, radius: f64, device: &Device) -> (Cloud, LineGraph) {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 2,
+            interior,
+            noise: 0.0,
+        },
+        seed,
+    );
+    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).unwrap();
+    let graph = RadiusGraph::build(&cloud, radius).unwrap();
+    let lg = LineGraph::of(&cloud, &graph, device);
+    (cloud, lg)
+}
+
+fn to_vec(t: Tensor<2>) -> Vec<f32> {
+    t.into_data().convert::<f32>().to_vec::<f32>().unwrap()
+}
+
+fn random(rows: usize, cols: usize, rng: &mut Rng, device: &Device) -> Tensor<2> {
+    let data: Vec<f32> = (0..rows * cols)
+        .map(|_| (2.0 * rng.uniform() - 1.0) as f32)
+        .collect();
+    Tensor::from_data(TensorData::new(data, [rows, cols]), device)
+}
+
+/// L̂ = −D^-½ (A + Aᵀ) D^-½ of the explicit directed line graph, dense, in f64.
+fn explicit_laplacian(edges: &[(u32, u32)]) -> Vec<Vec<f64>> {
+    let e = edges.len();
+    let mut w = vec![vec![0.0; e]; e];
+    for (a, &(_, j)) in edges.iter().enumerate() {
+        for (b, &(j2, _)) in edges.iter().enumerate() {
+            if j2 == j {
+                // arc (i, j) → (j, k)
+                w[a][b] += 1.0;
+                w[b][a] += 1.0;
+            }
+        }
+    }
+    let d: Vec<f64> = w.iter().map(|row| row.iter().sum::<f64>()).collect();
+    let s: Vec<f64> = d
+        .iter()
+        .map(|&x| if x > 0.0 { 1.0 / x.sqrt() } else { 0.0 })
+        .collect();
+    (0..e)
+        .map(|a| (0..e).map(|b| -s[a] * w[a][b] * s[b]).collect())
+        .collect()
+}
+
+fn dense_apply(l: &[Vec<f64>], x: &[f64], cols: usize) -> Vec<f64> {
+    let e = l.len();
+    let mut y = vec![0.0; e * cols];
+    for a in 0..e {
+        for b in 0..e {
+            if l[a][b] != 0.0 {
+                for c in 0..cols {
+                    y[a * cols + c] += l[a][b] * x[b * cols + c];
+                }
+            }
+        }
+    }
+    y
+}
+
+#[test]
+fn implicit_laplacian_equals_the_explicit_line_graph() {
+    let device = Device::flex();
+    let mut rng = Rng::new(1);
+    for seed in 0..3 {
+        let (_, lg) = small_graph(seed, 25, 0.3, &device);
+        assert!(lg.len() > 100);
+        let l = explicit_laplacian(&lg.edges);
+        let x = random(lg.len(), 3, &mut rng, &device);
+        let xs: Vec<f64> = to_vec(x.clone()).into_iter().map(f64::from).collect();
+        let expected = dense_apply(&l, &xs, 3);
+        let got = to_vec(lg.laplacian(x));
+        let scale = expected.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (g, e) in got.iter().zip(&expected) {
+            assert!((f64::from(*g) - e).abs() <= 1e-5 * scale, "{g} vs {e}");
+        }
+    }
+}
+
+#[test]
+fn one_chebconv_equals_the_dense_recursion() {
+    let device = Device::flex();
+    let mut rng = Rng::new(2);
+    let (_, lg) = small_graph(4, 20, 0.3, &device);
+    let (f_in, f_out, k) = (3, 4, 5);
+    let conv = ChebConvConfig::new(f_in, f_out, k).init(&device);
+    let x = random(lg.len(), f_in, &mut rng, &device);
+    let got = to_vec(conv.forward(&lg, x.clone()));
+    // Dense: T_0 = X, T_1 = L̂X, T_k = 2 L̂ T_{k−1} − T_{k−2}; Y = Σ T_k Θ_k + b (faer matrices).
+    let e = lg.len();
+    let l = explicit_laplacian(&lg.edges);
+    let lm = faer::Mat::from_fn(e, e, |a, b| l[a][b]);
+    let xs = to_vec(x);
+    let xm = faer::Mat::from_fn(e, f_in, |a, c| f64::from(xs[a * f_in + c]));
+    let theta: Vec<faer::Mat<f64>> = conv
+        .terms
+        .iter()
+        .map(|t| {
+            let w = to_vec(t.weight.val());
+            faer::Mat::from_fn(f_in, f_out, |r, c| f64::from(w[r * f_out + c]))
+        })
+        .collect();
+    let bias = conv
+        .bias
+        .val()
+        .into_data()
+        .convert::<f32>()
+        .to_vec::<f32>()
+        .unwrap();
+    let mut t_prev = xm.clone();
+    let mut t_cur = &lm * &xm;
+    let mut y = &t_prev * &theta[0] + &t_cur * &theta[1];
+    for th in &theta[2..] {
+        let t_next = (&lm * &t_cur) * faer::Scale(2.0) - &t_prev;
+        y = y + &t_next * th;
+        t_prev = t_cur;
+        t_cur = t_next;
+    }
+    let scale = (0..e)
+        .flat_map(|a| (0..f_out).map(move |c| (a, c)))
+        .fold(0.0f64, |m, (a, c)| m.max(y[(a, c)].abs()));
+    for a in 0..e {
+        for c in 0..f_out {
+            let expected = y[(a, c)] + f64::from(bias[c]);
+            let g = f64::from(got[a * f_out + c]);
+            assert!(
+                (g - expected).abs() <= 1e-5 * scale.max(1.0),
+                "{g} vs {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn weights_are_a_softmax_over_each_neighbourhood() {
+    let device = Device::flex();
+    let (cloud, lg) = small_graph(7, 60, 0.3, &device);
+    let model = PargcnConfig::new().init(&device).valid();
+    let features = edge_features(&cloud.points, &lg.edges, &device);
+    let w = model
+        .forward(&lg, features)
+        .into_data()
+        .convert::<f32>()
+        .to_vec::<f32>()
+        .unwrap();
+    assert_eq!(w.len(), lg.len());
+    let mut sums = vec![0.0f64; cloud.len()];
+    for (&(i, _), &x) in lg.edges.iter().zip(&w) {
+        assert!(x > 0.0 && x.is_finite());
+        sums[i as usize] += f64::from(x);
+    }
+    for &i in &cloud.interior {
+        assert!(
+            (sums[i as usize] - 1.0).abs() < 1e-5,
+            "point {i}: {}",
+            sums[i as usize]
+        );
+    }
+}
+
+#[test]
+fn the_degree_2_network_has_the_papers_80641_parameters() {
+    let device = Device::flex();
+    let config = PargcnConfig::new();
+    assert_eq!(config.cheb_k(), 5);
+    assert_eq!(config.concat_width(), 262);
+    let model = config.init(&device);
+    assert_eq!(model.parameter_count(), 80_641);
+    // burn's count adds the 2 × 64 BatchNorm running statistics.
+    assert_eq!(model.num_params(), 80_641 + 128);
+}
