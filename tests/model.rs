@@ -182,3 +182,124 @@ fn the_degree_2_network_has_the_papers_80641_parameters() {
     // burn's count adds the 2 × 64 BatchNorm running statistics.
     assert_eq!(model.num_params(), 80_641 + 128);
 }
+
+mod checkpoints {
+    use super::*;
+    use pargcn::model::checkpoint::{CheckpointError, ModelInfo, load, save};
+
+    fn info() -> ModelInfo {
+        ModelInfo {
+            name: "test".into(),
+            version: "1".into(),
+            degree: 0,
+            cheb_k: 0,
+            radius: 0.2,
+            features: String::new(),
+            laplacian: String::new(),
+            hidden: 0,
+            layers: 0,
+            parameter_count: 0,
+            train: serde_json::Value::Null,
+            metrics: serde_json::Value::Null,
+            created: String::new(),
+            sha256: String::new(),
+        }
+    }
+
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("pargcn-test-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn save_then_load_gives_identical_outputs() {
+        let device = Device::flex();
+        let config = PargcnConfig::new();
+        let model = config.init(&device).valid();
+        let dir = scratch("roundtrip");
+        let saved = save(&dir, &model, &config, info()).unwrap();
+        assert_eq!(saved.parameter_count, 80_641);
+        assert_eq!(saved.cheb_k, 5);
+        assert_eq!(saved.sha256.len(), 64);
+        let loaded = load(&dir, &device).unwrap();
+        assert_eq!(loaded.info, saved);
+        let (cloud, lg) = small_graph(3, 40, 0.3, &device);
+        let f = edge_features(&cloud.points, &lg.edges, &device);
+        let a = model
+            .forward(&lg, f.clone())
+            .into_data()
+            .convert::<f32>()
+            .to_vec::<f32>()
+            .unwrap();
+        let b = loaded
+            .model
+            .forward(&lg, f)
+            .into_data()
+            .convert::<f32>()
+            .to_vec::<f32>()
+            .unwrap();
+        assert_eq!(a, b);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_corrupt_record_or_tampered_metadata_is_refused() {
+        let device = Device::flex();
+        let config = PargcnConfig::new();
+        let model = config.init(&device);
+        let dir = scratch("tamper");
+        save(&dir, &model, &config, info()).unwrap();
+        let mpk = dir.join("model.mpk");
+        let json = dir.join("model.json");
+        let (good_mpk, good_json) = (
+            std::fs::read(&mpk).unwrap(),
+            std::fs::read_to_string(&json).unwrap(),
+        );
+
+        let mut bad = good_mpk.clone();
+        let mid = bad.len() / 2;
+        bad[mid] ^= 0x40;
+        std::fs::write(&mpk, &bad).unwrap();
+        assert!(matches!(
+            load(&dir, &device),
+            Err(CheckpointError::Corrupt { .. })
+        ));
+        std::fs::write(&mpk, &good_mpk).unwrap();
+
+        for (from, to, expect) in [
+            ("\"degree\": 2", "\"degree\": 3", "cheb_k"),
+            ("line-graph", "random-walk", "laplacian"),
+            (
+                "\"parameter_count\": 80641",
+                "\"parameter_count\": 80000",
+                "parameter_count",
+            ),
+        ] {
+            assert!(good_json.contains(from), "{from}");
+            std::fs::write(&json, good_json.replace(from, to)).unwrap();
+            match load(&dir, &device) {
+                Err(CheckpointError::Convention { field, .. }) => assert_eq!(field, expect),
+                other => panic!("{from} -> {to}: {other:?}"),
+            }
+        }
+        // A consistent but different degree: the record does not fit the network.
+        std::fs::write(
+            &json,
+            good_json
+                .replace("\"degree\": 2", "\"degree\": 3")
+                .replace("\"cheb_k\": 5", "\"cheb_k\": 7"),
+        )
+        .unwrap();
+        assert!(matches!(
+            load(&dir, &device),
+            Err(CheckpointError::Record { .. })
+        ));
+        std::fs::write(&json, "{ not json").unwrap();
+        assert!(matches!(
+            load(&dir, &device),
+            Err(CheckpointError::Metadata { .. })
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -4,6 +4,7 @@
 //! graph's edge list and the unit-cube points.
 
 pub mod cheb_conv;
+pub mod checkpoint;
 pub mod line_graph;
 pub mod pargcn;
 
