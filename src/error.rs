@@ -50,6 +50,11 @@ pub enum Error {
     SingularFit { unknowns: usize },
     /// The requested weight method is not available in this build or with these models.
     MethodUnavailable { method: String, reason: String },
+    /// The request names a model that is not loaded.
+    UnknownModel {
+        requested: String,
+        available: Vec<String>,
+    },
     /// The sparse solve failed numerically (a singular system that the reachability
     /// check did not predict).
     SolveFailed { reason: String },
@@ -73,6 +78,7 @@ impl Error {
             Error::SingularFit { .. } => "singular-fit",
             Error::MethodUnavailable { .. } => "method-unavailable",
             Error::SolveFailed { .. } => "solve-failed",
+            Error::UnknownModel { .. } => "unknown-model",
         }
     }
 
@@ -97,6 +103,7 @@ impl Error {
             Error::UnderdeterminedFit { .. } | Error::SingularFit { .. } => "fit".into(),
             Error::MethodUnavailable { .. } => "method".into(),
             Error::SolveFailed { .. } => "points".into(),
+            Error::UnknownModel { .. } => "model".into(),
         }
     }
 }
@@ -172,6 +179,18 @@ impl fmt::Display for Error {
             Error::SolveFailed { reason } => {
                 write!(f, "the parameter system could not be solved: {reason}")
             }
+            Error::UnknownModel {
+                requested,
+                available,
+            } => write!(
+                f,
+                "model '{requested}' is not loaded; available: {}",
+                if available.is_empty() {
+                    "none".to_string()
+                } else {
+                    available.join(", ")
+                }
+            ),
         }
     }
 }

@@ -2,8 +2,11 @@
 //! Table-1 layout, benchmark the stages. Every subcommand calls the library; nothing here
 //! computes.
 
+use burn::tensor::Device;
 use clap::{Parser, Subcommand};
-use pargcn::pipeline::{MethodName, Request, parameterize};
+use pargcn::model::checkpoint::{ModelInfo, load, save};
+use pargcn::model::{Models, PargcnConfig};
+use pargcn::pipeline::{MethodName, Request, parameterize_with};
 use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,12 +41,43 @@ enum Command {
         /// Pretty-print the response.
         #[arg(long)]
         pretty: bool,
+        /// Directory of models (`<name>/<version>/model.json` + `model.mpk`) for
+        /// `"method": "pargcn"`; the request's `model` picks one.
+        #[arg(long, env = "PARGCN_MODELS")]
+        models: Option<PathBuf>,
     },
+    /// Create or inspect model checkpoints.
+    #[command(subcommand)]
+    Model(ModelCommand),
     /// Mean Bézier MSE of each method, with and without post-processing, on synthetic clouds
     /// of degree 2..5 (exact and noisy: the paper's Table 1, rows a and b) or on case files.
     Eval(pargcn::eval::EvalArgs),
     /// Time each stage and the whole pipeline at several sizes, with peak memory.
     Bench(pargcn::bench::BenchArgs),
+}
+
+#[derive(Subcommand)]
+enum ModelCommand {
+    /// Write a freshly initialised (untrained) network as a checkpoint.
+    Init {
+        /// The training degree d (K = 2d + 1 Chebyshev terms).
+        #[arg(long, default_value_t = 2)]
+        degree: usize,
+        /// The checkpoint directory, e.g. models/pargcn-d2/0.
+        #[arg(long)]
+        out: PathBuf,
+        /// Name recorded in model.json (default: the directory's parent's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Version recorded in model.json (default: the directory's name).
+        #[arg(long)]
+        version: Option<String>,
+    },
+    /// Print a checkpoint's metadata (after verifying it).
+    Info {
+        /// The checkpoint directory.
+        dir: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -59,7 +93,9 @@ fn main() -> ExitCode {
             radius,
             postprocess,
             pretty,
-        } => run_parameterize(&file, method, radius, postprocess, pretty),
+            models,
+        } => run_parameterize(&file, method, radius, postprocess, pretty, models),
+        Command::Model(command) => run_model(command),
         Command::Eval(args) => pargcn::eval::main(&args),
         Command::Bench(args) => pargcn::bench::main(&args),
     };
@@ -78,6 +114,7 @@ fn run_parameterize(
     radius: Option<f64>,
     postprocess: Option<bool>,
     pretty: bool,
+    models: Option<PathBuf>,
 ) -> Result<(), String> {
     let text = if file == "-" {
         let mut s = String::new();
@@ -100,8 +137,18 @@ fn run_parameterize(
     if postprocess.is_some() {
         request.postprocess = postprocess;
     }
-    let response =
-        parameterize(&request).map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
+    let models = match &models {
+        Some(dir) => {
+            let (models, broken) = Models::load_dir(dir, &Device::flex());
+            for (path, e) in broken {
+                eprintln!("warning: skipping {}: {e}", path.display());
+            }
+            models
+        }
+        None => Models::default(),
+    };
+    let response = parameterize_with(&request, &models)
+        .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
     let out = if pretty {
         serde_json::to_string_pretty(&response)
     } else {
@@ -109,4 +156,60 @@ fn run_parameterize(
     };
     println!("{}", out.map_err(|e| e.to_string())?);
     Ok(())
+}
+
+fn run_model(command: ModelCommand) -> Result<(), String> {
+    let device = Device::flex();
+    match command {
+        ModelCommand::Init {
+            degree,
+            out,
+            name,
+            version,
+        } => {
+            if !(1..=10).contains(&degree) {
+                return Err(format!("--degree must be in 1..=10, got {degree}"));
+            }
+            let component = |p: Option<&std::path::Path>| {
+                p.and_then(|p| p.file_name())
+                    .map(|s| s.to_string_lossy().into_owned())
+            };
+            let config = PargcnConfig::new().with_degree(degree);
+            let model = config.init(&device);
+            let info = ModelInfo {
+                name: name
+                    .or_else(|| component(out.parent()))
+                    .unwrap_or_else(|| format!("pargcn-d{degree}")),
+                version: version
+                    .or_else(|| component(Some(&out)))
+                    .unwrap_or_else(|| "0".into()),
+                degree,
+                cheb_k: config.cheb_k(),
+                radius: pargcn::pipeline::DEFAULT_RADIUS,
+                features: String::new(),
+                laplacian: String::new(),
+                hidden: config.hidden,
+                layers: config.layers,
+                parameter_count: 0,
+                train: serde_json::json!({ "trained": false, "note": "freshly initialised by `pargcn model init`" }),
+                metrics: serde_json::Value::Null,
+                created: String::new(),
+                sha256: String::new(),
+            };
+            let info = save(&out, &model, &config, info).map_err(|e| e.to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?
+            );
+            Ok(())
+        }
+        ModelCommand::Info { dir } => {
+            let checkpoint = load(&dir, &device).map_err(|e| e.to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&checkpoint.info).map_err(|e| e.to_string())?
+            );
+            Ok(())
+        }
+    }
 }

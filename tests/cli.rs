@@ -155,3 +155,48 @@ fn bench_prints_its_table() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("peak MiB") && text.contains("BiCGSTAB"));
 }
+
+#[test]
+fn model_init_info_and_pargcn_parameterize() {
+    let dir = std::env::temp_dir().join(format!("pargcn-cli-models-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("pargcn-d2").join("7");
+    let init = pargcn()
+        .args(["model", "init", "--degree", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        init.status.success(),
+        "{}",
+        String::from_utf8_lossy(&init.stderr)
+    );
+    let info = pargcn().args(["model", "info"]).arg(&out).output().unwrap();
+    assert!(info.status.success());
+    let meta: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(meta["parameter_count"], 80_641);
+    assert_eq!(
+        (meta["name"].as_str(), meta["version"].as_str()),
+        (Some("pargcn-d2"), Some("7"))
+    );
+    let run = pargcn()
+        .args([
+            "parameterize",
+            &shiphull(),
+            "--method",
+            "pargcn",
+            "--models",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let response: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(response["model"]["version"], "7");
+    assert_eq!(response["params"].as_array().unwrap().len(), 264);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -23,7 +23,7 @@ fn small_graph(seed: u64, interior: usize, radius: f64, device: &Device) -> (Clo
 }
 
 fn to_vec(t: Tensor<2>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().unwrap()
+    t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
 }
 
 fn random(rows: usize, cols: usize, rng: &mut Rng, device: &Device) -> Tensor<2> {
@@ -300,6 +300,102 @@ mod checkpoints {
             load(&dir, &device),
             Err(CheckpointError::Metadata { .. })
         ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+mod pipeline {
+    use super::*;
+    use pargcn::model::Models;
+    use pargcn::model::checkpoint::{ModelInfo, load, save};
+    use pargcn::pipeline::{MethodName, Request, parameterize_with};
+
+    fn models_dir(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("pargcn-models-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let device = Device::flex();
+        let config = PargcnConfig::new();
+        let info = ModelInfo {
+            name: "pargcn-d2".into(),
+            version: "0".into(),
+            degree: 2,
+            cheb_k: 5,
+            radius: 0.2,
+            features: String::new(),
+            laplacian: String::new(),
+            hidden: 64,
+            layers: 4,
+            parameter_count: 0,
+            train: serde_json::Value::Null,
+            metrics: serde_json::Value::Null,
+            created: String::new(),
+            sha256: String::new(),
+        };
+        save(
+            &dir.join("pargcn-d2/0"),
+            &config.init(&device),
+            &config,
+            info.clone(),
+        )
+        .unwrap();
+        save(
+            &dir.join("pargcn-d2/3"),
+            &config.init(&device),
+            &config,
+            ModelInfo {
+                version: "3".into(),
+                ..info
+            },
+        )
+        .unwrap();
+        dir
+    }
+
+    #[test]
+    fn pargcn_parameterizes_the_ship_hull_with_an_untrained_model() {
+        let dir = models_dir("hull");
+        let (models, broken) = Models::load_dir(&dir, &Device::flex());
+        assert!(broken.is_empty());
+        assert_eq!(models.names(), vec!["pargcn-d2@0", "pargcn-d2@3"]);
+        let path = format!(
+            "{}/../shared/cases/real/shiphull-264.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let mut request: Request =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        request.method = MethodName::Pargcn;
+        let response = parameterize_with(&request, &models).unwrap();
+        assert_eq!(response.params.len(), 264);
+        assert!(
+            response
+                .params
+                .iter()
+                .all(|q| (0.0..=1.0).contains(&q[0]) && (0.0..=1.0).contains(&q[1]))
+        );
+        assert!(response.mse.unwrap().is_finite());
+        // The highest version is the default; a version can be named.
+        assert_eq!(response.model.as_ref().unwrap().version, "3");
+        request.model = Some("pargcn-d2@0".into());
+        assert_eq!(
+            parameterize_with(&request, &models)
+                .unwrap()
+                .model
+                .unwrap()
+                .version,
+            "0"
+        );
+        request.model = Some("pargcn-d9".into());
+        let e = parameterize_with(&request, &models).unwrap_err();
+        assert_eq!((e.kind(), e.field().as_str()), ("unknown-model", "model"));
+        assert!(e.to_string().contains("pargcn-d2@3"), "{e}");
+        // A broken checkpoint is reported and the others still load.
+        std::fs::write(dir.join("pargcn-d2/0/model.mpk"), b"garbage").unwrap();
+        let (models, broken) = Models::load_dir(&dir, &Device::flex());
+        assert_eq!(
+            (models.names(), broken.len()),
+            (vec!["pargcn-d2@3".to_string()], 1)
+        );
+        assert!(load(&dir.join("pargcn-d2/3"), &Device::flex()).is_ok());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

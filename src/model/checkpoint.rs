@@ -123,6 +123,8 @@ impl std::error::Error for CheckpointError {}
 pub struct Checkpoint {
     pub info: ModelInfo,
     pub model: Pargcn,
+    /// Where the model's tensors live; inputs must be built there.
+    pub device: Device,
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -276,5 +278,6 @@ pub fn from_parts(
     Ok(Checkpoint {
         info,
         model: model.valid(),
+        device: device.clone(),
     })
 }

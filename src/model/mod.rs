@@ -5,9 +5,14 @@
 
 pub mod cheb_conv;
 pub mod checkpoint;
+pub mod inference;
 pub mod line_graph;
 pub mod pargcn;
+pub mod registry;
 
 pub use cheb_conv::{ChebConv, ChebConvConfig};
+pub use checkpoint::Checkpoint;
+pub use inference::network_weights;
 pub use line_graph::LineGraph;
 pub use pargcn::{Pargcn, PargcnConfig, edge_features};
+pub use registry::Models;

@@ -7,16 +7,28 @@ pub mod run;
 
 pub use request::{Boundary, BoundaryMode, CorrectionRequest, FitRequest, MethodName, Request};
 pub use response::Response;
-pub use run::{DEFAULT_RADIUS, Diagnostics, Method, Options, Outcome, Timings, run};
+pub use run::{DEFAULT_RADIUS, Diagnostics, Method, Options, Outcome, Timings, run, run_with};
 
 use crate::error::Result;
+use crate::model::Models;
 use std::time::Instant;
 
-/// Validates `request`, runs the pipeline and builds the response.
+/// Validates `request`, runs the pipeline and builds the response (closed-form methods only;
+/// `pargcn` needs [`parameterize_with`]).
 pub fn parameterize(request: &Request) -> Result<Response> {
+    parameterize_with(request, &Models::default())
+}
+
+/// [`parameterize`] with `models` for `"method": "pargcn"` (`model` picks one by `name` or
+/// `name@version`).
+pub fn parameterize_with(request: &Request, models: &Models) -> Result<Response> {
     let start = Instant::now();
     let (cloud, options) = request.prepare()?;
-    let outcome = run(&cloud, &options)?;
+    let checkpoint = match options.method {
+        Method::Pargcn => Some(models.select(request.model.as_deref())?),
+        Method::Closed(_) => None,
+    };
+    let outcome = run_with(&cloud, &options, checkpoint)?;
     let mut response = Response::new(
         outcome,
         &cloud.frame,
@@ -26,6 +38,10 @@ pub fn parameterize(request: &Request) -> Result<Response> {
         options.fit.as_ref(),
         request.true_uv.as_deref(),
     );
+    response.model = checkpoint.map(|c| response::ModelRef {
+        name: c.info.name.clone(),
+        version: c.info.version.clone(),
+    });
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
     Ok(response)
 }

@@ -8,6 +8,7 @@ use crate::geometry::Role;
 use crate::geometry::{
     Cloud, RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params_with_ordering,
 };
+use crate::model::{Checkpoint, network_weights};
 use std::time::Instant;
 
 /// The default radius r of the radius graph (unit-cube frame), as in the paper.
@@ -116,6 +117,11 @@ fn ms(since: Instant) -> f64 {
 
 /// Runs the pipeline on `cloud`.
 pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
+    run_with(cloud, options, None)
+}
+
+/// [`run`] with the network `model` for `Method::Pargcn`.
+pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) -> Result<Outcome> {
     if let Some(spec) = &options.fit {
         spec.validate()?;
     }
@@ -123,16 +129,16 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
         c.validate()?;
     }
     let start = Instant::now();
-    let method = match options.method {
-        Method::Closed(w) => w,
-        Method::Pargcn => {
+    let network = match (options.method, model) {
+        (Method::Pargcn, None) => {
             return Err(Error::MethodUnavailable {
                 method: "pargcn".into(),
-                reason:
-                    "no trained network is available in this build yet; use lpsp, recd or uniform"
-                        .into(),
+                reason: "no model is loaded; pass a model directory or use lpsp, recd or uniform"
+                    .into(),
             });
         }
+        (Method::Pargcn, Some(m)) => Some(m),
+        (Method::Closed(_), _) => None,
     };
     let mut timings = Timings::default();
     let t = Instant::now();
@@ -141,7 +147,11 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     timings.graph = ms(t);
 
     let t = Instant::now();
-    let weights = Weights::compute(method, cloud, &graph);
+    let weights = match (options.method, network) {
+        (Method::Closed(w), _) => Weights::compute(w, cloud, &graph),
+        (Method::Pargcn, Some(m)) => network_weights(m, cloud, &graph),
+        (Method::Pargcn, None) => unreachable!("checked above"),
+    };
     timings.weights = ms(t);
 
     let t = Instant::now();

@@ -1,0 +1,103 @@
+//! The models a process can use: every `<name>/<version>/` checkpoint under a directory,
+//! chosen per request as `name` or `name@version`. (Reloading and the embedded default
+//! arrive with the server and training issues.)
+
+use super::checkpoint::{Checkpoint, CheckpointError, load};
+use crate::error::{Error, Result};
+use burn::tensor::Device;
+use std::path::{Path, PathBuf};
+
+/// The name of the default model, used when a request names none.
+pub const DEFAULT_MODEL: &str = "pargcn-d2";
+
+/// Loaded, verified checkpoints.
+#[derive(Debug, Clone, Default)]
+pub struct Models {
+    pub entries: Vec<Checkpoint>,
+}
+
+impl Models {
+    /// Loads every `<dir>/<name>/<version>/model.json` checkpoint; broken ones are returned
+    /// beside the good ones, so that one bad file does not hide the rest.
+    pub fn load_dir(dir: &Path, device: &Device) -> (Models, Vec<(PathBuf, CheckpointError)>) {
+        let mut models = Models::default();
+        let mut broken = Vec::new();
+        let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .flat_map(|name| {
+                std::fs::read_dir(name.path())
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                    .map(|v| v.path())
+            })
+            .filter(|v| v.join("model.json").is_file())
+            .collect();
+        dirs.sort();
+        for d in dirs {
+            match load(&d, device) {
+                Ok(c) => models.entries.push(c),
+                Err(e) => broken.push((d, e)),
+            }
+        }
+        (models, broken)
+    }
+
+    /// The model a request names (`name` or `name@version`; the highest version of a name),
+    /// or the default: the highest version of [`DEFAULT_MODEL`], else of the first name.
+    pub fn select(&self, spec: Option<&str>) -> Result<&Checkpoint> {
+        let unavailable = |reason: String| Error::MethodUnavailable {
+            method: "pargcn".into(),
+            reason,
+        };
+        if self.entries.is_empty() {
+            return Err(unavailable(
+                "no model is loaded; pass a model directory (`--models DIR`, holding <name>/<version>/model.json) or use lpsp, recd or uniform".into(),
+            ));
+        }
+        let (name, version) = match spec {
+            Some(s) => match s.split_once('@') {
+                Some((n, v)) => (n.to_string(), Some(v.to_string())),
+                None => (s.to_string(), None),
+            },
+            None => {
+                let name = if self.entries.iter().any(|c| c.info.name == DEFAULT_MODEL) {
+                    DEFAULT_MODEL
+                } else {
+                    &self.entries[0].info.name
+                };
+                (name.to_string(), None)
+            }
+        };
+        let found = self
+            .entries
+            .iter()
+            .filter(|c| {
+                c.info.name == name && version.as_ref().is_none_or(|v| &c.info.version == v)
+            })
+            .max_by(|a, b| version_order(&a.info.version, &b.info.version));
+        found.ok_or_else(|| Error::UnknownModel {
+            requested: spec.unwrap_or(&name).to_string(),
+            available: self.names(),
+        })
+    }
+
+    /// `name@version` of every loaded model.
+    pub fn names(&self) -> Vec<String> {
+        self.entries
+            .iter()
+            .map(|c| format!("{}@{}", c.info.name, c.info.version))
+            .collect()
+    }
+}
+
+/// Versions compare numerically when both are numbers, else as text.
+fn version_order(a: &str, b: &str) -> std::cmp::Ordering {
+    match (a.parse::<u64>(), b.parse::<u64>()) {
+        (Ok(x), Ok(y)) => x.cmp(&y),
+        _ => a.cmp(b),
+    }
+}
