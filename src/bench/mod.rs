@@ -13,6 +13,8 @@ use crate::geometry::{
 use crate::pipeline::{Method, Options, run};
 use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
+
+pub mod network;
 use std::time::Instant;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -29,6 +31,10 @@ pub struct BenchArgs {
     /// Run one size in this process and print its JSON row (used by the parent run).
     #[arg(long, hide = true)]
     pub one: Option<usize>,
+    /// Benchmark the PARGCN network (forward, forward + backward, `pargcn` end to end)
+    /// instead of the closed-form pipeline.
+    #[arg(long)]
+    pub network: bool,
 }
 
 /// One size's measurements, milliseconds.
@@ -62,12 +68,12 @@ pub struct SizeRow {
     pub peak_mib: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
-fn peak_mib() -> f64 {
+pub(crate) fn peak_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
@@ -197,6 +203,9 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
 }
 
 pub fn main(args: &BenchArgs) -> Result<(), String> {
+    if args.network {
+        return network_main(args);
+    }
     if let Some(n) = args.one {
         let row = measure(n, args.reps)?;
         println!(
@@ -289,6 +298,45 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
             r.bicgstab_residual,
             r.auto
         );
+    }
+    Ok(())
+}
+
+fn network_main(args: &BenchArgs) -> Result<(), String> {
+    if let Some(n) = args.one {
+        let row = network::measure_network(n)?;
+        println!(
+            "{}",
+            serde_json::to_string(&row).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    for &n in &args.sizes {
+        eprintln!("bench --network: n = {n} ...");
+        let out = std::process::Command::new(&exe)
+            .args(["bench", "--network", "--one", &n.to_string()])
+            .output()
+            .map_err(|e| e.to_string())?;
+        if !out.status.success() {
+            return Err(format!(
+                "network bench at n = {n} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        rows.push(
+            serde_json::from_slice::<network::NetworkRow>(&out.stdout)
+                .map_err(|e| e.to_string())?,
+        );
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+        );
+    } else {
+        network::print(&rows);
     }
     Ok(())
 }

@@ -1,0 +1,155 @@
+//! `pargcn bench --network`: the PARGCN network's forward pass (inference), forward + backward
+//! (what one training step costs, through the surrogate Σ λ·g), and the whole `pargcn`
+//! pipeline with an untrained model, with the peak memory of each size.
+
+use super::{median, peak_mib};
+use crate::geometry::{Cloud, RadiusGraph};
+use crate::model::checkpoint::{Checkpoint, FEATURES, LAPLACIAN, ModelInfo};
+use crate::model::{LineGraph, PargcnConfig, edge_features};
+use crate::pipeline::{Method, Options, run_with};
+use crate::synth::{CloudSpec, bezier_cloud};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// One size's network measurements, milliseconds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NetworkRow {
+    pub interior: usize,
+    pub edges: usize,
+    pub reps: usize,
+    pub forward: f64,
+    /// Forward + backward on the autodiff device; absent above 20k points.
+    pub forward_backward: Option<f64>,
+    /// `pargcn` + post-processing + bicubic Bézier, end to end.
+    pub pipeline: f64,
+    pub peak_mib: f64,
+}
+
+fn sync(t: Tensor<1>) -> f32 {
+    t.sum().into_scalar::<f32>()
+}
+
+/// Measures one size in this process.
+pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
+    let radius = 0.2 * (200.0 / interior as f64).sqrt();
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 2,
+            interior,
+            noise: 0.0,
+        },
+        42,
+    );
+    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).map_err(|e| e.to_string())?;
+    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
+    let reps = if interior <= 1_000 {
+        20
+    } else if interior <= 5_000 {
+        5
+    } else {
+        1
+    };
+    let device = Device::flex();
+    let config = PargcnConfig::new();
+    let model = config.init(&device).valid();
+    let lg = LineGraph::of(&cloud, &graph, &device);
+    let features = edge_features(&cloud.points, &lg.edges, &device);
+    sync(model.forward(&lg, features.clone()));
+    let forward = median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                sync(model.forward(&lg, features.clone()));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    );
+
+    let forward_backward = (interior <= 20_000).then(|| {
+        let ad = Device::flex().autodiff();
+        let trainable = config.init(&ad);
+        let lg = LineGraph::of(&cloud, &graph, &ad);
+        let features = edge_features(&cloud.points, &lg.edges, &ad);
+        let g: Vec<f32> = (0..lg.len())
+            .map(|e| ((e * 7919) % 13) as f32 / 13.0 - 0.5)
+            .collect();
+        let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &ad);
+        let step = || {
+            let t = Instant::now();
+            let lambda = trainable.forward(&lg, features.clone());
+            let grads = (lambda * g.clone()).sum().backward();
+            let w = trainable.mlp_out.weight.val();
+            let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
+            t.elapsed().as_secs_f64() * 1e3
+        };
+        step();
+        median((0..reps).map(|_| step()).collect())
+    });
+
+    let checkpoint = Checkpoint {
+        info: ModelInfo {
+            name: "bench".into(),
+            version: "0".into(),
+            degree: config.degree,
+            cheb_k: config.cheb_k(),
+            radius,
+            features: FEATURES.into(),
+            laplacian: LAPLACIAN.into(),
+            hidden: config.hidden,
+            layers: config.layers,
+            parameter_count: model.parameter_count(),
+            train: serde_json::Value::Null,
+            metrics: serde_json::Value::Null,
+            created: String::new(),
+            sha256: String::new(),
+        },
+        model,
+        device,
+    };
+    let options = Options {
+        method: Method::Pargcn,
+        radius,
+        closest: false,
+        ..Options::default()
+    };
+    let pipeline = median(
+        (0..reps.min(5))
+            .map(|_| {
+                let t = Instant::now();
+                let _ = run_with(&cloud, &options, Some(&checkpoint));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    );
+    Ok(NetworkRow {
+        interior,
+        edges: graph.edge_count(),
+        reps,
+        forward,
+        forward_backward,
+        pipeline,
+        peak_mib: peak_mib(),
+    })
+}
+
+/// Prints the network table.
+pub fn print(rows: &[NetworkRow]) {
+    println!(
+        "PARGCN network (d = 2, untrained), median ms (synthetic d = 2 cloud, r = 0.2·√(200/n))"
+    );
+    println!(
+        "{:>8} {:>9} {:>6} {:>11} {:>15} {:>14} {:>9}",
+        "n", "edges", "reps", "forward", "fwd+backward", "pargcn e2e", "peak MiB"
+    );
+    for r in rows {
+        let fb = r
+            .forward_backward
+            .map_or("-".to_string(), |x| format!("{x:.1}"));
+        println!(
+            "{:>8} {:>9} {:>6} {:>11.1} {:>15} {:>14.1} {:>9.1}",
+            r.interior, r.edges, r.reps, r.forward, fb, r.pipeline, r.peak_mib
+        );
+    }
+}
