@@ -99,6 +99,12 @@ fn one_chebconv_equals_the_dense_recursion() {
     let conv = ChebConvConfig::new(f_in, f_out, k).init(&device);
     let x = random(lg.len(), f_in, &mut rng, &device);
     let got = to_vec(conv.forward(&lg, x.clone()));
+    // The stacked (small clouds) and accumulated (large clouds) evaluations agree.
+    let stacked = to_vec(conv.forward_stacked(&lg, x.clone()));
+    let accumulated = to_vec(conv.forward_accumulated(&lg, x.clone()));
+    for (a, b) in stacked.iter().zip(&accumulated) {
+        assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
+    }
     // Dense: T_0 = X, T_1 = L̂X, T_k = 2 L̂ T_{k−1} − T_{k−2}; Y = Σ T_k Θ_k + b (faer matrices).
     let e = lg.len();
     let l = explicit_laplacian(&lg.edges);

@@ -44,13 +44,49 @@ impl ChebConvConfig {
     }
 }
 
+/// Below this many floats (E·K·F_in) the K terms are stacked into one [E, K·F_in] matrix and
+/// multiplied once: one large GEMM instead of K small ones. Above it they are accumulated term
+/// by term, so that large clouds never hold the K·F-wide matrix (DESIGN §2).
+pub const STACK_LIMIT: usize = 16 << 20;
+
 impl ChebConv {
+    /// The same sum with the terms stacked: [T_0X, …, T_{K−1}X] · [Θ_0; …; Θ_{K−1}] + b.
+    pub fn forward_stacked(&self, graph: &LineGraph, x: Tensor<2>) -> Tensor<2> {
+        let mut terms = Vec::with_capacity(self.terms.len());
+        terms.push(x.clone());
+        if self.terms.len() > 1 {
+            let mut previous = x;
+            let mut current = graph.laplacian(previous.clone());
+            terms.push(current.clone());
+            for _ in 2..self.terms.len() {
+                let next = graph.laplacian(current.clone()).mul_scalar(2.0) - previous;
+                terms.push(next.clone());
+                previous = current;
+                current = next;
+            }
+        }
+        let weights = Tensor::cat(self.terms.iter().map(|t| t.weight.val()).collect(), 0);
+        Tensor::cat(terms, 1).matmul(weights) + self.bias.val().unsqueeze_dim(0)
+    }
+
     /// # Shapes
     /// - `x`: [E, F_in] (one row per line-graph vertex)
     /// - output: [E, F_out]
     pub fn forward(&self, graph: &LineGraph, x: Tensor<2>) -> Tensor<2> {
+        let [e, f_in] = x.dims();
+        let k = self.terms.len();
+        if e * k * f_in <= STACK_LIMIT {
+            self.forward_stacked(graph, x)
+        } else {
+            self.forward_accumulated(graph, x)
+        }
+    }
+
+    /// The sum accumulated term by term (what [`ChebConv::forward`] does above [`STACK_LIMIT`]).
+    pub fn forward_accumulated(&self, graph: &LineGraph, x: Tensor<2>) -> Tensor<2> {
+        let k = self.terms.len();
         let mut out = self.terms[0].forward(x.clone());
-        if self.terms.len() > 1 {
+        if k > 1 {
             let mut previous = x;
             let mut current = graph.laplacian(previous.clone());
             out = out + self.terms[1].forward(current.clone());

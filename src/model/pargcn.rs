@@ -4,11 +4,12 @@
 //! 262 → 64 (BatchNorm, ReLU) → 1, and a softmax over each interior point's outgoing edges.
 //! For d = 2 that is 80,641 learnable parameters, the paper's figure.
 //!
-//! The first MLP layer is applied block by block to the input and to each layer's output as
-//! soon as it exists, so the 262-wide concatenation is never held and each activation can be
-//! dropped when the next layer has consumed it.
+//! On large clouds the first MLP layer is applied block by block to the input and to each
+//! layer's output as soon as it exists, so the 262-wide concatenation is never held and each
+//! activation can be dropped when the next layer has consumed it; small clouds concatenate
+//! (one GEMM is faster than five, and the memory does not matter there).
 
-use super::cheb_conv::{ChebConv, ChebConvConfig};
+use super::cheb_conv::{ChebConv, ChebConvConfig, STACK_LIMIT};
 use super::line_graph::LineGraph;
 use burn::config::Config;
 use burn::module::Module;
@@ -87,23 +88,38 @@ impl Pargcn {
     pub fn logits(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
         let weight = self.mlp_in.weight.val();
         let [width, hidden] = weight.dims();
-        let mut offset = features.dims()[1];
-        let mut z = features
-            .clone()
-            .matmul(weight.clone().slice([0..offset, 0..hidden]));
-        let mut h = features;
-        for conv in &self.convs {
-            h = relu(conv.forward(graph, h));
-            let f = h.dims()[1];
-            z = z + h
+        let edges = features.dims()[0];
+        let z = if edges * width <= STACK_LIMIT {
+            // Small clouds: one [E, 262] concatenation and one GEMM.
+            let mut blocks = vec![features.clone()];
+            let mut h = features;
+            for conv in &self.convs {
+                h = relu(conv.forward(graph, h));
+                blocks.push(h.clone());
+            }
+            Tensor::cat(blocks, 1).matmul(weight)
+        } else {
+            // Large clouds: each block multiplied by its rows of the weight as it appears.
+            let mut offset = features.dims()[1];
+            let mut z = features
                 .clone()
-                .matmul(weight.clone().slice([offset..offset + f, 0..hidden]));
-            offset += f;
-        }
-        debug_assert_eq!(offset, width);
-        if let Some(bias) = &self.mlp_in.bias {
-            z = z + bias.val().unsqueeze_dim(0);
-        }
+                .matmul(weight.clone().slice([0..offset, 0..hidden]));
+            let mut h = features;
+            for conv in &self.convs {
+                h = relu(conv.forward(graph, h));
+                let f = h.dims()[1];
+                z = z + h
+                    .clone()
+                    .matmul(weight.clone().slice([offset..offset + f, 0..hidden]));
+                offset += f;
+            }
+            debug_assert_eq!(offset, width);
+            z
+        };
+        let z = match &self.mlp_in.bias {
+            Some(bias) => z + bias.val().unsqueeze_dim(0),
+            None => z,
+        };
         let z = relu(self.norm.forward(z));
         self.mlp_out.forward(z).squeeze_dim(1)
     }
