@@ -2,7 +2,6 @@
 //! Table-1 layout, benchmark the stages. Every subcommand calls the library; nothing here
 //! computes.
 
-use burn::tensor::Device;
 use clap::{Parser, Subcommand};
 use pargcn::model::checkpoint::{ModelInfo, load, save};
 use pargcn::model::{Models, PargcnConfig};
@@ -139,7 +138,7 @@ fn run_parameterize(
     }
     let models = match &models {
         Some(dir) => {
-            let (models, broken) = Models::load_dir(dir, &Device::flex());
+            let (models, broken) = Models::load_dir(dir, &pargcn::model::inference_device());
             for (path, e) in broken {
                 eprintln!("warning: skipping {}: {e}", path.display());
             }
@@ -159,7 +158,7 @@ fn run_parameterize(
 }
 
 fn run_model(command: ModelCommand) -> Result<(), String> {
-    let device = Device::flex();
+    let device = pargcn::model::inference_device();
     match command {
         ModelCommand::Init {
             degree,

@@ -16,3 +16,16 @@ pub use inference::network_weights;
 pub use line_graph::LineGraph;
 pub use pargcn::{Pargcn, PargcnConfig, edge_features};
 pub use registry::Models;
+
+/// The device the network runs on: burn's CPU `flex` backend, or with the `cuda` / `wgpu`
+/// cargo feature the GPU backend burn selects (its `BURN_DEVICE` variable overrides).
+pub fn inference_device() -> burn::tensor::Device {
+    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    {
+        burn::tensor::Device::default()
+    }
+    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
+    {
+        burn::tensor::Device::flex()
+    }
+}
