@@ -214,29 +214,8 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
         );
         return Ok(());
     }
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let mut rows = Vec::new();
-    for &n in &args.sizes {
-        eprintln!("bench: n = {n} ...");
-        let out = std::process::Command::new(&exe)
-            .args([
-                "bench",
-                "--one",
-                &n.to_string(),
-                "--reps",
-                &args.reps.to_string(),
-            ])
-            .output()
-            .map_err(|e| e.to_string())?;
-        if !out.status.success() {
-            return Err(format!(
-                "bench at n = {n} failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            ));
-        }
-        let row: SizeRow = serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
-        rows.push(row);
-    }
+    let reps = args.reps.to_string();
+    let rows: Vec<SizeRow> = in_children(&args.sizes, &["--reps", &reps])?;
     if args.json {
         println!(
             "{}",
@@ -311,25 +290,7 @@ fn network_main(args: &BenchArgs) -> Result<(), String> {
         );
         return Ok(());
     }
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let mut rows = Vec::new();
-    for &n in &args.sizes {
-        eprintln!("bench --network: n = {n} ...");
-        let out = std::process::Command::new(&exe)
-            .args(["bench", "--network", "--one", &n.to_string()])
-            .output()
-            .map_err(|e| e.to_string())?;
-        if !out.status.success() {
-            return Err(format!(
-                "network bench at n = {n} failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            ));
-        }
-        rows.push(
-            serde_json::from_slice::<network::NetworkRow>(&out.stdout)
-                .map_err(|e| e.to_string())?,
-        );
-    }
+    let rows: Vec<network::NetworkRow> = in_children(&args.sizes, &["--network"])?;
     if args.json {
         println!(
             "{}",
@@ -339,4 +300,30 @@ fn network_main(args: &BenchArgs) -> Result<(), String> {
         network::print(&rows);
     }
     Ok(())
+}
+
+/// Runs `pargcn bench --one N <extra>` in a child process for each size and parses the JSON
+/// row it prints, so that each size's peak memory is its own.
+fn in_children<T: serde::de::DeserializeOwned>(
+    sizes: &[usize],
+    extra: &[&str],
+) -> Result<Vec<T>, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    for &n in sizes {
+        eprintln!("bench {}: n = {n} ...", extra.join(" "));
+        let out = std::process::Command::new(&exe)
+            .args(["bench", "--one", &n.to_string()])
+            .args(extra)
+            .output()
+            .map_err(|e| e.to_string())?;
+        if !out.status.success() {
+            return Err(format!(
+                "bench at n = {n} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        rows.push(serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?);
+    }
+    Ok(rows)
 }
