@@ -405,3 +405,18 @@ mod pipeline {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+#[test]
+fn stacked_and_blockwise_logits_agree() {
+    let device = Device::flex();
+    let (cloud, lg) = small_graph(8, 50, 0.3, &device);
+    let model = PargcnConfig::new().init(&device).valid();
+    let features = edge_features(&cloud.points, &lg.edges, &device);
+    let get = |t: Tensor<1>| t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+    let a = get(model.logits_stacked(&lg, features.clone()));
+    let b = get(model.logits_blockwise(&lg, features));
+    assert_eq!(a.len(), lg.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-4 * (1.0 + x.abs()), "{x} vs {y}");
+    }
+}

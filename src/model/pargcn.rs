@@ -86,36 +86,50 @@ impl Pargcn {
     /// - `features`: [E, 6]
     /// - output: [E]
     pub fn logits(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        let [width, _] = self.mlp_in.weight.dims();
+        if features.dims()[0] * width <= STACK_LIMIT {
+            self.logits_stacked(graph, features)
+        } else {
+            self.logits_blockwise(graph, features)
+        }
+    }
+
+    /// [`Pargcn::logits`] for small clouds: one [E, 262] concatenation and one GEMM.
+    pub fn logits_stacked(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        let mut blocks = vec![features.clone()];
+        let mut h = features;
+        for conv in &self.convs {
+            h = relu(conv.forward(graph, h));
+            blocks.push(h.clone());
+        }
+        let z = Tensor::cat(blocks, 1).matmul(self.mlp_in.weight.val());
+        self.head(z)
+    }
+
+    /// [`Pargcn::logits`] for large clouds: each block multiplied by its rows of the first MLP
+    /// weight as soon as it exists, so the 262-wide matrix is never held.
+    pub fn logits_blockwise(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
         let weight = self.mlp_in.weight.val();
         let [width, hidden] = weight.dims();
-        let edges = features.dims()[0];
-        let z = if edges * width <= STACK_LIMIT {
-            // Small clouds: one [E, 262] concatenation and one GEMM.
-            let mut blocks = vec![features.clone()];
-            let mut h = features;
-            for conv in &self.convs {
-                h = relu(conv.forward(graph, h));
-                blocks.push(h.clone());
-            }
-            Tensor::cat(blocks, 1).matmul(weight)
-        } else {
-            // Large clouds: each block multiplied by its rows of the weight as it appears.
-            let mut offset = features.dims()[1];
-            let mut z = features
+        let mut offset = features.dims()[1];
+        let mut z = features
+            .clone()
+            .matmul(weight.clone().slice([0..offset, 0..hidden]));
+        let mut h = features;
+        for conv in &self.convs {
+            h = relu(conv.forward(graph, h));
+            let f = h.dims()[1];
+            z = z + h
                 .clone()
-                .matmul(weight.clone().slice([0..offset, 0..hidden]));
-            let mut h = features;
-            for conv in &self.convs {
-                h = relu(conv.forward(graph, h));
-                let f = h.dims()[1];
-                z = z + h
-                    .clone()
-                    .matmul(weight.clone().slice([offset..offset + f, 0..hidden]));
-                offset += f;
-            }
-            debug_assert_eq!(offset, width);
-            z
-        };
+                .matmul(weight.clone().slice([offset..offset + f, 0..hidden]));
+            offset += f;
+        }
+        debug_assert_eq!(offset, width);
+        self.head(z)
+    }
+
+    /// Bias of the first MLP layer, BatchNorm, ReLU, the output layer: [E, 64] → [E].
+    fn head(&self, z: Tensor<2>) -> Tensor<1> {
         let z = match &self.mlp_in.bias {
             Some(bias) => z + bias.val().unsqueeze_dim(0),
             None => z,
