@@ -5,7 +5,7 @@
 use super::{median, peak_mib};
 use crate::geometry::{Cloud, RadiusGraph};
 use crate::model::checkpoint::{Checkpoint, FEATURES, LAPLACIAN, ModelInfo};
-use crate::model::{LineGraph, PargcnConfig, edge_features};
+use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
 use crate::pipeline::{Method, Options, run_with};
 use crate::synth::{CloudSpec, bezier_cloud};
 use burn::module::Module;
@@ -61,7 +61,7 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
         (0..reps)
             .map(|_| {
                 let t = Instant::now();
-                sync(model.forward(&lg, features.clone()));
+                on_network_threads(lg.len(), || sync(model.forward(&lg, features.clone())));
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect(),
@@ -84,6 +84,7 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
             let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
             t.elapsed().as_secs_f64() * 1e3
         };
+        let step = || on_network_threads(lg.len(), step);
         step();
         median((0..reps).map(|_| step()).collect())
     });

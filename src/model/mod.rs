@@ -12,19 +12,19 @@ pub mod registry;
 
 pub use cheb_conv::{ChebConv, ChebConvConfig};
 pub use checkpoint::Checkpoint;
-pub use inference::network_weights;
+pub use inference::{network_weights, on_network_threads};
 pub use line_graph::LineGraph;
 pub use pargcn::{Pargcn, PargcnConfig, edge_features};
 pub use registry::Models;
 
-/// The device the network runs on: burn's CPU `flex` backend, or with the `cuda` / `wgpu`
-/// cargo feature the GPU backend burn selects (its `BURN_DEVICE` variable overrides).
+/// The device the network runs on: burn's CPU `flex` backend, or with the `wgpu` cargo
+/// feature the GPU burn selects (its `BURN_DEVICE` variable overrides).
 pub fn inference_device() -> burn::tensor::Device {
-    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    #[cfg(feature = "wgpu")]
     {
         burn::tensor::Device::default()
     }
-    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
+    #[cfg(not(feature = "wgpu"))]
     {
         burn::tensor::Device::flex()
     }
