@@ -7,6 +7,18 @@ fn pargcn() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pargcn"))
 }
 
+/// Runs `pargcn ARGS`, asserting that it succeeds; returns its output.
+fn run_ok(args: &[&str]) -> std::process::Output {
+    let out = pargcn().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "pargcn {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn shiphull() -> String {
     format!(
         "{}/../shared/cases/real/shiphull-264.json",
@@ -16,15 +28,7 @@ fn shiphull() -> String {
 
 #[test]
 fn parameterize_prints_a_response() {
-    let out = pargcn()
-        .args(["parameterize", &shiphull(), "--method", "lpsp"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = run_ok(&["parameterize", &shiphull(), "--method", "lpsp"]);
     let response: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(response["params"].as_array().unwrap().len(), 264);
     assert_eq!(response["method"], "lpsp");
@@ -112,25 +116,13 @@ fn bad_input_is_a_one_line_error_and_a_failure() {
 
 #[test]
 fn eval_prints_table_one_and_json() {
-    let out = pargcn()
-        .args(["eval", "--clouds", "2", "--interior", "60"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = run_ok(&["eval", "--clouds", "2", "--interior", "60"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("Table 1 (a)") && text.contains("Table 1 (b)"));
     for row in ["uniform", "recd + post", "lpsp + post"] {
         assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
     }
-    let out = pargcn()
-        .args(["eval", "--json", "--cases", &shiphull()])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    let out = run_ok(&["eval", "--json", "--cases", &shiphull()]);
     let cells: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
     // 6 variants + true_uv at 4 degrees.
     assert_eq!(cells.len(), 28);
@@ -143,15 +135,7 @@ fn eval_prints_table_one_and_json() {
 
 #[test]
 fn bench_prints_its_table() {
-    let out = pargcn()
-        .args(["bench", "--sizes", "200", "--reps", "3"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = run_ok(&["bench", "--sizes", "200", "--reps", "3"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("peak MiB") && text.contains("BiCGSTAB"));
 }
@@ -161,40 +145,26 @@ fn model_init_info_and_pargcn_parameterize() {
     let dir = std::env::temp_dir().join(format!("pargcn-cli-models-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let out = dir.join("pargcn-d2").join("7");
-    let init = pargcn()
-        .args(["model", "init", "--degree", "2", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        init.status.success(),
-        "{}",
-        String::from_utf8_lossy(&init.stderr)
+    let (out_s, dir_s) = (
+        out.to_string_lossy().into_owned(),
+        dir.to_string_lossy().into_owned(),
     );
-    let info = pargcn().args(["model", "info"]).arg(&out).output().unwrap();
-    assert!(info.status.success());
+    run_ok(&["model", "init", "--degree", "2", "--out", &out_s]);
+    let info = run_ok(&["model", "info", &out_s]);
     let meta: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(meta["parameter_count"], 80_641);
     assert_eq!(
         (meta["name"].as_str(), meta["version"].as_str()),
         (Some("pargcn-d2"), Some("7"))
     );
-    let run = pargcn()
-        .args([
-            "parameterize",
-            &shiphull(),
-            "--method",
-            "pargcn",
-            "--models",
-        ])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let run = run_ok(&[
+        "parameterize",
+        &shiphull(),
+        "--method",
+        "pargcn",
+        "--models",
+        &dir_s,
+    ]);
     let response: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     assert_eq!(response["model"]["version"], "7");
     assert_eq!(response["params"].as_array().unwrap().len(), 264);
