@@ -19,6 +19,24 @@ fn run_ok(args: &[&str]) -> std::process::Output {
     out
 }
 
+/// Runs `pargcn parameterize -` with `body` on standard input.
+fn parameterize_stdin(body: &str) -> std::process::Output {
+    let mut child = pargcn()
+        .args(["parameterize", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(body.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
 fn shiphull() -> String {
     format!(
         "{}/../shared/cases/real/shiphull-264.json",
@@ -52,19 +70,7 @@ fn parameterize_reads_stdin() {
     let body = r#"{"points": [[0,0,0],[1,0,0],[1,1,0],[0,1,0],[0.5,0.5,0.2]],
                    "boundary": {"indices": [0,1,2,3], "uv": [[0,0],[1,0],[1,1],[0,1]]},
                    "method": "recd", "radius": 2.0, "fit": null}"#;
-    let mut child = pargcn()
-        .args(["parameterize", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(body.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = parameterize_stdin(body);
     assert!(out.status.success());
     let response: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let uv = &response["params"][4];
@@ -87,20 +93,7 @@ fn bad_input_is_a_one_line_error_and_a_failure() {
         ),
         (r#"{"points": "#, "malformed request"),
     ] {
-        let mut child = pargcn()
-            .args(["parameterize", "-"])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        child
-            .stdin
-            .take()
-            .unwrap()
-            .write_all(body.as_bytes())
-            .unwrap();
-        let out = child.wait_with_output().unwrap();
+        let out = parameterize_stdin(body);
         assert!(!out.status.success());
         assert!(out.stdout.is_empty());
         let err = String::from_utf8_lossy(&out.stderr);

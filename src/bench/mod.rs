@@ -7,9 +7,7 @@
 //! Nothing here asserts a time: it prints a table (or JSON) for people and CI logs.
 
 use crate::fit::FitSpec;
-use crate::geometry::{
-    Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, postprocess,
-};
+use crate::geometry::{Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights};
 use crate::pipeline::{Method, Options, run};
 use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
@@ -106,7 +104,7 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         },
         42,
     );
-    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).map_err(|e| e.to_string())?;
+    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
     let options = Options {
         method: Method::Closed(WeightMethod::Lpsp),
         radius,
@@ -176,7 +174,6 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
     } else {
         "faer LU"
     };
-    let _ = postprocess; // the post-processing is timed inside `run`
     Ok(SizeRow {
         interior,
         points: cloud.len(),

@@ -3,7 +3,7 @@
 //! pipeline with an untrained model, with the peak memory of each size.
 
 use super::{median, peak_mib};
-use crate::geometry::{Cloud, RadiusGraph};
+use crate::geometry::RadiusGraph;
 use crate::model::checkpoint::{Checkpoint, FEATURES, LAPLACIAN, ModelInfo};
 use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
 use crate::pipeline::{Method, Options, run_with};
@@ -42,7 +42,7 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
         },
         42,
     );
-    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).map_err(|e| e.to_string())?;
+    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
     let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
     let reps = if interior <= 1_000 {
         20

@@ -204,8 +204,7 @@ fn correction_cells(
                         .map(|c| {
                             let s =
                                 bezier_cloud(&spec, args.seed + 1_000_000 * d as u64 + c as u64);
-                            let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv())
-                                .map_err(|e| e.to_string())?;
+                            let cloud = s.to_cloud().map_err(|e| e.to_string())?;
                             correct_cloud(
                                 &cloud,
                                 radius,
@@ -285,8 +284,7 @@ pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Ce
                 .into_par_iter()
                 .map(|c| {
                     let s = bezier_cloud(&spec, args.seed + 1_000_000 * d as u64 + c as u64);
-                    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv())
-                        .map_err(|e| e.to_string())?;
+                    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
                     let r = evaluate_cloud(&cloud, radius, d);
                     progress.inc(1);
                     r

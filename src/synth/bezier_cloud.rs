@@ -11,7 +11,7 @@
 
 use super::rng::Rng;
 use crate::fit::{KnotVector, Surface, SurfaceKind};
-use crate::geometry::Frame;
+use crate::geometry::{Cloud, Frame};
 
 /// How to draw a cloud.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,6 +38,12 @@ pub struct SyntheticCloud {
 }
 
 impl SyntheticCloud {
+    /// The validated cloud the pipeline runs on (the points are already in the unit cube, so
+    /// its frame is the identity up to rounding).
+    pub fn to_cloud(&self) -> crate::error::Result<Cloud> {
+        Cloud::new(&self.points, &self.boundary, &self.boundary_uv())
+    }
+
     /// The boundary parameters, parallel to `boundary`.
     pub fn boundary_uv(&self) -> Vec<[f64; 2]> {
         self.boundary.iter().map(|&i| self.params[i]).collect()
