@@ -44,5 +44,6 @@ pub mod geometry;
 pub mod model;
 pub mod pipeline;
 pub mod synth;
+pub mod train;
 
 pub use error::{Error, Result};

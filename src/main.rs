@@ -53,6 +53,9 @@ enum Command {
     Eval(pargcn::eval::EvalArgs),
     /// Time each stage and the whole pipeline at several sizes, with peak memory.
     Bench(pargcn::bench::BenchArgs),
+    /// Train the PARGCN network on synthetic clouds made on the fly (a separate process: the
+    /// server never trains); writes a checkpoint per epoch and keeps the best.
+    Train(pargcn::train::TrainArgs),
 }
 
 #[derive(Subcommand)]
@@ -81,6 +84,13 @@ enum ModelCommand {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("PARGCN_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     // The pipeline parallelizes over points itself; faer's own threads would only add their
     // wake-up latency to the small dense fits and did not speed up the sparse LU (measured
     // at 20k unknowns: 99 ms on one thread, 142 ms on two).
@@ -97,6 +107,7 @@ fn main() -> ExitCode {
         Command::Model(command) => run_model(command),
         Command::Eval(args) => pargcn::eval::main(&args),
         Command::Bench(args) => pargcn::bench::main(&args),
+        Command::Train(args) => pargcn::train::main(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

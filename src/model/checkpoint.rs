@@ -226,6 +226,36 @@ pub fn from_parts(
     json_path: &Path,
     mpk_path: &Path,
 ) -> Result<Checkpoint, CheckpointError> {
+    let (info, model) = verified(json, bytes, device, json_path, mpk_path)?;
+    Ok(Checkpoint {
+        info,
+        model: model.valid(),
+        device: device.clone(),
+    })
+}
+
+/// Loads and verifies the checkpoint in `dir` as it was saved, in training mode (to resume
+/// training on an autodiff `device`); the parameters keep their saved ids, which the
+/// optimizer's state refers to.
+pub fn load_trainable(dir: &Path, device: &Device) -> Result<(ModelInfo, Pargcn), CheckpointError> {
+    let io = |path: &Path, e: std::io::Error| CheckpointError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let json = dir.join("model.json");
+    let text = std::fs::read_to_string(&json).map_err(|e| io(&json, e))?;
+    let mpk = dir.join("model.mpk");
+    let bytes = std::fs::read(&mpk).map_err(|e| io(&mpk, e))?;
+    verified(&text, bytes, device, &json, &mpk)
+}
+
+fn verified(
+    json: &str,
+    bytes: Vec<u8>,
+    device: &Device,
+    json_path: &Path,
+    mpk_path: &Path,
+) -> Result<(ModelInfo, Pargcn), CheckpointError> {
     let info: ModelInfo = serde_json::from_str(json).map_err(|e| CheckpointError::Metadata {
         path: json_path.to_path_buf(),
         reason: e.to_string(),
@@ -275,9 +305,5 @@ pub fn from_parts(
             found: info.parameter_count.to_string(),
         });
     }
-    Ok(Checkpoint {
-        info,
-        model: model.valid(),
-        device: device.clone(),
-    })
+    Ok((info, model))
 }

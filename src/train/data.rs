@@ -1,0 +1,139 @@
+//! Training data made on the fly (DESIGN §3): each cloud is a pure function of its seed, so a
+//! training set is a list of seeds, an epoch is a permutation of it, and nothing is stored.
+//! Clouds and their radius graphs are generated on a worker thread while the network trains
+//! on the previous batch.
+//!
+//! Seeds: training cloud t of a run with seed s is `s·2³² + t`, validation cloud v is
+//! `s·2³² + 2³¹ + v`, so the two sets never share a cloud (for fewer than 2³¹ clouds each)
+//! and the validation set is the same at every epoch.
+
+use crate::error::Result;
+use crate::geometry::{Cloud, RadiusGraph};
+use crate::model::{LineGraph, edge_features};
+use crate::synth::{CloudSpec, Rng, bezier_cloud};
+use burn::tensor::{Device, Tensor};
+use std::ops::Range;
+
+/// The seed of training cloud `t`.
+pub fn train_seed(seed: u64, t: usize) -> u64 {
+    (seed << 32) + t as u64
+}
+
+/// The seed of validation cloud `v`.
+pub fn validation_seed(seed: u64, v: usize) -> u64 {
+    (seed << 32) + (1 << 31) + v as u64
+}
+
+/// One cloud with its radius graph.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub cloud: Cloud,
+    pub graph: RadiusGraph,
+}
+
+impl Sample {
+    /// The cloud of `spec` for `seed` and its radius graph.
+    pub fn generate(spec: &CloudSpec, radius: f64, seed: u64) -> Result<Sample> {
+        let cloud = bezier_cloud(spec, seed).to_cloud()?;
+        let graph = RadiusGraph::build(&cloud, radius)?;
+        graph.check_reachability(&cloud)?;
+        Ok(Sample { cloud, graph })
+    }
+}
+
+/// Several clouds as one disjoint graph: the points of sample s are numbered after those of
+/// samples 0..s, and its edges (in its graph's order) occupy `ranges[s]` of the batch's edges.
+pub struct Batch {
+    pub samples: Vec<Sample>,
+    pub points: Vec<[f64; 3]>,
+    pub edges: Vec<(u32, u32)>,
+    pub ranges: Vec<Range<usize>>,
+}
+
+impl Batch {
+    pub fn new(samples: Vec<Sample>) -> Batch {
+        let mut points = Vec::new();
+        let mut edges = Vec::new();
+        let mut ranges = Vec::with_capacity(samples.len());
+        for s in &samples {
+            let offset = points.len() as u32;
+            let start = edges.len();
+            for (k, &i) in s.cloud.interior.iter().enumerate() {
+                edges.extend(
+                    s.graph
+                        .neighbours(k)
+                        .iter()
+                        .map(|&j| (i + offset, j + offset)),
+                );
+            }
+            ranges.push(start..edges.len());
+            points.extend_from_slice(&s.cloud.points);
+        }
+        Batch {
+            samples,
+            points,
+            edges,
+            ranges,
+        }
+    }
+
+    /// The batch's line graph and edge features on `device`.
+    pub fn tensors(&self, device: &Device) -> (LineGraph, Tensor<2>) {
+        let features = edge_features(&self.points, &self.edges, device);
+        (
+            LineGraph::new(self.points.len(), self.edges.clone(), device),
+            features,
+        )
+    }
+}
+
+/// A permutation of 0..n for `epoch` (Fisher–Yates on the run's seed and the epoch).
+pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+    let mut rng = Rng::new(seed ^ (0x9e37_79b9_7f4a_7c15u64.wrapping_mul(epoch as u64 + 1)));
+    let mut order: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        order.swap(i, j);
+    }
+    order
+}
+
+/// Generates the batches of `seeds` (in order, `batch` clouds each) on a worker thread and
+/// hands each to `consume` as soon as it is ready; at most two batches wait in the queue.
+/// A cloud that cannot be generated (it never happens with the default spec, but a tiny
+/// radius can cut points off) is skipped and counted in the return value.
+pub fn for_each_batch<E>(
+    spec: &CloudSpec,
+    radius: f64,
+    seeds: &[u64],
+    batch: usize,
+    mut consume: impl FnMut(Batch) -> std::result::Result<(), E>,
+) -> std::result::Result<usize, E> {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(Batch, usize)>(2);
+    std::thread::scope(|scope| {
+        scope.spawn(move || {
+            for chunk in seeds.chunks(batch.max(1)) {
+                let mut skipped = 0;
+                let samples: Vec<Sample> = chunk
+                    .iter()
+                    .filter_map(|&s| {
+                        let r = Sample::generate(spec, radius, s).ok();
+                        skipped += r.is_none() as usize;
+                        r
+                    })
+                    .collect();
+                if tx.send((Batch::new(samples), skipped)).is_err() {
+                    return;
+                }
+            }
+        });
+        let mut skipped = 0;
+        for (b, s) in rx {
+            skipped += s;
+            if !b.samples.is_empty() {
+                consume(b)?;
+            }
+        }
+        Ok(skipped)
+    })
+}

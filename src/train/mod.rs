@@ -1,0 +1,551 @@
+//! `pargcn train`: unsupervised training of the PARGCN network (DESIGN §3, paper §3.3).
+//!
+//! Each step: a batch of synthetic clouds (made on a worker thread, [`data`]) as one
+//! disjoint graph → the network's λ on the autodiff device → per cloud, the Bézier MSE at
+//! the parameters λ gives and its exact gradient ∂L/∂λ in f64 ([`loss`]) → the surrogate
+//! Σ λ·g (g detached) backpropagated into the network's parameters → Adam.
+//!
+//! The output directory is one registry entry, `models/<name>/<version>/`:
+//!
+//! ```text
+//! model.mpk, model.json        the best epoch by validation loss (what the registry serves)
+//! epochs/NNNN/model.{mpk,json} every epoch's checkpoint
+//! optimizer.bpk, state.json    the last epoch's Adam state and the run's progress (--resume)
+//! learning_curve.csv, .png     one row per epoch
+//! ```
+//!
+//! Resuming reloads the last epoch's model (with its parameter ids, which Adam's state refers
+//! to), the optimizer state and the progress, and continues with the next epoch; the batch
+//! order of an epoch depends only on the seed and the epoch, so a resumed run follows the same
+//! path as an uninterrupted one.
+
+pub mod curve;
+pub mod data;
+pub mod loss;
+
+use crate::geometry::{Weights, postprocess};
+use crate::model::checkpoint::{self, ModelInfo};
+use crate::model::{Pargcn, PargcnConfig};
+use crate::synth::CloudSpec;
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use curve::CurveRow;
+use data::{Batch, Sample, epoch_order, for_each_batch, train_seed, validation_seed};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(clap::Args, Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainArgs {
+    /// Degree d of the training surfaces and of the loss's Bézier fit (K = 2d + 1).
+    #[arg(long, default_value_t = 2)]
+    pub degree: usize,
+    /// Interior points per cloud.
+    #[arg(long, default_value_t = 200)]
+    pub interior: usize,
+    /// Radius of the radius graph.
+    #[arg(long, default_value_t = 0.2)]
+    pub radius: f64,
+    /// Noise σ added to the training and validation clouds.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Training clouds per epoch.
+    #[arg(long, default_value_t = 1000)]
+    pub train: usize,
+    /// Validation clouds (other seeds, the same at every epoch).
+    #[arg(long, default_value_t = 100)]
+    pub valid: usize,
+    /// Epochs to reach (with --resume: in all, counting those already done).
+    #[arg(long, default_value_t = 10)]
+    pub epochs: usize,
+    /// Clouds per optimizer step, batched as one disjoint graph.
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Seed of the data, the initialization and the batch order.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Width of the convolutions and of the MLP (64 in the paper).
+    #[arg(long, default_value_t = 64)]
+    pub hidden: usize,
+    /// The checkpoint directory, `models/<name>/<version>`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Model name in model.json (default: the directory's parent's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Continue the run in --out where it stopped.
+    #[arg(long)]
+    #[serde(skip)]
+    pub resume: bool,
+    /// No progress bar (logs only).
+    #[arg(long)]
+    #[serde(skip)]
+    pub quiet: bool,
+}
+
+/// `state.json`: where a run stands, for --resume and for model.json's `train` block.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainState {
+    pub args: TrainArgs,
+    /// Epochs completed.
+    pub epochs_done: usize,
+    pub clouds_seen: usize,
+    pub wall_s: f64,
+    pub best_epoch: usize,
+    pub best_validation: f64,
+    /// LPSP's validation loss (with and without post-processing), for comparison.
+    pub lpsp_validation: [f64; 2],
+    pub curve: Vec<CurveRow>,
+}
+
+impl TrainArgs {
+    fn spec(&self) -> CloudSpec {
+        CloudSpec {
+            degree: self.degree,
+            interior: self.interior,
+            noise: self.noise,
+        }
+    }
+
+    fn config(&self) -> PargcnConfig {
+        PargcnConfig::new()
+            .with_degree(self.degree)
+            .with_hidden(self.hidden)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let fail = |flag: &str, why: &str| Err(format!("--{flag} {why}"));
+        if !(1..=10).contains(&self.degree) {
+            return fail("degree", "must be in 1..=10");
+        }
+        if self.interior < 4 {
+            return fail("interior", "must be at least 4");
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return fail("radius", "must be positive");
+        }
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
+            return fail("noise", "must be non-negative");
+        }
+        if self.train == 0 || self.valid == 0 || self.batch == 0 || self.hidden == 0 {
+            return fail(
+                "train/--valid/--batch/--hidden",
+                "must all be positive",
+            );
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return fail("lr", "must be positive");
+        }
+        Ok(())
+    }
+
+    /// The arguments that must not change on --resume (all but the epoch target and flags).
+    fn same_run(&self, other: &TrainArgs) -> bool {
+        let strip = |a: &TrainArgs| TrainArgs {
+            epochs: 0,
+            name: None,
+            resume: false,
+            quiet: false,
+            ..a.clone()
+        };
+        strip(self) == strip(other)
+    }
+}
+
+/// Runs `pargcn train`.
+pub fn main(args: &TrainArgs) -> Result<(), String> {
+    let state = train(args)?;
+    println!(
+        "best epoch {} of {}: validation loss {:.4e} (LPSP {:.4e}, LPSP + post {:.4e}); {} clouds in {:.0} s; checkpoint in {}",
+        state.best_epoch,
+        state.epochs_done,
+        state.best_validation,
+        state.lpsp_validation[0],
+        state.lpsp_validation[1],
+        state.clouds_seen,
+        state.wall_s,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn io_error(path: &Path, e: impl std::fmt::Display) -> String {
+    format!("{}: {e}", path.display())
+}
+
+/// Trains as `args` says and returns the final state (also written to `state.json`).
+pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
+    args.check()?;
+    let device = Device::flex().autodiff();
+    let config = args.config();
+    let spec = args.spec();
+    let out = &args.out;
+    std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
+
+    tracing::info!(clouds = args.valid, "generating the validation set");
+    let validation: Vec<Sample> = (0..args.valid)
+        .into_par_iter()
+        .filter_map(|v| Sample::generate(&spec, args.radius, validation_seed(args.seed, v)).ok())
+        .collect();
+    if validation.is_empty() {
+        return Err("no validation cloud could be generated (radius too small?)".into());
+    }
+
+    let (mut model, mut optimizer, mut state) = if args.resume {
+        resume(args, &device)?
+    } else {
+        // burn draws initial weights from its global RNG; seed it for a reproducible run.
+        device.seed(args.seed);
+        let lpsp = lpsp_validation(&validation, args.degree);
+        tracing::info!(
+            lpsp = lpsp[0],
+            lpsp_post = lpsp[1],
+            "LPSP on the validation set"
+        );
+        let state = TrainState {
+            args: args.clone(),
+            epochs_done: 0,
+            clouds_seen: 0,
+            wall_s: 0.0,
+            best_epoch: 0,
+            best_validation: f64::INFINITY,
+            lpsp_validation: lpsp,
+            curve: Vec::new(),
+        };
+        (config.init(&device), AdamConfig::new().init(), state)
+    };
+
+    let steps_per_epoch = args.train.div_ceil(args.batch);
+    let remaining = args.epochs.saturating_sub(state.epochs_done);
+    let progress = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new((remaining * steps_per_epoch) as u64)
+    };
+    progress.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} steps, eta {eta} | {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+
+    for epoch in state.epochs_done + 1..=args.epochs {
+        let started = Instant::now();
+        let seeds: Vec<u64> = epoch_order(args.train, args.seed, epoch)
+            .into_iter()
+            .map(|t| train_seed(args.seed, t))
+            .collect();
+        let (mut loss_sum, mut clouds, mut failed) = (0.0, 0usize, 0usize);
+        let skipped = for_each_batch(&spec, args.radius, &seeds, args.batch, |batch| {
+            let step = train_step(&model, &batch, args.degree, &device);
+            failed += step.failed;
+            if let Some(grads) = step.grads {
+                model = optimizer.step(args.lr, model.clone(), grads);
+                loss_sum += step.loss_sum;
+                clouds += batch.samples.len() - step.failed;
+            }
+            progress.inc(1);
+            let rate = (clouds + failed) as f64 / started.elapsed().as_secs_f64();
+            progress.set_message(format!(
+                "epoch {epoch}/{} loss {:.3e}, {rate:.1} clouds/s",
+                args.epochs,
+                loss_sum / clouds.max(1) as f64
+            ));
+            Ok::<(), String>(())
+        })?;
+        let train_loss = loss_sum / clouds.max(1) as f64;
+        let [val, val_post] = validation_loss(&model.valid(), &validation, args.degree);
+        state.epochs_done = epoch;
+        state.clouds_seen += clouds;
+        state.wall_s += started.elapsed().as_secs_f64();
+        let row = CurveRow {
+            epoch,
+            clouds_seen: state.clouds_seen,
+            wall_s: state.wall_s,
+            train_loss,
+            validation_loss: val,
+            validation_loss_post: val_post,
+        };
+        tracing::info!(
+            epoch,
+            train_loss,
+            validation = val,
+            validation_post = val_post,
+            skipped = skipped + failed,
+            seconds = started.elapsed().as_secs_f64(),
+            "epoch done"
+        );
+        state.curve.push(row);
+        let improved = val < state.best_validation;
+        if improved {
+            state.best_validation = val;
+            state.best_epoch = epoch;
+        }
+        save_epoch(args, &config, &model, &optimizer, &state, improved)?;
+    }
+    progress.finish_and_clear();
+    Ok(state)
+}
+
+/// What one optimizer step produced.
+struct Step {
+    grads: Option<GradientsParams>,
+    /// Sum of the clouds' losses.
+    loss_sum: f64,
+    /// Clouds whose loss could not be computed (a singular solve or fit), left out.
+    failed: usize,
+}
+
+/// Forward on the batch, exact ∂L/∂λ per cloud (mean over the batch), backward through the
+/// surrogate Σ λ·g.
+fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> Step {
+    let (graph, features) = batch.tensors(device);
+    let lambda = model.forward(&graph, features);
+    let values: Vec<f64> = lambda
+        .clone()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap_or_default()
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    let results: Vec<Option<loss::LossGradient>> = batch
+        .samples
+        .par_iter()
+        .zip(&batch.ranges)
+        .map(|(s, r)| {
+            let lambda = values.get(r.clone())?;
+            if lambda.iter().any(|x| !x.is_finite()) {
+                return None;
+            }
+            loss::loss_and_gradient(&s.cloud, &s.graph, lambda, degree)
+                .ok()
+                .filter(|l| l.loss.is_finite() && l.gradient.iter().all(|g| g.is_finite()))
+        })
+        .collect();
+    let ok = results.iter().filter(|r| r.is_some()).count();
+    let failed = results.len() - ok;
+    if ok == 0 {
+        return Step {
+            grads: None,
+            loss_sum: 0.0,
+            failed,
+        };
+    }
+    let mut g = vec![0f32; batch.edges.len()];
+    let mut loss_sum = 0.0;
+    for (r, range) in results.iter().zip(&batch.ranges) {
+        if let Some(r) = r {
+            loss_sum += r.loss;
+            for (slot, &x) in g[range.clone()].iter_mut().zip(&r.gradient) {
+                *slot = (x / ok as f64) as f32;
+            }
+        }
+    }
+    let g = Tensor::<1>::from_data(TensorData::new(g, [batch.edges.len()]), device);
+    let grads = (lambda * g).sum().backward();
+    Step {
+        grads: Some(GradientsParams::from_grads(grads, model)),
+        loss_sum,
+        failed,
+    }
+}
+
+/// Mean validation loss of `model` (inference mode), without and with post-processing.
+pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f64; 2] {
+    let device = Device::flex();
+    let mut sums = [0.0; 2];
+    let mut count = 0usize;
+    for chunk in samples.chunks(16) {
+        let batch = Batch::new(chunk.to_vec());
+        let (graph, features) = batch.tensors(&device);
+        let values: Vec<f64> = model
+            .forward(&graph, features)
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap_or_default()
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        for (s, r) in batch.samples.iter().zip(&batch.ranges) {
+            let Some(lambda) = values.get(r.clone()) else {
+                continue;
+            };
+            let weights = Weights::on_graph(&s.graph, lambda.to_vec());
+            if let Some(l) = losses(s, &weights, degree) {
+                sums[0] += l[0];
+                sums[1] += l[1];
+                count += 1;
+            }
+        }
+    }
+    sums.map(|s| s / count.max(1) as f64)
+}
+
+/// LPSP's mean loss on `samples`, without and with post-processing.
+fn lpsp_validation(samples: &[Sample], degree: usize) -> [f64; 2] {
+    let per: Vec<[f64; 2]> = samples
+        .par_iter()
+        .filter_map(|s| {
+            let w = Weights::compute(crate::geometry::WeightMethod::Lpsp, &s.cloud, &s.graph);
+            losses(s, &w, degree)
+        })
+        .collect();
+    let n = per.len().max(1) as f64;
+    [
+        per.iter().map(|l| l[0]).sum::<f64>() / n,
+        per.iter().map(|l| l[1]).sum::<f64>() / n,
+    ]
+}
+
+/// The Bézier MSE at the parameters of `weights`, and after post-processing them.
+fn losses(s: &Sample, weights: &Weights, degree: usize) -> Option<[f64; 2]> {
+    let solver = crate::geometry::Solver::Auto;
+    let params = crate::geometry::solve_params(&s.cloud, weights, solver).ok()?;
+    let mut post = params.clone();
+    postprocess(&s.cloud, &mut post, solver, None).ok()?;
+    let spec = crate::fit::FitSpec::Bezier {
+        degree: [degree, degree],
+    };
+    let mse = |p: &[[f64; 2]]| {
+        crate::fit::fit(&s.cloud.points, p, &spec)
+            .ok()
+            .map(|f| f.errors(&s.cloud.points, p).0)
+    };
+    Some([mse(&params)?, mse(&post)?])
+}
+
+fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) -> ModelInfo {
+    let component = |p: Option<&Path>| {
+        p.and_then(|p| p.file_name())
+            .map(|s| s.to_string_lossy().into_owned())
+    };
+    let row = state.curve.iter().find(|r| r.epoch == epoch);
+    ModelInfo {
+        name: args
+            .name
+            .clone()
+            .or_else(|| component(args.out.parent()))
+            .unwrap_or_else(|| format!("pargcn-d{}", args.degree)),
+        version: component(Some(&args.out)).unwrap_or_else(|| "0".into()),
+        degree: args.degree,
+        cheb_k: 0,
+        radius: args.radius,
+        features: String::new(),
+        laplacian: String::new(),
+        hidden: args.hidden,
+        layers: 0,
+        parameter_count: 0,
+        train: serde_json::json!({
+            "trained": true,
+            "checkpoint": kind,
+            "data": {
+                "surfaces": format!("random Bezier of bidegree ({0}, {0}), DESIGN §3", args.degree),
+                "interior": args.interior,
+                "boundary": 4 * (args.interior as f64).sqrt().ceil() as usize + 4,
+                "radius": args.radius,
+                "noise": args.noise,
+                "train_clouds": args.train,
+                "validation_clouds": args.valid,
+                "train_seeds": format!("{}·2^32 + t, t < {}", args.seed, args.train),
+                "validation_seeds": format!("{}·2^32 + 2^31 + v, v < {}", args.seed, args.valid),
+            },
+            "batch": args.batch,
+            "optimizer": format!("Adam, lr {}", args.lr),
+            "epoch": epoch,
+            "epochs": state.epochs_done,
+            "clouds_seen": row.map_or(state.clouds_seen, |r| r.clouds_seen),
+            "wall_s": row.map_or(state.wall_s, |r| r.wall_s),
+            "device": "cpu (burn flex)",
+        }),
+        metrics: serde_json::json!({
+            "train_loss": row.map(|r| r.train_loss),
+            "validation_loss": row.map(|r| r.validation_loss),
+            "validation_loss_post": row.map(|r| r.validation_loss_post),
+            "lpsp_validation_loss": state.lpsp_validation[0],
+            "lpsp_validation_loss_post": state.lpsp_validation[1],
+            "loss": "Bezier least-squares MSE (1/3m) sum |S(u_k) - p_k|^2 at the network's parameters",
+            "learning_curve": "learning_curve.csv",
+        }),
+        created: String::new(),
+        sha256: String::new(),
+    }
+}
+
+fn save_epoch(
+    args: &TrainArgs,
+    config: &PargcnConfig,
+    model: &Pargcn,
+    optimizer: &ModuleOptimizer,
+    state: &TrainState,
+    best: bool,
+) -> Result<(), String> {
+    let out = &args.out;
+    let epoch = state.epochs_done;
+    let dir = out.join("epochs").join(format!("{epoch:04}"));
+    checkpoint::save(&dir, model, config, model_info(args, state, epoch, "epoch"))
+        .map_err(|e| e.to_string())?;
+    if best {
+        checkpoint::save(out, model, config, model_info(args, state, epoch, "best"))
+            .map_err(|e| e.to_string())?;
+    }
+    let path = out.join("optimizer.bpk");
+    let bytes = optimizer
+        .to_record()
+        .into_bytes()
+        .map_err(|e| io_error(&path, e))?;
+    write_atomic(&path, &bytes)?;
+    let path = out.join("state.json");
+    let text = serde_json::to_string_pretty(state).map_err(|e| e.to_string())?;
+    write_atomic(&path, text.as_bytes())?;
+    curve::write(out, &state.curve, state.lpsp_validation)
+}
+
+/// Writes through a temporary file and a rename, so an interrupted run never leaves half a
+/// state behind.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| io_error(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))
+}
+
+fn resume(
+    args: &TrainArgs,
+    device: &Device,
+) -> Result<(Pargcn, ModuleOptimizer, TrainState), String> {
+    let out = &args.out;
+    let path = out.join("state.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
+    let mut state: TrainState =
+        serde_json::from_str(&text).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
+    if !args.same_run(&state.args) {
+        return Err(format!(
+            "--resume: {} was started with other settings ({:?}); only --epochs may change",
+            out.display(),
+            state.args
+        ));
+    }
+    let dir = out.join("epochs").join(format!("{:04}", state.epochs_done));
+    let (_, model) = checkpoint::load_trainable(&dir, device).map_err(|e| e.to_string())?;
+    let path = out.join("optimizer.bpk");
+    let bytes = std::fs::read(&path).map_err(|e| io_error(&path, e))?;
+    let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+        .map_err(|e| io_error(&path, e))?;
+    let optimizer = AdamConfig::new().init().load_record(record);
+    state.args.epochs = args.epochs;
+    tracing::info!(
+        epochs_done = state.epochs_done,
+        "resuming from {}",
+        dir.display()
+    );
+    Ok((model, optimizer, state))
+}

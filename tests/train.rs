@@ -1,0 +1,191 @@
+//! The training job: the loss gradient against finite differences (through the fit and the
+//! solve, and through the network by the surrogate), and a resumed run against an
+//! uninterrupted one.
+
+use burn::module::Param;
+use burn::tensor::{Device, Tensor, TensorData};
+use pargcn::geometry::{Cloud, RadiusGraph, WeightMethod, Weights};
+use pargcn::model::{LineGraph, Pargcn, PargcnConfig, edge_features};
+use pargcn::synth::{CloudSpec, Rng, bezier_cloud};
+use pargcn::train::loss::{loss, loss_and_gradient};
+use pargcn::train::{TrainArgs, train};
+
+fn small_cloud(seed: u64) -> (Cloud, RadiusGraph) {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 2,
+            interior: 30,
+            noise: 0.0,
+        },
+        seed,
+    );
+    let cloud = s.to_cloud().unwrap();
+    let graph = RadiusGraph::build(&cloud, 0.35).unwrap();
+    (cloud, graph)
+}
+
+#[test]
+fn loss_gradient_matches_central_differences() {
+    for seed in [3, 11] {
+        let (cloud, graph) = small_cloud(seed);
+        // Weights away from any special structure: recd, perturbed, not renormalized (the
+        // gradient is with respect to every λ_e independently).
+        let mut rng = Rng::new(seed);
+        let lambda: Vec<f64> = Weights::compute(WeightMethod::Recd, &cloud, &graph)
+            .values
+            .iter()
+            .map(|w| w * (0.8 + 0.4 * rng.uniform()))
+            .collect();
+        let exact = loss_and_gradient(&cloud, &graph, &lambda, 2).unwrap();
+        assert!((exact.loss - loss(&cloud, &graph, &lambda, 2).unwrap()).abs() < 1e-15);
+        let h = 1e-6;
+        let (mut diff, mut norm) = (0.0f64, 0.0f64);
+        for e in 0..lambda.len() {
+            let mut plus = lambda.clone();
+            plus[e] += h;
+            let mut minus = lambda.clone();
+            minus[e] -= h;
+            let fd = (loss(&cloud, &graph, &plus, 2).unwrap()
+                - loss(&cloud, &graph, &minus, 2).unwrap())
+                / (2.0 * h);
+            diff += (fd - exact.gradient[e]).powi(2);
+            norm += fd.powi(2);
+        }
+        let relative = (diff / norm).sqrt();
+        assert!(
+            relative <= 1e-4,
+            "seed {seed}: relative error {relative:e} over {} edges",
+            lambda.len()
+        );
+    }
+}
+
+/// The network's loss on `cloud` in training mode (batch statistics), in f64 after the
+/// network's f32.
+fn network_loss(model: &Pargcn, cloud: &Cloud, graph: &RadiusGraph, device: &Device) -> f64 {
+    let lg = LineGraph::of(cloud, graph, device);
+    let features = edge_features(&cloud.points, &lg.edges, device);
+    let lambda: Vec<f64> = model
+        .forward(&lg, features)
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap()
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    loss(cloud, graph, &lambda, 2).unwrap()
+}
+
+#[test]
+fn surrogate_gives_the_network_gradient() {
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let model = PargcnConfig::new().with_hidden(8).init(&device);
+    let (cloud, graph) = small_cloud(4);
+    let lg = LineGraph::of(&cloud, &graph, &device);
+    let features = edge_features(&cloud.points, &lg.edges, &device);
+    let lambda = model.forward(&lg, features);
+    let values: Vec<f64> = lambda
+        .clone()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap()
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    let g = loss_and_gradient(&cloud, &graph, &values, 2).unwrap().gradient;
+    let g: Vec<f32> = g.iter().map(|&x| x as f32).collect();
+    let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &device);
+    let grads = (lambda * g).sum().backward();
+    let weight = model.mlp_out.weight.val();
+    let analytic: Vec<f32> = weight
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let plain: Vec<f32> = weight.clone().into_data().try_to_vec::<f32>().unwrap();
+    // The three entries with the largest gradient, by central differences in f32.
+    let mut order: Vec<usize> = (0..analytic.len()).collect();
+    order.sort_by(|&a, &b| analytic[b].abs().total_cmp(&analytic[a].abs()));
+    let h = 2e-2f32;
+    for &i in &order[..3] {
+        let perturbed = |delta: f32| {
+            let mut w = plain.clone();
+            w[i] += delta;
+            let mut m = model.clone();
+            m.mlp_out.weight = Param::from_tensor(Tensor::<2>::from_data(
+                TensorData::new(w, weight.dims()),
+                &device,
+            ));
+            network_loss(&m, &cloud, &graph, &device)
+        };
+        let fd = (perturbed(h) - perturbed(-h)) / (2.0 * h as f64);
+        let a = analytic[i] as f64;
+        assert!(
+            (fd - a).abs() <= 2e-2 * a.abs(),
+            "weight {i}: surrogate {a:e}, finite differences {fd:e}"
+        );
+    }
+}
+
+fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
+    TrainArgs {
+        degree: 2,
+        interior: 30,
+        radius: 0.35,
+        noise: 0.0,
+        train: 8,
+        valid: 4,
+        epochs,
+        batch: 4,
+        lr: 1e-3,
+        seed: 9,
+        hidden: 8,
+        out: out.to_path_buf(),
+        name: Some("tiny".into()),
+        resume,
+        quiet: true,
+    }
+}
+
+#[test]
+fn resumed_training_equals_an_uninterrupted_run() {
+    let root = std::env::temp_dir().join(format!("pargcn-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let straight = root.join("straight/tiny/1");
+    let resumed = root.join("resumed/tiny/1");
+    let a = train(&tiny_run(&straight, 3, false)).unwrap();
+    train(&tiny_run(&resumed, 1, false)).unwrap();
+    let b = train(&tiny_run(&resumed, 3, true)).unwrap();
+    assert_eq!(a.epochs_done, 3);
+    assert_eq!(b.epochs_done, 3);
+    assert_eq!(a.curve.len(), 3);
+    assert_eq!(b.curve.len(), 3);
+    for (x, y) in a.curve.iter().zip(&b.curve) {
+        assert_eq!(x.train_loss, y.train_loss, "epoch {}", x.epoch);
+        assert_eq!(x.validation_loss, y.validation_loss, "epoch {}", x.epoch);
+    }
+    // The final networks agree to the bit on a cloud (their records differ only in the
+    // parameter ids, which each run draws afresh).
+    let (cloud, graph) = small_cloud(21);
+    let outputs = |dir: &std::path::Path| {
+        let c = pargcn::model::checkpoint::load(&dir.join("epochs/0003"), &Device::flex()).unwrap();
+        pargcn::model::network_weights(&c, &cloud, &graph).values
+    };
+    let (x, y) = (outputs(&straight), outputs(&resumed));
+    assert!(x == y, "final weights differ");
+    // The best checkpoint loads through the registry's own loader, and the curve exists.
+    let checkpoint = pargcn::model::checkpoint::load(&straight, &Device::flex()).unwrap();
+    assert_eq!(checkpoint.info.name, "tiny");
+    assert_eq!(checkpoint.info.train["epoch"], a.best_epoch);
+    let csv = std::fs::read_to_string(straight.join("learning_curve.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4);
+    // A resume with other settings is refused.
+    let mut other = tiny_run(&resumed, 4, true);
+    other.lr = 1e-2;
+    assert!(train(&other).unwrap_err().contains("other settings"));
+    let _ = std::fs::remove_dir_all(&root);
+}
