@@ -43,6 +43,7 @@ pub mod fit;
 pub mod geometry;
 pub mod model;
 pub mod pipeline;
+pub mod service;
 pub mod synth;
 pub mod train;
 

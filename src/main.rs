@@ -41,7 +41,7 @@ enum Command {
         #[arg(long)]
         pretty: bool,
         /// Directory of models (`<name>/<version>/model.json` + `model.mpk`) for
-        /// `"method": "pargcn"`; the request's `model` picks one.
+        /// `"method": "pargcn"`, beside the embedded default; the request's `model` picks one.
         #[arg(long, env = "PARGCN_MODELS")]
         models: Option<PathBuf>,
     },
@@ -53,6 +53,17 @@ enum Command {
     Eval(pargcn::eval::EvalArgs),
     /// Time each stage and the whole pipeline at several sizes, with peak memory.
     Bench(pargcn::bench::BenchArgs),
+    /// Serve the HTTP API (DESIGN §5) with the embedded default model and any under --models.
+    Serve(pargcn::service::ServeArgs),
+    /// Exit 0 if a server answers GET /healthz with 200 (for container health checks).
+    Healthcheck {
+        /// The server's address.
+        #[arg(long, env = "PARGCN_ADDR", default_value = "127.0.0.1:8080")]
+        addr: String,
+        /// Seconds to wait for the answer.
+        #[arg(long, default_value_t = 2.0)]
+        timeout: f64,
+    },
     /// Train the PARGCN network on synthetic clouds made on the fly (a separate process: the
     /// server never trains); writes a checkpoint per epoch and keeps the best.
     Train(pargcn::train::TrainArgs),
@@ -74,6 +85,10 @@ enum ModelCommand {
         /// Version recorded in model.json (default: the directory's name).
         #[arg(long)]
         version: Option<String>,
+        /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (with a
+        /// zero output layer, so the untrained model gives LPSP's weights).
+        #[arg(long, value_enum, default_value_t = pargcn::train::PriorArg::None)]
+        prior: pargcn::train::PriorArg,
     },
     /// Print a checkpoint's metadata (after verifying it).
     Info {
@@ -108,6 +123,11 @@ fn main() -> ExitCode {
         Command::Eval(args) => pargcn::eval::main(&args),
         Command::Bench(args) => pargcn::bench::main(&args),
         Command::Train(args) => pargcn::train::main(&args),
+        Command::Serve(args) => pargcn::service::main(&args),
+        Command::Healthcheck { addr, timeout } => pargcn::service::healthcheck(
+            &addr,
+            std::time::Duration::from_secs_f64(timeout.max(0.01)),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -147,16 +167,11 @@ fn run_parameterize(
     if postprocess.is_some() {
         request.postprocess = postprocess;
     }
-    let models = match &models {
-        Some(dir) => {
-            let (models, broken) = Models::load_dir(dir, &pargcn::model::inference_device());
-            for (path, e) in broken {
-                eprintln!("warning: skipping {}: {e}", path.display());
-            }
-            models
-        }
-        None => Models::default(),
-    };
+    let (models, broken) =
+        Models::with_embedded(models.as_deref(), &pargcn::model::inference_device());
+    for (path, e) in broken {
+        eprintln!("warning: skipping {}: {e}", path.display());
+    }
     let response = parameterize_with(&request, &models)
         .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
     let out = if pretty {
@@ -176,6 +191,7 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
             out,
             name,
             version,
+            prior,
         } => {
             if !(1..=10).contains(&degree) {
                 return Err(format!("--degree must be in 1..=10, got {degree}"));
@@ -185,7 +201,11 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
                     .map(|s| s.to_string_lossy().into_owned())
             };
             let config = PargcnConfig::new().with_degree(degree);
-            let model = config.init(&device);
+            let prior = pargcn::model::Prior::from(prior);
+            let model = match prior {
+                pargcn::model::Prior::None => config.init(&device),
+                pargcn::model::Prior::Lpsp => config.init(&device).with_zero_output(),
+            };
             let info = ModelInfo {
                 name: name
                     .or_else(|| component(out.parent()))
@@ -205,6 +225,7 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
                 metrics: serde_json::Value::Null,
                 created: String::new(),
                 sha256: String::new(),
+                prior,
             };
             let info = save(&out, &model, &config, info).map_err(|e| e.to_string())?;
             println!(

@@ -88,8 +88,8 @@ fn bad_input_is_a_one_line_error_and_a_failure() {
             "boundary.indices[1]",
         ),
         (
-            r#"{"points": [[0,0,0],[1,0,0],[0,1,0]], "boundary": {"indices": [0,1,2], "uv": [[0,0],[1,0],[0,1]]}}"#,
-            "method 'pargcn' is not available",
+            r#"{"points": [[0,0,0],[1,0,0],[0,1,0]], "boundary": {"indices": [0,1,2], "uv": [[0,0],[1,0],[0,1]]}, "model": "nonexistent@3"}"#,
+            "model 'nonexistent@3' is not loaded",
         ),
         (r#"{"points": "#, "malformed request"),
     ] {

@@ -124,7 +124,7 @@ fn one_chebconv_equals_the_dense_recursion() {
         .val()
         .into_data()
         .convert::<f32>()
-        .to_vec::<f32>()
+        .try_to_vec::<f32>()
         .unwrap();
     let mut t_prev = xm.clone();
     let mut t_cur = &lm * &xm;
@@ -160,7 +160,7 @@ fn weights_are_a_softmax_over_each_neighbourhood() {
         .forward(&lg, features)
         .into_data()
         .convert::<f32>()
-        .to_vec::<f32>()
+        .try_to_vec::<f32>()
         .unwrap();
     assert_eq!(w.len(), lg.len());
     let mut sums = vec![0.0f64; cloud.len()];
@@ -209,6 +209,7 @@ mod checkpoints {
             metrics: serde_json::Value::Null,
             created: String::new(),
             sha256: String::new(),
+            prior: Default::default(),
         }
     }
 
@@ -236,14 +237,14 @@ mod checkpoints {
             .forward(&lg, f.clone())
             .into_data()
             .convert::<f32>()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         let b = loaded
             .model
             .forward(&lg, f)
             .into_data()
             .convert::<f32>()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         assert_eq!(a, b);
         let _ = std::fs::remove_dir_all(&dir);
@@ -336,6 +337,7 @@ mod pipeline {
             metrics: serde_json::Value::Null,
             created: String::new(),
             sha256: String::new(),
+            prior: Default::default(),
         };
         save(
             &dir.join("pargcn-d2/0"),

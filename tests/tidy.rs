@@ -88,6 +88,55 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
     }
 }
 
+/// Lines of the Rust files under `stage` that mention any of `words` in code (`use` lines and
+/// paths).
+fn mentions(stage: &str, words: &[&str]) -> Vec<String> {
+    let mut files = Vec::new();
+    rust_files(&root().join(stage), &mut files);
+    assert!(!files.is_empty(), "{stage} has no Rust files");
+    let mut hits = Vec::new();
+    for path in files {
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .filter(|l| l.trim_start().starts_with("use ") || l.contains("::"))
+        {
+            for word in words {
+                if line.contains(word) {
+                    hits.push(format!("{}: {line}", path.display()));
+                }
+            }
+        }
+    }
+    hits
+}
+
+#[test]
+fn the_service_knows_nothing_of_how_a_weight_is_computed() {
+    // The service calls the pipeline and the registry; it never reaches into the geometry,
+    // the fit, the network's tensors or the trainer.
+    let hits = mentions(
+        "src/service",
+        &[
+            "crate::geometry",
+            "crate::fit",
+            "crate::train",
+            "burn::",
+            "crate::synth",
+        ],
+    );
+    assert!(hits.is_empty(), "{hits:#?}");
+    // The model and the trainer know no HTTP.
+    for stage in ["src/model", "src/train"] {
+        let hits = mentions(
+            stage,
+            &["axum", "tokio", "hyper", "tower", "crate::service"],
+        );
+        assert!(hits.is_empty(), "{hits:#?}");
+    }
+}
+
 #[test]
 fn no_test_is_skipped_and_no_file_is_a_grab_bag() {
     let me = root().join("tests/tidy.rs");

@@ -95,7 +95,9 @@ fn surrogate_gives_the_network_gradient() {
         .into_iter()
         .map(f64::from)
         .collect();
-    let g = loss_and_gradient(&cloud, &graph, &values, 2).unwrap().gradient;
+    let g = loss_and_gradient(&cloud, &graph, &values, 2)
+        .unwrap()
+        .gradient;
     let g: Vec<f32> = g.iter().map(|&x| x as f32).collect();
     let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &device);
     let grads = (lambda * g).sum().backward();
@@ -144,6 +146,7 @@ fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
         lr: 1e-3,
         seed: 9,
         hidden: 8,
+        prior: pargcn::train::PriorArg::None,
         out: out.to_path_buf(),
         name: Some("tiny".into()),
         resume,

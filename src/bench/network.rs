@@ -105,9 +105,11 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
             metrics: serde_json::Value::Null,
             created: String::new(),
             sha256: String::new(),
+            prior: Default::default(),
         },
         model,
         device,
+        source: None,
     };
     let options = Options {
         method: Method::Pargcn,

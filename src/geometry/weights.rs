@@ -128,6 +128,23 @@ impl Weights {
         w
     }
 
+    /// These weights on the edges of `graph` (which must contain every target of a row
+    /// among the neighbours of the same interior point), in the graph's edge order; an edge
+    /// without a weight (outside the LPSP ring, say) gets 0.
+    pub fn onto_graph(&self, graph: &RadiusGraph) -> Vec<f64> {
+        let mut out = vec![0.0; graph.edge_count()];
+        for k in 0..self.offsets.len() - 1 {
+            let base = graph.offsets[k];
+            let neighbours = graph.neighbours(k);
+            for (&j, &w) in self.row(k).0.iter().zip(self.row(k).1) {
+                if let Some(e) = neighbours.iter().position(|&n| n == j) {
+                    out[base + e] += w;
+                }
+            }
+        }
+        out
+    }
+
     /// Row k as (targets, values).
     pub fn row(&self, k: usize) -> (&[u32], &[f64]) {
         let r = self.offsets[k]..self.offsets[k + 1];

@@ -3,7 +3,7 @@
 //! the conventions the network was trained under, and refuses any mismatch with a
 //! [`CheckpointError`] that says what differs.
 
-use super::pargcn::{Pargcn, PargcnConfig};
+use super::pargcn::{Pargcn, PargcnConfig, Prior};
 use burn::module::Module;
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
@@ -41,6 +41,9 @@ pub struct ModelInfo {
     pub created: String,
     /// sha256 of model.mpk, lowercase hex.
     pub sha256: String,
+    /// Logits added before the softmax (`"none"`, the paper's network, when absent).
+    #[serde(default)]
+    pub prior: Prior,
 }
 
 impl ModelInfo {
@@ -125,6 +128,8 @@ pub struct Checkpoint {
     pub model: Pargcn,
     /// Where the model's tensors live; inputs must be built there.
     pub device: Device,
+    /// The directory it was loaded from (`None`: compiled into the binary, or built in memory).
+    pub source: Option<PathBuf>,
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -214,7 +219,9 @@ pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint, CheckpointError> 
     let text = std::fs::read_to_string(&json).map_err(|e| io(&json, e))?;
     let mpk = dir.join("model.mpk");
     let bytes = std::fs::read(&mpk).map_err(|e| io(&mpk, e))?;
-    from_parts(&text, bytes, device, &json, &mpk)
+    let mut checkpoint = from_parts(&text, bytes, device, &json, &mpk)?;
+    checkpoint.source = Some(dir.to_path_buf());
+    Ok(checkpoint)
 }
 
 /// Loads and verifies a checkpoint from its two files' contents (for an embedded model);
@@ -231,6 +238,7 @@ pub fn from_parts(
         info,
         model: model.valid(),
         device: device.clone(),
+        source: None,
     })
 }
 

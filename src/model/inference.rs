@@ -5,6 +5,7 @@ use super::checkpoint::Checkpoint;
 use super::line_graph::LineGraph;
 use super::pargcn::edge_features;
 use crate::geometry::{Cloud, RadiusGraph, Weights};
+use burn::tensor::{Tensor, TensorData};
 
 /// The network's weights for `cloud` on `graph` (inference: running BatchNorm statistics, no
 /// autodiff), as f64 rows of the parameter system.
@@ -12,8 +13,14 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
     let device = &checkpoint.device;
     let line_graph = LineGraph::of(cloud, graph, device);
     let features = edge_features(&cloud.points, &line_graph.edges, device);
+    let prior = checkpoint.info.prior.logits(cloud, graph).map(|p| {
+        let e = p.len();
+        Tensor::<1>::from_data(TensorData::new(p, [e]), device)
+    });
     let lambda = on_network_threads(line_graph.len(), || {
-        checkpoint.model.forward(&line_graph, features)
+        checkpoint
+            .model
+            .forward_with_prior(&line_graph, features, prior)
     });
     let values: Vec<f64> = lambda
         .into_data()
@@ -33,11 +40,28 @@ pub const SINGLE_THREAD_EDGES: usize = 200_000;
 /// flex backend splits every small op across threads, and the wake-ups cost more than they
 /// save (measured at m = 264, ~8k edges: forward 59 → 48 ms, forward + backward 204 → 155 ms;
 /// at 82k edges no difference). Larger graphs use the global pool.
+///
+/// Each concurrent caller (a server worker, say) checks out a pool of its own from a free
+/// list, so that small requests run side by side instead of queueing on one thread; the list
+/// grows to the largest number of concurrent callers and no further.
 pub fn on_network_threads<T: Send>(edges: usize, f: impl FnOnce() -> T + Send) -> T {
-    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    let pool = POOL.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok());
+    static FREE: std::sync::Mutex<Vec<rayon::ThreadPool>> = std::sync::Mutex::new(Vec::new());
+    if edges > SINGLE_THREAD_EDGES {
+        return f();
+    }
+    let pool = FREE
+        .lock()
+        .ok()
+        .and_then(|mut free| free.pop())
+        .or_else(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok());
     match pool {
-        Some(pool) if edges <= SINGLE_THREAD_EDGES => pool.install(f),
-        _ => f(),
+        Some(pool) => {
+            let out = pool.install(f);
+            if let Ok(mut free) = FREE.lock() {
+                free.push(pool);
+            }
+            out
+        }
+        None => f(),
     }
 }

@@ -14,7 +14,7 @@ pub use cheb_conv::{ChebConv, ChebConvConfig};
 pub use checkpoint::Checkpoint;
 pub use inference::{network_weights, on_network_threads};
 pub use line_graph::LineGraph;
-pub use pargcn::{Pargcn, PargcnConfig, edge_features};
+pub use pargcn::{Pargcn, PargcnConfig, Prior, edge_features};
 pub use registry::Models;
 
 /// The device the network runs on: burn's CPU `flex` backend, or with the `wgpu` cargo

@@ -147,6 +147,78 @@ impl Pargcn {
     pub fn forward(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
         segment_softmax(self.logits(graph, features), graph)
     }
+
+    /// [`Pargcn::forward`] with `prior` logits added before the softmax (one per edge;
+    /// see [`Prior`]), or exactly `forward` without.
+    pub fn forward_with_prior(
+        &self,
+        graph: &LineGraph,
+        features: Tensor<2>,
+        prior: Option<Tensor<1>>,
+    ) -> Tensor<1> {
+        let logits = self.logits(graph, features);
+        let logits = match prior {
+            Some(p) => logits + p,
+            None => logits,
+        };
+        segment_softmax(logits, graph)
+    }
+
+    /// This model with a zero output layer: its logits are 0 everywhere, so with a prior it
+    /// starts exactly at the prior's weights (the starting point of training with one).
+    pub fn with_zero_output(mut self) -> Pargcn {
+        let weight = self.mlp_out.weight.val();
+        self.mlp_out.weight = burn::module::Param::from_tensor(weight.zeros_like());
+        if let Some(bias) = self.mlp_out.bias.take() {
+            self.mlp_out.bias = Some(burn::module::Param::from_tensor(bias.val().zeros_like()));
+        }
+        self
+    }
+}
+
+/// Logits added to the network's before the softmax, fixed by the checkpoint.
+///
+/// - `None`: the paper's network; λ = softmax(network).
+/// - `Lpsp`: a learned correction of the closed-form LPSP weights,
+///   λ = softmax(network + ln(λ_lpsp + [`PRIOR_FLOOR`])), λ_lpsp = 0 off the LPSP ring. With a
+///   zero output layer this is LPSP (to 1e-6 relative: the floor keeps every edge's logit
+///   finite); training can only move it where the loss says so. The network, its features
+///   and its parameter count are unchanged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Prior {
+    #[default]
+    None,
+    Lpsp,
+}
+
+/// The weight floor of the LPSP prior's logarithm.
+pub const PRIOR_FLOOR: f64 = 1e-6;
+
+impl Prior {
+    /// The prior's logits on the edges of `graph` (edge order), or `None` for no prior.
+    pub fn logits(
+        self,
+        cloud: &crate::geometry::Cloud,
+        graph: &crate::geometry::RadiusGraph,
+    ) -> Option<Vec<f32>> {
+        match self {
+            Prior::None => None,
+            Prior::Lpsp => {
+                let w = crate::geometry::Weights::compute(
+                    crate::geometry::WeightMethod::Lpsp,
+                    cloud,
+                    graph,
+                );
+                Some(
+                    w.onto_graph(graph)
+                        .into_iter()
+                        .map(|x| (x + PRIOR_FLOOR).ln() as f32)
+                        .collect(),
+                )
+            }
+        }
+    }
 }
 
 /// Softmax of `logits` over the edges sharing a tail i (each interior point's outgoing edges).

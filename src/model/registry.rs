@@ -1,8 +1,9 @@
-//! The models a process can use: every `<name>/<version>/` checkpoint under a directory,
-//! chosen per request as `name` or `name@version`. (Reloading and the embedded default
-//! arrive with the server and training issues.)
+//! The models a process can use: the default model compiled into the binary, plus every
+//! `<name>/<version>/` checkpoint under a directory, chosen per request as `name` or
+//! `name@version`. [`Models::reload`] builds the next set from the directory without losing
+//! what works: a checkpoint that fails to load keeps its previous good version serving.
 
-use super::checkpoint::{Checkpoint, CheckpointError, load};
+use super::checkpoint::{Checkpoint, CheckpointError, from_parts, load};
 use crate::error::{Error, Result};
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};
@@ -16,28 +17,81 @@ pub struct Models {
     pub entries: Vec<Checkpoint>,
 }
 
+/// The shipped default model (`models/pargcn-d2/1`), compiled into the binary.
+const EMBEDDED_JSON: &str = include_str!("../../models/pargcn-d2/1/model.json");
+const EMBEDDED_MPK: &[u8] = include_bytes!("../../models/pargcn-d2/1/model.mpk");
+
+/// The default model compiled into the binary, verified like any checkpoint.
+pub fn embedded(device: &Device) -> std::result::Result<Checkpoint, CheckpointError> {
+    from_parts(
+        EMBEDDED_JSON,
+        EMBEDDED_MPK.to_vec(),
+        device,
+        Path::new("<embedded>/model.json"),
+        Path::new("<embedded>/model.mpk"),
+    )
+}
+
 impl Models {
+    /// The embedded default model and, if `dir` is given, every checkpoint under it (a
+    /// checkpoint there with the embedded one's name and version replaces it).
+    pub fn with_embedded(
+        dir: Option<&Path>,
+        device: &Device,
+    ) -> (Models, Vec<(PathBuf, CheckpointError)>) {
+        Models::reload(dir, &Models::default(), device)
+    }
+
+    /// The next set of models: the embedded default, then every checkpoint under `dir`. A
+    /// checkpoint directory that fails to load is reported and, if `previous` held a model
+    /// from that directory, the previous one stays in the set.
+    pub fn reload(
+        dir: Option<&Path>,
+        previous: &Models,
+        device: &Device,
+    ) -> (Models, Vec<(PathBuf, CheckpointError)>) {
+        let mut broken = Vec::new();
+        let mut models = Models::default();
+        match embedded(device) {
+            Ok(c) => models.entries.push(c),
+            Err(e) => broken.push((PathBuf::from("<embedded>"), e)),
+        }
+        if let Some(dir) = dir {
+            for d in checkpoint_dirs(dir) {
+                match load(&d, device) {
+                    Ok(c) => models.entries.push(c),
+                    Err(e) => {
+                        if let Some(old) = previous
+                            .entries
+                            .iter()
+                            .find(|c| c.source.as_deref() == Some(&d))
+                        {
+                            models.entries.push(old.clone());
+                        }
+                        broken.push((d, e));
+                    }
+                }
+            }
+        }
+        // A directory's model shadows an embedded one of the same name and version.
+        let on_disk: Vec<(String, String)> = models
+            .entries
+            .iter()
+            .filter(|c| c.source.is_some())
+            .map(|c| (c.info.name.clone(), c.info.version.clone()))
+            .collect();
+        models.entries.retain(|c| {
+            c.source.is_some() || !on_disk.contains(&(c.info.name.clone(), c.info.version.clone()))
+        });
+        (models, broken)
+    }
+
     /// Loads every `<dir>/<name>/<version>/model.json` checkpoint; broken ones are returned
     /// beside the good ones, so that one bad file does not hide the rest.
     pub fn load_dir(dir: &Path, device: &Device) -> (Models, Vec<(PathBuf, CheckpointError)>) {
         let mut models = Models::default();
         let mut broken = Vec::new();
-        let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .filter(|e| e.path().is_dir())
-            .flat_map(|name| {
-                std::fs::read_dir(name.path())
-                    .into_iter()
-                    .flatten()
-                    .flatten()
-                    .map(|v| v.path())
-            })
-            .filter(|v| v.join("model.json").is_file())
-            .collect();
-        dirs.sort();
-        for d in dirs {
+        for d in checkpoint_dirs(dir) {
             match load(&d, device) {
                 Ok(c) => models.entries.push(c),
                 Err(e) => broken.push((d, e)),
@@ -100,4 +154,24 @@ fn version_order(a: &str, b: &str) -> std::cmp::Ordering {
         (Ok(x), Ok(y)) => x.cmp(&y),
         _ => a.cmp(b),
     }
+}
+
+/// Every `<dir>/<name>/<version>/` holding a model.json, sorted.
+pub fn checkpoint_dirs(dir: &Path) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .flat_map(|name| {
+            std::fs::read_dir(name.path())
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|v| v.path())
+        })
+        .filter(|v| v.join("model.json").is_file())
+        .collect();
+    dirs.sort();
+    dirs
 }

@@ -9,9 +9,9 @@
 
 use crate::error::Result;
 use crate::geometry::{Cloud, RadiusGraph};
-use crate::model::{LineGraph, edge_features};
+use crate::model::{LineGraph, Prior, edge_features};
 use crate::synth::{CloudSpec, Rng, bezier_cloud};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 use std::ops::Range;
 
 /// The seed of training cloud `t`.
@@ -29,15 +29,22 @@ pub fn validation_seed(seed: u64, v: usize) -> u64 {
 pub struct Sample {
     pub cloud: Cloud,
     pub graph: RadiusGraph,
+    /// The prior's logits on the graph's edges, if the network has one.
+    pub prior: Option<Vec<f32>>,
 }
 
 impl Sample {
-    /// The cloud of `spec` for `seed` and its radius graph.
-    pub fn generate(spec: &CloudSpec, radius: f64, seed: u64) -> Result<Sample> {
+    /// The cloud of `spec` for `seed`, its radius graph and `prior`'s logits.
+    pub fn generate(spec: &CloudSpec, radius: f64, prior: Prior, seed: u64) -> Result<Sample> {
         let cloud = bezier_cloud(spec, seed).to_cloud()?;
         let graph = RadiusGraph::build(&cloud, radius)?;
         graph.check_reachability(&cloud)?;
-        Ok(Sample { cloud, graph })
+        let prior = prior.logits(&cloud, &graph);
+        Ok(Sample {
+            cloud,
+            graph,
+            prior,
+        })
     }
 }
 
@@ -77,12 +84,24 @@ impl Batch {
         }
     }
 
-    /// The batch's line graph and edge features on `device`.
-    pub fn tensors(&self, device: &Device) -> (LineGraph, Tensor<2>) {
+    /// The batch's line graph, edge features and prior logits on `device`.
+    pub fn tensors(&self, device: &Device) -> (LineGraph, Tensor<2>, Option<Tensor<1>>) {
         let features = edge_features(&self.points, &self.edges, device);
+        let prior = self
+            .samples
+            .iter()
+            .map(|s| s.prior.as_deref())
+            .collect::<Option<Vec<&[f32]>>>()
+            .filter(|_| !self.samples.is_empty())
+            .map(|parts| {
+                let all = parts.concat();
+                let e = all.len();
+                Tensor::<1>::from_data(TensorData::new(all, [e]), device)
+            });
         (
             LineGraph::new(self.points.len(), self.edges.clone(), device),
             features,
+            prior,
         )
     }
 }
@@ -105,6 +124,7 @@ pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
 pub fn for_each_batch<E>(
     spec: &CloudSpec,
     radius: f64,
+    prior: Prior,
     seeds: &[u64],
     batch: usize,
     mut consume: impl FnMut(Batch) -> std::result::Result<(), E>,
@@ -117,7 +137,7 @@ pub fn for_each_batch<E>(
                 let samples: Vec<Sample> = chunk
                     .iter()
                     .filter_map(|&s| {
-                        let r = Sample::generate(spec, radius, s).ok();
+                        let r = Sample::generate(spec, radius, prior, s).ok();
                         skipped += r.is_none() as usize;
                         r
                     })

@@ -25,7 +25,7 @@ pub mod loss;
 
 use crate::geometry::{Weights, postprocess};
 use crate::model::checkpoint::{self, ModelInfo};
-use crate::model::{Pargcn, PargcnConfig};
+use crate::model::{Pargcn, PargcnConfig, Prior};
 use crate::synth::CloudSpec;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
@@ -73,6 +73,10 @@ pub struct TrainArgs {
     /// Width of the convolutions and of the MLP (64 in the paper).
     #[arg(long, default_value_t = 64)]
     pub hidden: usize,
+    /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (a learned
+    /// correction of LPSP's weights, starting from them; see `model::Prior`).
+    #[arg(long, value_enum, default_value_t = PriorArg::None)]
+    pub prior: PriorArg,
     /// The checkpoint directory, `models/<name>/<version>`.
     #[arg(long)]
     pub out: PathBuf,
@@ -87,6 +91,23 @@ pub struct TrainArgs {
     #[arg(long)]
     #[serde(skip)]
     pub quiet: bool,
+}
+
+/// `--prior`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PriorArg {
+    None,
+    Lpsp,
+}
+
+impl From<PriorArg> for Prior {
+    fn from(p: PriorArg) -> Prior {
+        match p {
+            PriorArg::None => Prior::None,
+            PriorArg::Lpsp => Prior::Lpsp,
+        }
+    }
 }
 
 /// `state.json`: where a run stands, for --resume and for model.json's `train` block.
@@ -134,10 +155,7 @@ impl TrainArgs {
             return fail("noise", "must be non-negative");
         }
         if self.train == 0 || self.valid == 0 || self.batch == 0 || self.hidden == 0 {
-            return fail(
-                "train/--valid/--batch/--hidden",
-                "must all be positive",
-            );
+            return fail("train/--valid/--batch/--hidden", "must all be positive");
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return fail("lr", "must be positive");
@@ -191,7 +209,15 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     tracing::info!(clouds = args.valid, "generating the validation set");
     let validation: Vec<Sample> = (0..args.valid)
         .into_par_iter()
-        .filter_map(|v| Sample::generate(&spec, args.radius, validation_seed(args.seed, v)).ok())
+        .filter_map(|v| {
+            Sample::generate(
+                &spec,
+                args.radius,
+                args.prior.into(),
+                validation_seed(args.seed, v),
+            )
+            .ok()
+        })
         .collect();
     if validation.is_empty() {
         return Err("no validation cloud could be generated (radius too small?)".into());
@@ -218,7 +244,17 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             lpsp_validation: lpsp,
             curve: Vec::new(),
         };
-        (config.init(&device), AdamConfig::new().init(), state)
+        let model = match Prior::from(args.prior) {
+            Prior::None => config.init(&device),
+            Prior::Lpsp => config.init(&device).with_zero_output(),
+        };
+        let [v, vp] = validation_loss(&model.valid(), &validation, args.degree);
+        tracing::info!(
+            validation = v,
+            validation_post = vp,
+            "the initial network on the validation set"
+        );
+        (model, AdamConfig::new().init(), state)
     };
 
     let steps_per_epoch = args.train.div_ceil(args.batch);
@@ -242,23 +278,30 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             .map(|t| train_seed(args.seed, t))
             .collect();
         let (mut loss_sum, mut clouds, mut failed) = (0.0, 0usize, 0usize);
-        let skipped = for_each_batch(&spec, args.radius, &seeds, args.batch, |batch| {
-            let step = train_step(&model, &batch, args.degree, &device);
-            failed += step.failed;
-            if let Some(grads) = step.grads {
-                model = optimizer.step(args.lr, model.clone(), grads);
-                loss_sum += step.loss_sum;
-                clouds += batch.samples.len() - step.failed;
-            }
-            progress.inc(1);
-            let rate = (clouds + failed) as f64 / started.elapsed().as_secs_f64();
-            progress.set_message(format!(
-                "epoch {epoch}/{} loss {:.3e}, {rate:.1} clouds/s",
-                args.epochs,
-                loss_sum / clouds.max(1) as f64
-            ));
-            Ok::<(), String>(())
-        })?;
+        let skipped = for_each_batch(
+            &spec,
+            args.radius,
+            args.prior.into(),
+            &seeds,
+            args.batch,
+            |batch| {
+                let step = train_step(&model, &batch, args.degree, &device);
+                failed += step.failed;
+                if let Some(grads) = step.grads {
+                    model = optimizer.step(args.lr, model.clone(), grads);
+                    loss_sum += step.loss_sum;
+                    clouds += batch.samples.len() - step.failed;
+                }
+                progress.inc(1);
+                let rate = (clouds + failed) as f64 / started.elapsed().as_secs_f64();
+                progress.set_message(format!(
+                    "epoch {epoch}/{} loss {:.3e}, {rate:.1} clouds/s",
+                    args.epochs,
+                    loss_sum / clouds.max(1) as f64
+                ));
+                Ok::<(), String>(())
+            },
+        )?;
         let train_loss = loss_sum / clouds.max(1) as f64;
         let [val, val_post] = validation_loss(&model.valid(), &validation, args.degree);
         state.epochs_done = epoch;
@@ -305,8 +348,8 @@ struct Step {
 /// Forward on the batch, exact ∂L/∂λ per cloud (mean over the batch), backward through the
 /// surrogate Σ λ·g.
 fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> Step {
-    let (graph, features) = batch.tensors(device);
-    let lambda = model.forward(&graph, features);
+    let (graph, features, prior) = batch.tensors(device);
+    let lambda = model.forward_with_prior(&graph, features, prior);
     let values: Vec<f64> = lambda
         .clone()
         .into_data()
@@ -365,9 +408,9 @@ pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f6
     let mut count = 0usize;
     for chunk in samples.chunks(16) {
         let batch = Batch::new(chunk.to_vec());
-        let (graph, features) = batch.tensors(&device);
+        let (graph, features, prior) = batch.tensors(&device);
         let values: Vec<f64> = model
-            .forward(&graph, features)
+            .forward_with_prior(&graph, features, prior)
             .into_data()
             .convert::<f32>()
             .try_to_vec::<f32>()
@@ -477,6 +520,7 @@ fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) ->
         }),
         created: String::new(),
         sha256: String::new(),
+        prior: args.prior.into(),
     }
 }
 
@@ -523,8 +567,8 @@ fn resume(
 ) -> Result<(Pargcn, ModuleOptimizer, TrainState), String> {
     let out = &args.out;
     let path = out.join("state.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
     let mut state: TrainState =
         serde_json::from_str(&text).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
     if !args.same_run(&state.args) {

@@ -1,0 +1,10 @@
+//! Compiles `proto/pargcn/v1/pargcn.proto` into Rust with protox (pure Rust: no `protoc` on the
+//! machines) and prost-build; `src/service/proto.rs` includes the result.
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let proto = "proto/pargcn/v1/pargcn.proto";
+    println!("cargo:rerun-if-changed={proto}");
+    let descriptors = protox::compile([proto], ["proto"])?;
+    prost_build::Config::new().compile_fds(descriptors)?;
+    Ok(())
+}

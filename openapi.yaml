@@ -1,0 +1,526 @@
+openapi: 3.1.0
+info:
+  title: pargcn
+  version: 1.0.0
+  summary: Meshless parameterization of scattered point clouds and tensor-product surface fitting.
+  description: |
+    POST a point cloud whose boundary points carry known parameters; get back a planar
+    parameterization (one (u, v) per point, in input order), the least-squares surface fitted at
+    those parameters (control points in the caller's coordinates) and its error. Errors (`mse`,
+    `max_error`, `closest_*`) are measured in the unit-cube frame (subtract the per-axis minimum,
+    divide by the largest extent), so they compare across clouds.
+
+    Bodies are JSON, or protobuf (`application/protobuf`; schema `proto/pargcn/v1/pargcn.proto`)
+    for large clouds. Every error is `application/problem+json` (RFC 9457) with a stable `type`
+    `urn:pargcn:problem:<kind>`; the kinds are listed under the Problem schema.
+
+    Limits (server flags): request body at most `--max-body-bytes` (default 64 MiB), at most
+    `--max-points` points (default 1,000,000): beyond either, 413. At most `--workers`
+    parameterizations run at once and `--queue` (default 32) wait; beyond that, 503 with
+    `Retry-After` at once. A request not answered within `--timeout` seconds (default 60,
+    queueing included) gets 504. Responses are gzip-compressed when the request says
+    `Accept-Encoding: gzip`. Every response carries `x-request-id` (the caller's, if sent).
+servers:
+  - url: http://127.0.0.1:8080
+paths:
+  /v1/parameterize:
+    post:
+      operationId: parameterize
+      summary: Parameterize a cloud and fit a surface.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ParameterizeRequest'
+          application/protobuf:
+            schema:
+              type: string
+              format: binary
+              description: A pargcn.v1.ParameterizeRequest message.
+      responses:
+        '200':
+          description: The parameters, the fitted surface and its errors.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ParameterizeResponse'
+            application/protobuf:
+              schema:
+                type: string
+                format: binary
+                description: A pargcn.v1.ParameterizeResponse message.
+        '400':
+          $ref: '#/components/responses/Problem'
+        '406':
+          $ref: '#/components/responses/Problem'
+        '413':
+          $ref: '#/components/responses/Problem'
+        '415':
+          $ref: '#/components/responses/Problem'
+        '422':
+          $ref: '#/components/responses/Problem'
+        '500':
+          $ref: '#/components/responses/Problem'
+        '503':
+          $ref: '#/components/responses/Problem'
+        '504':
+          $ref: '#/components/responses/Problem'
+  /v1/models:
+    get:
+      operationId: listModels
+      summary: The loaded models, the default, and checkpoints that failed to load.
+      responses:
+        '200':
+          description: The registry.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ModelList'
+  /v1/models/{name}:
+    get:
+      operationId: getModel
+      summary: Every loaded version of one model, with its full metadata (model.json).
+      parameters:
+        - name: name
+          in: path
+          required: true
+          schema:
+            type: string
+      responses:
+        '200':
+          description: The versions.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ModelDetail'
+        '404':
+          $ref: '#/components/responses/Problem'
+  /healthz:
+    get:
+      operationId: healthz
+      summary: Liveness; 200 whenever the process answers.
+      responses:
+        '200':
+          description: Alive.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+  /readyz:
+    get:
+      operationId: readyz
+      summary: Readiness; 200 with at least one model loaded and not shutting down, else 503.
+      responses:
+        '200':
+          description: Ready.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Ready'
+        '503':
+          $ref: '#/components/responses/Problem'
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus metrics (text exposition format 0.0.4).
+      responses:
+        '200':
+          description: The metrics.
+          content:
+            text/plain:
+              schema:
+                type: string
+  /openapi.yaml:
+    get:
+      operationId: openapi
+      summary: This document.
+      responses:
+        '200':
+          description: The OpenAPI document.
+          content:
+            application/yaml:
+              schema:
+                type: string
+components:
+  responses:
+    Problem:
+      description: An RFC 9457 problem.
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+  schemas:
+    Point3:
+      type: array
+      items:
+        type: number
+      minItems: 3
+      maxItems: 3
+    Point2:
+      type: array
+      items:
+        type: number
+      minItems: 2
+      maxItems: 2
+    Degree:
+      type: array
+      items:
+        type: integer
+        minimum: 0
+      minItems: 2
+      maxItems: 2
+    Fit:
+      oneOf:
+        - type: object
+          required: [kind]
+          additionalProperties: false
+          properties:
+            kind:
+              const: bezier
+            degree:
+              $ref: '#/components/schemas/Degree'
+        - type: object
+          required: [kind]
+          additionalProperties: false
+          properties:
+            kind:
+              const: bspline
+            degree:
+              $ref: '#/components/schemas/Degree'
+            levels:
+              type: integer
+              minimum: 0
+              description: Levels of uniform refinement L (2^L intervals per direction), default 4.
+            smoothing:
+              type: number
+              description: Weight of the thin-plate energy, default 1e-6.
+    ParameterizeRequest:
+      type: object
+      required: [points, boundary]
+      properties:
+        points:
+          type: array
+          items:
+            $ref: '#/components/schemas/Point3'
+          description: The cloud, caller's coordinates.
+        boundary:
+          type: object
+          required: [indices, uv]
+          properties:
+            indices:
+              type: array
+              items:
+                type: integer
+                minimum: 0
+              description: Indices into points of the points with known parameters (at least 3).
+            uv:
+              type: array
+              items:
+                $ref: '#/components/schemas/Point2'
+              description: Their parameters in [0, 1]², one per index.
+        method:
+          type: string
+          enum: [pargcn, lpsp, recd, uniform]
+          default: pargcn
+        model:
+          type: string
+          description: '`name` or `name@version` (default: the highest version of pargcn-d2).'
+        radius:
+          type: number
+          default: 0.2
+          description: Radius of the neighbourhood graph, unit-cube frame.
+        postprocess:
+          type: boolean
+          default: true
+        fit:
+          description: The surface to fit; absent means a bicubic Bézier patch, null means none.
+          oneOf:
+            - $ref: '#/components/schemas/Fit'
+            - type: 'null'
+        correction:
+          type: object
+          additionalProperties: false
+          description: Parameter correction (alternate closest-point projection and refitting).
+          properties:
+            iterations:
+              type: integer
+              minimum: 0
+              default: 20
+            tolerance:
+              type: number
+              default: 1.0e-4
+            boundary:
+              type: string
+              enum: [fixed, slide]
+              default: fixed
+        true_uv:
+          type: array
+          items:
+            $ref: '#/components/schemas/Point2'
+          description: The true parameters of every point, when known; the response reports the error.
+    Surface:
+      type: object
+      required: [kind, degree, knots_u, knots_v, control_points, size]
+      properties:
+        kind:
+          type: string
+          enum: [bezier, bspline]
+        degree:
+          $ref: '#/components/schemas/Degree'
+        knots_u:
+          type: array
+          items:
+            type: number
+        knots_v:
+          type: array
+          items:
+            type: number
+        control_points:
+          type: array
+          items:
+            $ref: '#/components/schemas/Point3'
+          description: size[0] × size[1] control points, row-major, u fastest, caller's coordinates.
+        size:
+          type: array
+          items:
+            type: integer
+          minItems: 2
+          maxItems: 2
+    ParameterizeResponse:
+      type: object
+      required: [params, surface, mse, max_error, closest_mse, closest_max_error, method, model, radius, postprocess, fit, diagnostics, timings_ms]
+      properties:
+        params:
+          type: array
+          items:
+            $ref: '#/components/schemas/Point2'
+          description: One (u, v) per input point, input order.
+        surface:
+          oneOf:
+            - $ref: '#/components/schemas/Surface'
+            - type: 'null'
+        mse:
+          type: [number, 'null']
+          description: (1/3m) Σ ‖S(u_k) − p_k‖² at the returned parameters, unit-cube frame.
+        max_error:
+          type: [number, 'null']
+        closest_mse:
+          type: [number, 'null']
+          description: The same at each point's closest point on the surface.
+        closest_max_error:
+          type: [number, 'null']
+        correction:
+          type: object
+          required: [iterations, closest_mse]
+          properties:
+            iterations:
+              type: integer
+            closest_mse:
+              type: array
+              items:
+                type: number
+        method:
+          type: string
+          enum: [pargcn, lpsp, recd, uniform]
+        model:
+          oneOf:
+            - type: object
+              required: [name, version]
+              properties:
+                name:
+                  type: string
+                version:
+                  type: string
+            - type: 'null'
+        radius:
+          type: number
+        postprocess:
+          type: boolean
+        fit:
+          oneOf:
+            - type: object
+              required: [kind, degree]
+              properties:
+                kind:
+                  type: string
+                  enum: [bezier, bspline]
+                degree:
+                  $ref: '#/components/schemas/Degree'
+                levels:
+                  type: integer
+                smoothing:
+                  type: number
+            - type: 'null'
+        param_error:
+          type: object
+          required: [rms, max]
+          properties:
+            rms:
+              type: number
+            max:
+              type: number
+        diagnostics:
+          type: object
+          required: [interior, boundary, edges, fallbacks, postprocess_fallbacks]
+          properties:
+            interior:
+              type: integer
+            boundary:
+              type: integer
+            edges:
+              type: integer
+            fallbacks:
+              type: integer
+              description: LPSP rows whose projected ring was open (see the README).
+            postprocess_fallbacks:
+              type: integer
+        timings_ms:
+          type: object
+          required: [graph, weights, solve, postprocess, fit, correction, total]
+          properties:
+            graph:
+              type: number
+            weights:
+              type: number
+            solve:
+              type: number
+            postprocess:
+              type: number
+            fit:
+              type: number
+            correction:
+              type: number
+            total:
+              type: number
+    Problem:
+      type: object
+      required: [type, title, status, detail]
+      properties:
+        type:
+          type: string
+          description: |
+            urn:pargcn:problem:<kind>. Kinds: malformed-body (400), not-acceptable (406),
+            body-too-large and too-many-points (413), unsupported-media-type (415); 422:
+            empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
+            boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,
+            uv-out-of-range, cut-off-points, invalid-option, underdetermined-fit, singular-fit,
+            solve-failed, unknown-model; 404: not-found, unknown-model; 405: method-not-allowed;
+            500: internal; 503: overloaded, not-ready, method-unavailable; 504: timeout.
+        title:
+          type: string
+        status:
+          type: integer
+        detail:
+          type: string
+          description: What is wrong and what to do about it.
+        field:
+          type: string
+          description: Where in the request, e.g. points[17][1] or boundary.indices[5].
+        instance:
+          type: string
+        retry_after:
+          type: integer
+          description: Seconds to wait (503 overloaded; also the Retry-After header).
+    ModelSummary:
+      type: object
+      required: [name, version, degree, radius, prior, parameter_count, created, sha256, source, default]
+      properties:
+        name:
+          type: string
+        version:
+          type: string
+        degree:
+          type: integer
+        radius:
+          type: number
+        prior:
+          type: string
+          enum: [none, lpsp]
+        parameter_count:
+          type: integer
+        created:
+          type: string
+        sha256:
+          type: string
+        source:
+          type: string
+          description: The checkpoint directory, or "embedded".
+        default:
+          type: boolean
+    ModelList:
+      type: object
+      required: [default, models, broken]
+      properties:
+        default:
+          type: [string, 'null']
+        models:
+          type: array
+          items:
+            $ref: '#/components/schemas/ModelSummary'
+        broken:
+          type: array
+          items:
+            type: object
+            required: [path, error]
+            properties:
+              path:
+                type: string
+              error:
+                type: string
+    ModelDetail:
+      type: object
+      required: [name, versions]
+      properties:
+        name:
+          type: string
+        versions:
+          type: array
+          items:
+            type: object
+            required: [name, version, degree, cheb_k, radius, features, laplacian, parameter_count, train, metrics, created, sha256, source]
+            properties:
+              name:
+                type: string
+              version:
+                type: string
+              degree:
+                type: integer
+              cheb_k:
+                type: integer
+              radius:
+                type: number
+              features:
+                type: string
+              laplacian:
+                type: string
+              hidden:
+                type: integer
+              layers:
+                type: integer
+              parameter_count:
+                type: integer
+              train: {}
+              metrics: {}
+              created:
+                type: string
+              sha256:
+                type: string
+              prior:
+                type: string
+              source:
+                type: string
+    Health:
+      type: object
+      required: [status]
+      properties:
+        status:
+          const: ok
+    Ready:
+      type: object
+      required: [status, models]
+      properties:
+        status:
+          const: ready
+        models:
+          type: integer

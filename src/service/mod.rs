@@ -1,0 +1,301 @@
+//! `pargcn serve`: the HTTP service of DESIGN §5 (axum on tokio).
+//!
+//! - [`handlers`]: the endpoints; a parameterization is one call of the pipeline on the
+//!   bounded [`state::WorkPool`] (at most `--workers` at once, `--queue` more waiting, 503
+//!   with Retry-After beyond that, 504 after `--timeout`).
+//! - [`state::Registry`]: the embedded default model plus every checkpoint under `--models`,
+//!   reloaded on SIGHUP and when the directory changes (polled every `--reload-interval`);
+//!   each new set is fully loaded and verified before it is swapped in, requests in flight
+//!   keep the set they started with, and a broken checkpoint keeps its old version serving.
+//! - [`problem`]: every error as application/problem+json.
+//! - [`metrics`]: Prometheus text at `/metrics`.
+//!
+//! Shutdown (SIGTERM or Ctrl-C): readiness turns 503, the listener stops accepting, requests
+//! in flight finish within `--drain-seconds`, then the process exits.
+//!
+//! The service knows the pipeline only through [`crate::pipeline`] and the models only through
+//! [`crate::model::Models`]: nothing here computes a weight.
+
+pub mod handlers;
+pub mod metrics;
+pub mod problem;
+pub mod proto;
+pub mod state;
+
+use axum::Router;
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::HeaderValue;
+use axum::middleware::Next;
+use axum::response::Response;
+use axum::routing::{get, post};
+use state::{AppState, Limits, Registry, WorkPool};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use tracing::Instrument;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0: any free port; the bound address is printed).
+    #[arg(long, env = "PARGCN_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: String,
+    /// Directory of models (`<name>/<version>/model.json` + `model.mpk`), served beside the
+    /// embedded default and reloaded when it changes.
+    #[arg(long, env = "PARGCN_MODELS")]
+    pub models: Option<PathBuf>,
+    /// Parameterizations running at once (default: the number of cores).
+    #[arg(long, env = "PARGCN_WORKERS")]
+    pub workers: Option<usize>,
+    /// Parameterizations waiting for a worker; more are refused with 503.
+    #[arg(long, env = "PARGCN_QUEUE", default_value_t = 32)]
+    pub queue: usize,
+    /// Time limit of one parameterization, queueing included, seconds (then 504).
+    #[arg(long, env = "PARGCN_TIMEOUT", default_value_t = 60.0)]
+    pub timeout: f64,
+    /// Largest request body, bytes (then 413).
+    #[arg(long, env = "PARGCN_MAX_BODY_BYTES", default_value_t = 64 * 1024 * 1024)]
+    pub max_body_bytes: usize,
+    /// Most points in one cloud (then 413).
+    #[arg(long, env = "PARGCN_MAX_POINTS", default_value_t = 1_000_000)]
+    pub max_points: usize,
+    /// How often to look for changed checkpoints, seconds (0: only on SIGHUP).
+    #[arg(long, env = "PARGCN_RELOAD_INTERVAL", default_value_t = 2.0)]
+    pub reload_interval: f64,
+    /// How long shutdown waits for requests in flight, seconds.
+    #[arg(long, env = "PARGCN_DRAIN_SECONDS", default_value_t = 30.0)]
+    pub drain_seconds: f64,
+}
+
+/// The router over `state` (also used by tests in-process).
+pub fn app(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route("/v1/parameterize", post(handlers::parameterize))
+        .route("/v1/models", get(handlers::models))
+        .route("/v1/models/{name}", get(handlers::model))
+        .route("/healthz", get(handlers::healthz))
+        .route("/readyz", get(handlers::readyz))
+        .route("/metrics", get(handlers::metrics))
+        .route("/openapi.yaml", get(handlers::openapi))
+        .fallback(handlers::not_found)
+        .method_not_allowed_fallback(handlers::method_not_allowed)
+        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
+        .layer(tower_http::compression::CompressionLayer::new().gzip(true))
+        .with_state(state)
+}
+
+static REQUEST_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Request id (the caller's `x-request-id`, else a new one), a tracing span around the
+/// request, the id echoed in the response, and the request counted and timed by route.
+async fn observe(State(state): State<Arc<AppState>>, request: Request, next: Next) -> Response {
+    let started = Instant::now();
+    let route = request
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("unmatched".to_string(), |p| p.as_str().to_string());
+    let id = request
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| !v.is_empty() && v.len() <= 200)
+        .map(str::to_string)
+        .unwrap_or_else(|| {
+            format!(
+                "{:x}-{:x}",
+                std::process::id(),
+                REQUEST_COUNTER.fetch_add(1, Ordering::Relaxed)
+            )
+        });
+    let span = tracing::info_span!("request", id = %id, method = %request.method(), route = %route);
+    let mut response = next.run(request).instrument(span.clone()).await;
+    let status = response.status().as_u16();
+    let seconds = started.elapsed().as_secs_f64();
+    state.metrics.request(&route, status, seconds);
+    span.in_scope(|| tracing::info!(status, ms = seconds * 1e3, "answered"));
+    if let Ok(v) = HeaderValue::from_str(&id) {
+        response.headers_mut().insert("x-request-id", v);
+    }
+    response
+}
+
+/// Builds the shared state: loads the models, sizes the pool.
+pub fn state(args: &ServeArgs) -> Arc<AppState> {
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let registry = Registry::new(args.models.clone());
+    let state = Arc::new(AppState {
+        registry,
+        pool: WorkPool::new(
+            workers,
+            args.queue,
+            Duration::from_secs_f64(args.timeout.max(0.001)),
+        ),
+        metrics: Default::default(),
+        limits: Limits {
+            max_body_bytes: args.max_body_bytes,
+            max_points: args.max_points,
+        },
+        ready: Default::default(),
+    });
+    update_model_gauges(&state);
+    state
+}
+
+fn update_model_gauges(state: &AppState) {
+    let m = &state.metrics;
+    m.models_loaded.store(
+        state.registry.models().entries.len() as i64,
+        Ordering::Relaxed,
+    );
+    m.models_broken
+        .store(state.registry.broken().len() as i64, Ordering::Relaxed);
+}
+
+/// Reloads the registry off the executor and updates the gauges.
+async fn reload(state: &Arc<AppState>, why: &str) {
+    tracing::info!(why, "reloading models");
+    let s = state.clone();
+    let result = tokio::task::spawn_blocking(move || s.registry.reload()).await;
+    match result {
+        Ok((_, broken)) if broken.is_empty() => {
+            state.metrics.reloads_ok.fetch_add(1, Ordering::Relaxed);
+        }
+        _ => {
+            state.metrics.reloads_failed.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    update_model_gauges(state);
+}
+
+/// Reload triggers: SIGHUP, and a change of the model directory.
+fn spawn_reloaders(state: Arc<AppState>, interval: f64) {
+    #[cfg(unix)]
+    {
+        let state = state.clone();
+        tokio::spawn(async move {
+            use tokio::signal::unix::{SignalKind, signal};
+            let Ok(mut hup) = signal(SignalKind::hangup()) else {
+                return;
+            };
+            while hup.recv().await.is_some() {
+                reload(&state, "SIGHUP").await;
+            }
+        });
+    }
+    if interval > 0.0 {
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_secs_f64(interval));
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                let s = state.clone();
+                let changed = tokio::task::spawn_blocking(move || s.registry.changed())
+                    .await
+                    .unwrap_or(false);
+                if changed {
+                    reload(&state, "model directory changed").await;
+                }
+            }
+        });
+    }
+}
+
+/// Resolves on SIGTERM or Ctrl-C.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
+
+/// Runs the server until SIGTERM or Ctrl-C.
+pub fn main(args: &ServeArgs) -> Result<(), String> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("starting the runtime: {e}"))?;
+    runtime.block_on(serve(args))
+}
+
+async fn serve(args: &ServeArgs) -> Result<(), String> {
+    let addr: SocketAddr = args
+        .addr
+        .parse()
+        .map_err(|e| format!("--addr {}: {e}", args.addr))?;
+    let state = state(args);
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| format!("binding {addr}: {e}"))?;
+    let local = listener
+        .local_addr()
+        .map_err(|e| format!("reading the bound address: {e}"))?;
+    spawn_reloaders(state.clone(), args.reload_interval);
+    state.ready.store(true, Ordering::Relaxed);
+    // The first line on stdout says where to connect (tests and scripts read it).
+    println!("pargcn listening on http://{local}");
+    tracing::info!(%local, models = ?state.registry.models().names(), "listening");
+
+    let draining = Arc::new(tokio::sync::Notify::new());
+    let signal_state = state.clone();
+    let notify = draining.clone();
+    let graceful = async move {
+        shutdown_signal().await;
+        signal_state.ready.store(false, Ordering::Relaxed);
+        tracing::info!("shutting down: no new connections, finishing requests in flight");
+        notify.notify_waiters();
+    };
+    let server = axum::serve(listener, app(state.clone())).with_graceful_shutdown(graceful);
+    let drain = Duration::from_secs_f64(args.drain_seconds.max(0.0));
+    let bound = async {
+        draining.notified().await;
+        tokio::time::sleep(drain).await;
+    };
+    tokio::select! {
+        result = server => result.map_err(|e| format!("server: {e}"))?,
+        _ = bound => tracing::warn!(seconds = drain.as_secs_f64(), "drain bound reached; exiting with requests still open"),
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// `pargcn healthcheck`: GET /healthz on `addr` over plain TCP (no curl in distroless
+/// images); success when the answer is 200 within `timeout`.
+pub fn healthcheck(addr: &str, timeout: Duration) -> Result<(), String> {
+    use std::io::{Read, Write};
+    let target: SocketAddr = addr.parse().map_err(|e| format!("--addr {addr}: {e}"))?;
+    let mut stream = std::net::TcpStream::connect_timeout(&target, timeout)
+        .map_err(|e| format!("connecting to {target}: {e}"))?;
+    let _ = stream.set_read_timeout(Some(timeout));
+    let _ = stream.set_write_timeout(Some(timeout));
+    write!(
+        stream,
+        "GET /healthz HTTP/1.1\r\nHost: {target}\r\nConnection: close\r\n\r\n"
+    )
+    .map_err(|e| e.to_string())?;
+    let mut answer = String::new();
+    let _ = stream.read_to_string(&mut answer);
+    let status = answer.lines().next().unwrap_or("");
+    if status.split_whitespace().nth(1) == Some("200") {
+        Ok(())
+    } else {
+        Err(format!("GET /healthz answered '{status}'"))
+    }
+}

@@ -1,0 +1,163 @@
+//! The protobuf form of the v1 messages (`proto/pargcn/v1/pargcn.proto`, compiled by build.rs)
+//! and its translation to and from the JSON-shaped [`Request`] and [`Response`], so that both
+//! encodings run the same pipeline call.
+
+use crate::pipeline::request::{BoundaryMode, CorrectionRequest, FitRequest, MethodName};
+use crate::pipeline::{Boundary, Request, Response};
+
+#[allow(clippy::all, missing_docs)]
+pub mod v1 {
+    include!(concat!(env!("OUT_DIR"), "/pargcn.v1.rs"));
+}
+
+fn triples(flat: &[f64], field: &str) -> Result<Vec<[f64; 3]>, String> {
+    if flat.len() % 3 != 0 {
+        return Err(format!(
+            "{field} has {} numbers; it must hold x, y, z for every point",
+            flat.len()
+        ));
+    }
+    Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+fn pairs(flat: &[f64], field: &str) -> Result<Vec<[f64; 2]>, String> {
+    if flat.len() % 2 != 0 {
+        return Err(format!(
+            "{field} has {} numbers; it must hold u, v pairs",
+            flat.len()
+        ));
+    }
+    Ok(flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect())
+}
+
+fn degree(d: &[u32]) -> Result<[usize; 2], String> {
+    match d {
+        [] => Ok([3, 3]),
+        [a, b] => Ok([*a as usize, *b as usize]),
+        _ => Err(format!("fit.degree has {} entries; give two", d.len())),
+    }
+}
+
+/// A protobuf request as the pipeline's request; errors are messages for a 400.
+pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String> {
+    let boundary = r.boundary.unwrap_or_default();
+    let method = match r.method.as_str() {
+        "" | "pargcn" => MethodName::Pargcn,
+        "lpsp" => MethodName::Lpsp,
+        "recd" => MethodName::Recd,
+        "uniform" => MethodName::Uniform,
+        other => {
+            return Err(format!(
+                "method '{other}' is not one of pargcn, lpsp, recd, uniform"
+            ));
+        }
+    };
+    let fit = if r.no_fit {
+        None
+    } else {
+        match r.fit {
+            None => Some(FitRequest::Bezier { degree: [3, 3] }),
+            Some(f) => Some(match f.kind.as_str() {
+                "" | "bezier" => FitRequest::Bezier {
+                    degree: degree(&f.degree)?,
+                },
+                "bspline" => FitRequest::Bspline {
+                    degree: degree(&f.degree)?,
+                    levels: f.levels,
+                    smoothing: f.smoothing,
+                },
+                other => return Err(format!("fit.kind '{other}' is not bezier or bspline")),
+            }),
+        }
+    };
+    let correction = match r.correction {
+        None => None,
+        Some(c) => Some(CorrectionRequest {
+            iterations: c.iterations.map(|i| i as usize),
+            tolerance: c.tolerance,
+            boundary: match c.boundary.as_deref() {
+                None | Some("fixed") => Some(BoundaryMode::Fixed),
+                Some("slide") => Some(BoundaryMode::Slide),
+                Some(other) => {
+                    return Err(format!(
+                        "correction.boundary '{other}' is not fixed or slide"
+                    ));
+                }
+            },
+        }),
+    };
+    Ok(Request {
+        points: triples(&r.points, "points")?,
+        boundary: Boundary {
+            indices: boundary.indices.iter().map(|&i| i as usize).collect(),
+            uv: pairs(&boundary.uv, "boundary.uv")?,
+        },
+        method,
+        model: r.model.filter(|m| !m.is_empty()),
+        radius: r.radius,
+        postprocess: r.postprocess,
+        fit,
+        correction,
+        true_uv: if r.true_uv.is_empty() {
+            None
+        } else {
+            Some(pairs(&r.true_uv, "true_uv")?)
+        },
+    })
+}
+
+/// The pipeline's response as protobuf.
+pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
+    v1::ParameterizeResponse {
+        params: r.params.iter().flatten().copied().collect(),
+        surface: r.surface.as_ref().map(|s| v1::Surface {
+            kind: s.kind.clone(),
+            degree: s.degree.iter().map(|&d| d as u32).collect(),
+            knots_u: s.knots_u.clone(),
+            knots_v: s.knots_v.clone(),
+            control_points: s.control_points.iter().flatten().copied().collect(),
+            size: s.size.iter().map(|&d| d as u32).collect(),
+        }),
+        mse: r.mse,
+        max_error: r.max_error,
+        closest_mse: r.closest_mse,
+        closest_max_error: r.closest_max_error,
+        correction: r.correction.as_ref().map(|c| v1::CorrectionResult {
+            iterations: c.iterations as u32,
+            closest_mse: c.closest_mse.clone(),
+        }),
+        method: r.method.clone(),
+        model: r.model.as_ref().map(|m| v1::ModelRef {
+            name: m.name.clone(),
+            version: m.version.clone(),
+        }),
+        radius: r.radius,
+        postprocess: r.postprocess,
+        fit: r.fit.as_ref().map(|f| v1::Fit {
+            kind: f.kind.clone(),
+            degree: f.degree.iter().map(|&d| d as u32).collect(),
+            levels: f.levels,
+            smoothing: f.smoothing,
+        }),
+        param_error: r.param_error.map(|p| v1::ParamError {
+            rms: p.rms,
+            max: p.max,
+        }),
+        diagnostics: Some(v1::Diagnostics {
+            interior: r.diagnostics.interior as u64,
+            boundary: r.diagnostics.boundary as u64,
+            edges: r.diagnostics.edges as u64,
+            fallbacks: r.diagnostics.fallbacks as u64,
+            postprocess_fallbacks: r.diagnostics.postprocess_fallbacks as u64,
+        }),
+        timings_ms: Some(v1::Timings {
+            graph: r.timings_ms.graph,
+            weights: r.timings_ms.weights,
+            solve: r.timings_ms.solve,
+            postprocess: r.timings_ms.postprocess,
+            fit: r.timings_ms.fit,
+            correction: r.timings_ms.correction,
+            total: r.timings_ms.total,
+        }),
+    }
+}

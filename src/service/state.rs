@@ -1,0 +1,199 @@
+//! What the handlers share: the model registry (swapped whole on reload, so a request keeps
+//! the set it started with), the bounded work pool, the metrics and the readiness flag.
+
+use super::metrics::Metrics;
+use super::problem::Problem;
+use crate::model::Models;
+use axum::http::StatusCode;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::{Duration, SystemTime};
+use tokio::sync::Semaphore;
+
+/// A checkpoint directory that failed to load at the last reload.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BrokenModel {
+    pub path: String,
+    pub error: String,
+}
+
+/// The models, reloaded from `dir` on demand.
+pub struct Registry {
+    dir: Option<PathBuf>,
+    current: RwLock<Arc<Models>>,
+    broken: RwLock<Vec<BrokenModel>>,
+    /// The directory's fingerprint at the last reload (to reload only on a change).
+    fingerprint: Mutex<Vec<(PathBuf, u64, SystemTime)>>,
+    /// Serializes reloads.
+    reloading: Mutex<()>,
+}
+
+impl Registry {
+    /// Loads the embedded default model and every checkpoint under `dir`.
+    pub fn new(dir: Option<PathBuf>) -> Registry {
+        let registry = Registry {
+            dir,
+            current: RwLock::new(Arc::new(Models::default())),
+            broken: RwLock::new(Vec::new()),
+            fingerprint: Mutex::new(Vec::new()),
+            reloading: Mutex::new(()),
+        };
+        registry.reload();
+        registry
+    }
+
+    /// The models now serving.
+    pub fn models(&self) -> Arc<Models> {
+        self.current
+            .read()
+            .map(|m| m.clone())
+            .unwrap_or_else(|e| e.into_inner().clone())
+    }
+
+    pub fn broken(&self) -> Vec<BrokenModel> {
+        self.broken.read().map(|b| b.clone()).unwrap_or_default()
+    }
+
+    /// The model files under the directory with their sizes and modification times.
+    fn scan(&self) -> Vec<(PathBuf, u64, SystemTime)> {
+        let Some(dir) = &self.dir else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        for d in crate::model::registry::checkpoint_dirs(dir) {
+            for f in ["model.json", "model.mpk"] {
+                let p = d.join(f);
+                let (len, time) = std::fs::metadata(&p)
+                    .map(|m| (m.len(), m.modified().unwrap_or(SystemTime::UNIX_EPOCH)))
+                    .unwrap_or((0, SystemTime::UNIX_EPOCH));
+                out.push((p, len, time));
+            }
+        }
+        out
+    }
+
+    /// Whether the directory changed since the last reload.
+    pub fn changed(&self) -> bool {
+        let now = self.scan();
+        self.fingerprint.lock().map(|f| *f != now).unwrap_or(true)
+    }
+
+    /// Loads the next set (every checkpoint verified before the swap; a broken one keeps its
+    /// previous version) and swaps it in. Returns (models loaded, directories broken).
+    pub fn reload(&self) -> (usize, Vec<BrokenModel>) {
+        let _guard = self.reloading.lock();
+        let fingerprint = self.scan();
+        let previous = self.models();
+        let (models, broken) = Models::reload(
+            self.dir.as_deref(),
+            &previous,
+            &crate::model::inference_device(),
+        );
+        let broken: Vec<BrokenModel> = broken
+            .into_iter()
+            .map(|(path, e)| {
+                tracing::error!(path = %path.display(), error = %e, "model not loaded");
+                BrokenModel {
+                    path: path.display().to_string(),
+                    error: e.to_string(),
+                }
+            })
+            .collect();
+        let count = models.entries.len();
+        tracing::info!(models = ?models.names(), broken = broken.len(), "model registry loaded");
+        if let Ok(mut c) = self.current.write() {
+            *c = Arc::new(models);
+        }
+        if let Ok(mut b) = self.broken.write() {
+            *b = broken.clone();
+        }
+        if let Ok(mut f) = self.fingerprint.lock() {
+            *f = fingerprint;
+        }
+        (count, broken)
+    }
+}
+
+/// At most `workers` parameterizations run at once, at most `queue` more wait; the rest are
+/// refused at once.
+pub struct WorkPool {
+    running: Arc<Semaphore>,
+    admitted: Arc<Semaphore>,
+    pub timeout: Duration,
+}
+
+impl WorkPool {
+    pub fn new(workers: usize, queue: usize, timeout: Duration) -> WorkPool {
+        WorkPool {
+            running: Arc::new(Semaphore::new(workers.max(1))),
+            admitted: Arc::new(Semaphore::new(workers.max(1) + queue)),
+            timeout,
+        }
+    }
+
+    /// Runs `f` on tokio's blocking pool once a worker is free: 503 at once if the queue is
+    /// full, 504 if the answer is not ready within the time limit (queueing included). A
+    /// timed-out job runs to its end and keeps its worker until then, so the pool never
+    /// runs more than `workers` jobs. A panic in `f` is a 500, and the server stays up.
+    pub async fn run<T: Send + 'static>(
+        &self,
+        metrics: &Metrics,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, Problem> {
+        let Ok(admission) = self.admitted.clone().try_acquire_owned() else {
+            metrics.rejected.fetch_add(1, Ordering::Relaxed);
+            return Err(Problem::overloaded(1));
+        };
+        let running = self.running.clone();
+        let job = async move {
+            let permit = running.acquire_owned().await;
+            tokio::task::spawn_blocking(move || {
+                let _held = (admission, permit);
+                f()
+            })
+            .await
+        };
+        match tokio::time::timeout(self.timeout, job).await {
+            Ok(Ok(value)) => Ok(value),
+            Ok(Err(join)) => {
+                tracing::error!(error = %join, "parameterization panicked");
+                Err(Problem::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "Internal error",
+                    "the parameterization failed unexpectedly; the server logged it",
+                ))
+            }
+            Err(_) => {
+                metrics.timeouts.fetch_add(1, Ordering::Relaxed);
+                Err(Problem::new(
+                    StatusCode::GATEWAY_TIMEOUT,
+                    "timeout",
+                    "Time limit exceeded",
+                    format!(
+                        "no answer within {:.1} s; send a smaller cloud or raise the server's --timeout",
+                        self.timeout.as_secs_f64()
+                    ),
+                ))
+            }
+        }
+    }
+}
+
+/// The limits a request must respect.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    pub max_body_bytes: usize,
+    pub max_points: usize,
+}
+
+/// Everything the handlers share.
+pub struct AppState {
+    pub registry: Registry,
+    pub pool: WorkPool,
+    pub metrics: Metrics,
+    pub limits: Limits,
+    /// False before start-up finishes and once shutdown begins.
+    pub ready: AtomicBool,
+}
