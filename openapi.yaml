@@ -137,11 +137,10 @@ paths:
       summary: This document.
       responses:
         '200':
-          description: The OpenAPI document.
+          description: The OpenAPI document (YAML).
           content:
             application/yaml:
-              schema:
-                type: string
+              schema: {}
 components:
   responses:
     Problem:

@@ -12,7 +12,8 @@
 
 use crate::fit::{Correction, FitSpec, fit};
 use crate::geometry::{Cloud, WeightMethod};
-use crate::pipeline::{Method, Options, Request, run};
+use crate::model::{Checkpoint, Models};
+use crate::pipeline::{Method, Options, Request, run, run_with};
 use crate::synth::{CloudSpec, bezier_cloud};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -50,6 +51,15 @@ pub struct EvalArgs {
     /// With --corrections: boundary parameters slide along their edges (default: fixed).
     #[arg(long)]
     pub slide: bool,
+    /// Directory of models beside the embedded default (`<name>/<version>/`).
+    #[arg(long, env = "PARGCN_MODELS")]
+    pub models: Option<PathBuf>,
+    /// The network of the `pargcn` rows (`name` or `name@version`; default: the default model).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Leave the `pargcn` rows out.
+    #[arg(long)]
+    pub no_network: bool,
 }
 
 /// One cell of a correction table.
@@ -87,7 +97,7 @@ fn correct_cloud(
     spec: FitSpec,
     slide: bool,
 ) -> Result<Vec<[f64; 3]>, String> {
-    variants()
+    variants(None)
         .into_iter()
         .map(|(method, postprocess)| {
             let base = Options {
@@ -133,7 +143,7 @@ pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> Str
         }
     }
     out += "\n";
-    for (method, post) in variants() {
+    for (method, post) in variants(None) {
         let label = if post {
             format!("{} + post", method.name())
         } else {
@@ -163,7 +173,7 @@ fn correction_cells(
 ) -> Result<Vec<CorrectionCell>, String> {
     let mut cells = Vec::new();
     let mut push = |set: &str, fit: &str, per_cloud: &[Vec<[f64; 3]>]| {
-        for (v, (method, postprocess)) in variants().into_iter().enumerate() {
+        for (v, (method, postprocess)) in variants(None).into_iter().enumerate() {
             let mut mean = [0.0; 3];
             for r in per_cloud {
                 for k in 0..3 {
@@ -238,16 +248,26 @@ pub struct Cell {
 
 pub const DEGREES: [usize; 4] = [2, 3, 4, 5];
 
-fn variants() -> Vec<(Method, bool)> {
-    WeightMethod::ALL
+/// Every method with and without post-processing; `pargcn` when a network is given.
+fn variants(net: Option<&Checkpoint>) -> Vec<(Method, bool)> {
+    let mut v: Vec<(Method, bool)> = WeightMethod::ALL
         .iter()
         .flat_map(|&w| [(Method::Closed(w), false), (Method::Closed(w), true)])
-        .collect()
+        .collect();
+    if net.is_some() {
+        v.extend([(Method::Pargcn, false), (Method::Pargcn, true)]);
+    }
+    v
 }
 
 /// The MSE (and fallbacks) of every variant on one cloud at fit degree `degree`.
-fn evaluate_cloud(cloud: &Cloud, radius: f64, degree: usize) -> Result<Vec<(f64, usize)>, String> {
-    variants()
+fn evaluate_cloud(
+    cloud: &Cloud,
+    radius: f64,
+    degree: usize,
+    net: Option<&Checkpoint>,
+) -> Result<Vec<(f64, usize)>, String> {
+    variants(net)
         .into_iter()
         .map(|(method, postprocess)| {
             let options = Options {
@@ -260,7 +280,7 @@ fn evaluate_cloud(cloud: &Cloud, radius: f64, degree: usize) -> Result<Vec<(f64,
                 closest: false,
                 ..Options::default()
             };
-            let out = run(cloud, &options).map_err(|e| e.to_string())?;
+            let out = run_with(cloud, &options, net).map_err(|e| e.to_string())?;
             Ok((
                 out.mse.unwrap_or(f64::NAN),
                 out.diagnostics.fallbacks + out.diagnostics.postprocess_fallbacks,
@@ -270,7 +290,11 @@ fn evaluate_cloud(cloud: &Cloud, radius: f64, degree: usize) -> Result<Vec<(f64,
 }
 
 /// The synthetic Table 1 cells.
-pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Cell>, String> {
+pub fn synthetic_cells(
+    args: &EvalArgs,
+    net: Option<&Checkpoint>,
+    progress: &ProgressBar,
+) -> Result<Vec<Cell>, String> {
     let radius = args.radius.unwrap_or(0.2);
     let mut cells = Vec::new();
     for (set, noise) in [("exact", 0.0), ("noisy", args.noise)] {
@@ -285,12 +309,12 @@ pub fn synthetic_cells(args: &EvalArgs, progress: &ProgressBar) -> Result<Vec<Ce
                 .map(|c| {
                     let s = bezier_cloud(&spec, args.seed + 1_000_000 * d as u64 + c as u64);
                     let cloud = s.to_cloud().map_err(|e| e.to_string())?;
-                    let r = evaluate_cloud(&cloud, radius, d);
+                    let r = evaluate_cloud(&cloud, radius, d, net);
                     progress.inc(1);
                     r
                 })
                 .collect::<Result<_, _>>()?;
-            for (v, (method, postprocess)) in variants().into_iter().enumerate() {
+            for (v, (method, postprocess)) in variants(net).into_iter().enumerate() {
                 let mean = per_cloud.iter().map(|r| r[v].0).sum::<f64>() / args.clouds as f64;
                 cells.push(Cell {
                     set: set.into(),
@@ -342,7 +366,11 @@ impl Case {
 }
 
 /// The cells of one case file.
-pub fn case_cells(path: &PathBuf, radius: Option<f64>) -> Result<Vec<Cell>, String> {
+pub fn case_cells(
+    path: &PathBuf,
+    radius: Option<f64>,
+    net: Option<&Checkpoint>,
+) -> Result<Vec<Cell>, String> {
     let Case {
         request,
         cloud,
@@ -351,8 +379,8 @@ pub fn case_cells(path: &PathBuf, radius: Option<f64>) -> Result<Vec<Cell>, Stri
     } = Case::load(path, radius)?;
     let mut cells = Vec::new();
     for &d in &DEGREES {
-        let results = evaluate_cloud(&cloud, radius, d)?;
-        for ((mse, fallbacks), (method, postprocess)) in results.into_iter().zip(variants()) {
+        let results = evaluate_cloud(&cloud, radius, d, net)?;
+        for ((mse, fallbacks), (method, postprocess)) in results.into_iter().zip(variants(net)) {
             cells.push(Cell {
                 set: set.clone(),
                 degree: d,
@@ -419,6 +447,20 @@ pub fn table(cells: &[Cell], set: &str, title: &str) -> String {
 }
 
 pub fn main(args: &EvalArgs) -> Result<(), String> {
+    let (models, broken) =
+        Models::with_embedded(args.models.as_deref(), &crate::model::inference_device());
+    for (path, e) in &broken {
+        eprintln!("warning: skipping {}: {e}", path.display());
+    }
+    let net = if args.no_network {
+        None
+    } else {
+        let c = models
+            .select(args.model.as_deref())
+            .map_err(|e| e.to_string())?;
+        eprintln!("pargcn rows: model {}@{}", c.info.name, c.info.version);
+        Some(c)
+    };
     let total = if args.cases.is_empty() {
         2 * DEGREES.len() * args.clouds
     } else {
@@ -432,7 +474,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     let mut cells = Vec::new();
     let mut text = String::new();
     if args.cases.is_empty() {
-        cells = synthetic_cells(args, &progress)?;
+        cells = synthetic_cells(args, net, &progress)?;
         let r = args.radius.unwrap_or(0.2);
         let m = args.interior + 4 * (args.interior as f64).sqrt().ceil() as usize + 4;
         text += &table(
@@ -454,7 +496,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
         );
     } else {
         for path in &args.cases {
-            let c = case_cells(path, args.radius)?;
+            let c = case_cells(path, args.radius, net)?;
             let set = c.first().map(|c| c.set.clone()).unwrap_or_default();
             text += &table(
                 &c,

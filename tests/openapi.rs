@@ -1,0 +1,298 @@
+//! openapi.yaml tells the truth: real answers of every endpoint (successes and problems) are
+//! documented under their status and content type and validate against the spec's schemas;
+//! and the spec's request and response fields are the protobuf schema's.
+
+mod common;
+
+use common::{Server, request, shiphull_with};
+use serde_json::Value;
+
+fn spec() -> Value {
+    let text = std::fs::read_to_string(common::root().join("openapi.yaml")).unwrap();
+    serde_norway::from_str(&text).unwrap()
+}
+
+fn resolve<'a>(spec: &'a Value, schema: &'a Value) -> &'a Value {
+    match schema.get("$ref").and_then(Value::as_str) {
+        Some(r) => {
+            let mut node = spec;
+            for part in r.trim_start_matches("#/").split('/') {
+                node = &node[part];
+            }
+            assert!(!node.is_null(), "dangling $ref {r}");
+            resolve(spec, node)
+        }
+        None => schema,
+    }
+}
+
+fn type_matches(t: &str, v: &Value) -> bool {
+    match t {
+        "object" => v.is_object(),
+        "array" => v.is_array(),
+        "string" => v.is_string(),
+        "number" => v.is_number(),
+        "integer" => v.is_i64() || v.is_u64(),
+        "boolean" => v.is_boolean(),
+        "null" => v.is_null(),
+        _ => panic!("unknown type {t}"),
+    }
+}
+
+/// The subset of JSON Schema (2020-12) that openapi.yaml uses; errors name the path.
+fn validate(spec: &Value, schema: &Value, v: &Value, path: &str) -> Result<(), String> {
+    let schema = resolve(spec, schema);
+    if let Some(t) = schema.get("type") {
+        let ok = match t {
+            Value::String(t) => type_matches(t, v),
+            Value::Array(ts) => ts.iter().any(|t| type_matches(t.as_str().unwrap(), v)),
+            _ => false,
+        };
+        if !ok {
+            return Err(format!("{path}: {v} is not of type {t}"));
+        }
+    }
+    if let Some(c) = schema.get("const") {
+        if c != v {
+            return Err(format!("{path}: {v} is not {c}"));
+        }
+    }
+    if let Some(e) = schema.get("enum").and_then(Value::as_array) {
+        if !e.contains(v) {
+            return Err(format!("{path}: {v} not in {e:?}"));
+        }
+    }
+    if let Some(min) = schema.get("minimum").and_then(Value::as_f64) {
+        if v.as_f64().is_some_and(|x| x < min) {
+            return Err(format!("{path}: {v} < {min}"));
+        }
+    }
+    if let Some(one_of) = schema.get("oneOf").and_then(Value::as_array) {
+        let matching = one_of
+            .iter()
+            .filter(|s| validate(spec, s, v, path).is_ok())
+            .count();
+        if matching != 1 {
+            return Err(format!("{path}: {v} matches {matching} of oneOf"));
+        }
+    }
+    if let Some(obj) = v.as_object() {
+        let props = schema.get("properties").and_then(Value::as_object);
+        for r in schema
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
+            if !obj.contains_key(r.as_str().unwrap()) {
+                return Err(format!("{path}: missing required {r}"));
+            }
+        }
+        for (k, x) in obj {
+            match props.and_then(|p| p.get(k)) {
+                Some(s) => validate(spec, s, x, &format!("{path}.{k}"))?,
+                None => {
+                    if schema.get("additionalProperties") == Some(&Value::Bool(false)) {
+                        return Err(format!("{path}: undocumented property {k}"));
+                    }
+                }
+            }
+        }
+    }
+    if let Some(items) = v.as_array() {
+        if let Some(n) = schema.get("minItems").and_then(Value::as_u64) {
+            if (items.len() as u64) < n {
+                return Err(format!("{path}: fewer than {n} items"));
+            }
+        }
+        if let Some(n) = schema.get("maxItems").and_then(Value::as_u64) {
+            if (items.len() as u64) > n {
+                return Err(format!("{path}: more than {n} items"));
+            }
+        }
+        if let Some(s) = schema.get("items") {
+            for (i, x) in items.iter().enumerate() {
+                validate(spec, s, x, &format!("{path}[{i}]"))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that `reply` to `method path` is documented and, for JSON bodies, valid.
+fn conforms(spec: &Value, template: &str, method: &str, reply: &common::Reply) {
+    let operation = &spec["paths"][template][method];
+    assert!(
+        operation.is_object(),
+        "{method} {template} is not in the spec"
+    );
+    let status = reply.status.to_string();
+    let response = resolve(spec, &operation["responses"][&status]);
+    assert!(
+        response.is_object(),
+        "{method} {template}: status {status} is not documented ({})",
+        reply.text()
+    );
+    let media = reply
+        .header("content-type")
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string();
+    let schema = &response["content"][&media]["schema"];
+    assert!(
+        schema.is_object(),
+        "{method} {template} {status}: content type {media} is not documented"
+    );
+    if media.ends_with("json") {
+        if let Err(e) = validate(spec, schema, &reply.json(), "$") {
+            panic!("{method} {template} {status}: {e}");
+        }
+    }
+}
+
+#[test]
+fn real_answers_match_the_spec() {
+    let spec = spec();
+    assert_eq!(spec["openapi"], "3.1.0");
+    // The validator itself refuses what it should.
+    let problem = &spec["components"]["schemas"]["Problem"];
+    assert!(validate(&spec, problem, &serde_json::json!({"type": 1}), "$").is_err());
+    let point = &spec["components"]["schemas"]["Point3"];
+    assert!(validate(&spec, point, &serde_json::json!([1, 2]), "$").is_err());
+    assert!(validate(&spec, point, &serde_json::json!([1, 2, 3.5]), "$").is_ok());
+    let dir = std::env::temp_dir().join(format!("pargcn-openapi-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("broken/1")).unwrap();
+    std::fs::write(dir.join("broken/1/model.json"), "{}").unwrap();
+    let server = Server::start(&["--models", dir.to_str().unwrap(), "--max-points", "300"]);
+    let get = |path: &str| server.get(path);
+    conforms(&spec, "/healthz", "get", &get("/healthz"));
+    conforms(&spec, "/readyz", "get", &get("/readyz"));
+    let models = get("/v1/models");
+    assert_eq!(models.json()["broken"].as_array().unwrap().len(), 1);
+    conforms(&spec, "/v1/models", "get", &models);
+    conforms(
+        &spec,
+        "/v1/models/{name}",
+        "get",
+        &get("/v1/models/pargcn-d2"),
+    );
+    conforms(&spec, "/v1/models/{name}", "get", &get("/v1/models/none"));
+    conforms(&spec, "/metrics", "get", &get("/metrics"));
+    conforms(&spec, "/openapi.yaml", "get", &get("/openapi.yaml"));
+
+    let mut bodies = vec![shiphull_with("lpsp"), shiphull_with("pargcn")];
+    let mut with_everything: Value = serde_json::from_str(&shiphull_with("recd")).unwrap();
+    with_everything["fit"] =
+        serde_json::json!({"kind": "bspline", "degree": [3, 3], "levels": 2, "smoothing": 1e-6});
+    with_everything["correction"] = serde_json::json!({"iterations": 2, "boundary": "slide"});
+    bodies.push(with_everything.to_string());
+    let mut no_fit: Value = serde_json::from_str(&shiphull_with("uniform")).unwrap();
+    no_fit["fit"] = Value::Null;
+    bodies.push(no_fit.to_string());
+    bodies.push("{\"points\": 3}".into());
+    bodies.push(r#"{"points": [[0,0,0]], "boundary": {"indices": [0], "uv": [[0,0]]}}"#.into());
+    let mut many: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
+    many["points"] = serde_json::json!(vec![[0.0, 0.0, 0.0]; 301]);
+    bodies.push(many.to_string());
+    for body in &bodies {
+        // Requests that the spec calls valid must validate against its request schema.
+        if let Ok(v) = serde_json::from_str::<Value>(body) {
+            let schema = &spec["paths"]["/v1/parameterize"]["post"]["requestBody"]["content"]["application/json"]
+                ["schema"];
+            let valid = validate(&spec, schema, &v, "$").is_ok();
+            let reply = server.post_json(body);
+            if reply.status == 200 {
+                assert!(
+                    valid,
+                    "the spec rejects a request the server accepts: {body}"
+                );
+            }
+            conforms(&spec, "/v1/parameterize", "post", &reply);
+        } else {
+            conforms(&spec, "/v1/parameterize", "post", &server.post_json(body));
+        }
+    }
+    let refused = request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[("Content-Type", "text/plain")],
+        b"x",
+    );
+    conforms(&spec, "/v1/parameterize", "post", &refused);
+    let protobuf = request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[("Accept", "application/protobuf")],
+        shiphull_with("lpsp").as_bytes(),
+    );
+    conforms(&spec, "/v1/parameterize", "post", &protobuf);
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The field names of `message NAME { ... }` in the .proto text.
+fn proto_fields(proto: &str, name: &str) -> Vec<String> {
+    let start = proto
+        .find(&format!("message {name} {{"))
+        .unwrap_or_else(|| panic!("no message {name}"));
+    let body = &proto[start..];
+    let body = &body[body.find('{').unwrap() + 1..body.find("\n}").unwrap()];
+    body.lines()
+        .map(|l| l.trim())
+        .filter(|l| !l.starts_with("//") && l.contains('='))
+        .map(|l| {
+            let words: Vec<&str> = l.split('=').next().unwrap().split_whitespace().collect();
+            words.last().unwrap().to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn the_spec_and_the_protobuf_schema_agree() {
+    let spec = spec();
+    let proto =
+        std::fs::read_to_string(common::root().join("proto/pargcn/v1/pargcn.proto")).unwrap();
+    let properties = |schema: &str| -> Vec<String> {
+        let mut p: Vec<String> = spec["components"]["schemas"][schema]["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        p.sort();
+        p
+    };
+    let sorted = |mut v: Vec<String>| {
+        v.sort();
+        v
+    };
+    // `no_fit` stands for JSON's `"fit": null`, which protobuf cannot say.
+    let mut request = proto_fields(&proto, "ParameterizeRequest");
+    request.retain(|f| f != "no_fit");
+    assert_eq!(sorted(request), properties("ParameterizeRequest"));
+    assert_eq!(
+        sorted(proto_fields(&proto, "ParameterizeResponse")),
+        properties("ParameterizeResponse")
+    );
+    assert_eq!(
+        sorted(proto_fields(&proto, "Surface")),
+        properties("Surface")
+    );
+    let boundary: Vec<String> = {
+        let mut b: Vec<String> = spec["components"]["schemas"]["ParameterizeRequest"]["properties"]
+            ["boundary"]["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        b.sort();
+        b
+    };
+    assert_eq!(sorted(proto_fields(&proto, "Boundary")), boundary);
+}
