@@ -112,13 +112,18 @@ fn eval_prints_table_one_and_json() {
     let out = run_ok(&["eval", "--clouds", "2", "--interior", "60"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("Table 1 (a)") && text.contains("Table 1 (b)"));
-    for row in ["uniform", "recd + post", "lpsp + post"] {
+    for row in ["uniform", "recd + post", "lpsp + post", "pargcn + post"] {
         assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
     }
     let out = run_ok(&["eval", "--json", "--cases", &shiphull()]);
     let cells: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
-    // 6 variants + true_uv at 4 degrees.
-    assert_eq!(cells.len(), 28);
+    // 8 variants (the embedded network's two among them) + true_uv at 4 degrees.
+    assert_eq!(cells.len(), 36);
+    let pargcn = cells
+        .iter()
+        .find(|c| c["method"] == "pargcn" && c["degree"] == 3 && c["postprocess"] == false)
+        .unwrap();
+    assert!(pargcn["mean_mse"].as_f64().unwrap().is_finite());
     let recd = cells
         .iter()
         .find(|c| c["method"] == "recd" && c["degree"] == 2 && c["postprocess"] == false)
