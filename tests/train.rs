@@ -186,6 +186,8 @@ fn resumed_training_equals_an_uninterrupted_run() {
     assert_eq!(checkpoint.info.train["epoch"], a.best_epoch);
     let csv = std::fs::read_to_string(straight.join("learning_curve.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4);
+    let png = std::fs::read(straight.join("learning_curve.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // A resume with other settings is refused.
     let mut other = tiny_run(&resumed, 4, true);
     other.lr = 1e-2;

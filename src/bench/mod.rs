@@ -12,7 +12,9 @@ use crate::pipeline::{Method, Options, run};
 use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
 
+pub mod load;
 pub mod network;
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -33,6 +35,13 @@ pub struct BenchArgs {
     /// instead of the closed-form pipeline.
     #[arg(long)]
     pub network: bool,
+    /// Benchmark the HTTP service under load (requests/s, p50/p99 latency, overhead over the
+    /// library call) on this case file instead.
+    #[arg(long)]
+    pub load: Option<PathBuf>,
+    /// Requests per measurement with --load.
+    #[arg(long, default_value_t = 400)]
+    pub requests: usize,
 }
 
 /// One size's measurements, milliseconds.
@@ -200,6 +209,18 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
 }
 
 pub fn main(args: &BenchArgs) -> Result<(), String> {
+    if let Some(case) = &args.load {
+        let rows = load::run(case, args.requests)?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+            );
+        } else {
+            load::print(&rows, case);
+        }
+        return Ok(());
+    }
     if args.network {
         return network_main(args);
     }

@@ -40,5 +40,106 @@ pub fn write(dir: &Path, rows: &[CurveRow], lpsp: [f64; 2]) -> Result<(), String
         );
     }
     let path = dir.join("learning_curve.csv");
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    let path = dir.join("learning_curve.png");
+    plot(&path, rows, lpsp).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The font of the plot's text (DejaVu Sans Mono, see assets/fonts/DejaVu-LICENSE.txt),
+/// compiled in so that drawing needs no system fonts.
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSansMono.ttf");
+
+/// Draws the curve: training, validation and validation + post-processing loss per epoch on a
+/// log scale (log10 on a linear axis, labelled in loss units: plotters' own log axis draws no
+/// labels inside one decade), with LPSP's two validation losses as horizontal references.
+pub fn plot(path: &Path, rows: &[CurveRow], lpsp: [f64; 2]) -> Result<(), String> {
+    use plotters::prelude::*;
+    static REGISTERED: std::sync::Once = std::sync::Once::new();
+    REGISTERED.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let values = rows
+        .iter()
+        .flat_map(|r| [r.train_loss, r.validation_loss, r.validation_loss_post])
+        .chain(lpsp)
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let (lo, hi) = values.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if !(lo.is_finite() && hi > 0.0) {
+        return Ok(());
+    }
+    let last = rows.last().map_or(1, |r| r.epoch).max(1) as f64;
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("PARGCN learning curve (Bezier MSE)", ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..last + 0.5, (lo / 1.3).log10()..(hi * 1.3).log10())
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("epoch")
+        .y_desc("loss")
+        .y_labels(10)
+        .y_label_formatter(&|v| format!("{:.2e}", 10f64.powf(*v)))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
+        (
+            "training",
+            RGBColor(31, 119, 180),
+            rows.iter()
+                .map(|r| (r.epoch as f64, r.train_loss.log10()))
+                .collect(),
+        ),
+        (
+            "validation",
+            RGBColor(214, 39, 40),
+            rows.iter()
+                .map(|r| (r.epoch as f64, r.validation_loss.log10()))
+                .collect(),
+        ),
+        (
+            "validation + post",
+            RGBColor(255, 127, 14),
+            rows.iter()
+                .map(|r| (r.epoch as f64, r.validation_loss_post.log10()))
+                .collect(),
+        ),
+    ];
+    for (label, color, points) in series {
+        chart
+            .draw_series(LineSeries::new(points, color.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    for (label, value, color) in [
+        ("LPSP validation", lpsp[0], RGBColor(44, 160, 44)),
+        ("LPSP + post validation", lpsp[1], RGBColor(148, 103, 189)),
+    ] {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(0.0, value.log10()), (last + 0.5, value.log10())],
+                color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
 }

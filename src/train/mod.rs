@@ -83,7 +83,7 @@ pub struct TrainArgs {
     /// Model name in model.json (default: the directory's parent's name).
     #[arg(long)]
     pub name: Option<String>,
-    /// Continue the run in --out where it stopped.
+    /// Continue the run in --out where it stopped (a directory without one starts afresh).
     #[arg(long)]
     #[serde(skip)]
     pub resume: bool,
@@ -223,7 +223,11 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         return Err("no validation cloud could be generated (radius too small?)".into());
     }
 
-    let (mut model, mut optimizer, mut state) = if args.resume {
+    let resumable = out.join("state.json").is_file();
+    if args.resume && !resumable {
+        tracing::info!("--resume: {} holds no run yet; starting one", out.display());
+    }
+    let (mut model, mut optimizer, mut state) = if args.resume && resumable {
         resume(args, &device)?
     } else {
         // burn draws initial weights from its global RNG; seed it for a reproducible run.
@@ -333,6 +337,8 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         save_epoch(args, &config, &model, &optimizer, &state, improved)?;
     }
     progress.finish_and_clear();
+    // Also when no epoch ran (a resume at its target): redraws the curve with this build.
+    curve::write(out, &state.curve, state.lpsp_validation)?;
     Ok(state)
 }
 

@@ -1,0 +1,36 @@
+# pargcn server image: a multi-stage build that caches the dependency layer, and a distroless,
+# non-root runtime with the embedded default model.
+#
+#   docker build -f deploy/Dockerfile -t pargcn .
+#   docker run -p 8080:8080 pargcn
+#
+# Build context: the repository root.
+
+FROM rust:1.95-bookworm AS build
+WORKDIR /src
+# 1. Dependencies only (this layer is rebuilt only when Cargo.toml/Cargo.lock change): a dummy
+#    crate with the real manifest, build script and protobuf schema.
+COPY Cargo.toml Cargo.lock build.rs ./
+COPY proto proto
+RUN mkdir -p src && echo 'fn main() {}' > src/main.rs && echo '' > src/lib.rs \
+    && cargo build --release --locked \
+    && rm -rf src target/release/deps/pargcn* target/release/pargcn*
+# 2. The crate itself.
+COPY src src
+COPY models models
+COPY assets assets
+COPY openapi.yaml README.md ./
+RUN cargo build --release --locked --bin pargcn \
+    && strip target/release/pargcn
+
+FROM gcr.io/distroless/cc-debian12:nonroot
+COPY --from=build /src/target/release/pargcn /usr/local/bin/pargcn
+USER nonroot:nonroot
+ENV PARGCN_ADDR=0.0.0.0:8080 \
+    PARGCN_LOG=info
+EXPOSE 8080
+# Distroless has no shell or curl: the binary checks itself.
+HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
+    CMD ["/usr/local/bin/pargcn", "healthcheck", "--addr", "127.0.0.1:8080"]
+ENTRYPOINT ["/usr/local/bin/pargcn"]
+CMD ["serve"]
