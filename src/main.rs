@@ -226,6 +226,7 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
                 created: String::new(),
                 sha256: String::new(),
                 prior,
+                prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
             };
             let info = save(&out, &model, &config, info).map_err(|e| e.to_string())?;
             println!(

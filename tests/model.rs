@@ -210,6 +210,7 @@ mod checkpoints {
             created: String::new(),
             sha256: String::new(),
             prior: Default::default(),
+            prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
         }
     }
 
@@ -338,6 +339,7 @@ mod pipeline {
             created: String::new(),
             sha256: String::new(),
             prior: Default::default(),
+            prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
         };
         save(
             &dir.join("pargcn-d2/0"),

@@ -147,6 +147,7 @@ fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
         seed: 9,
         hidden: 8,
         prior: pargcn::train::PriorArg::None,
+        prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
         out: out.to_path_buf(),
         name: Some("tiny".into()),
         resume,

@@ -106,6 +106,7 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
             created: String::new(),
             sha256: String::new(),
             prior: Default::default(),
+            prior_floor: crate::model::pargcn::PRIOR_FLOOR,
         },
         model,
         device,

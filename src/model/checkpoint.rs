@@ -44,6 +44,13 @@ pub struct ModelInfo {
     /// Logits added before the softmax (`"none"`, the paper's network, when absent).
     #[serde(default)]
     pub prior: Prior,
+    /// The weight floor ε of the LPSP prior, ln(λ_lpsp + ε).
+    #[serde(default = "default_floor")]
+    pub prior_floor: f64,
+}
+
+fn default_floor() -> f64 {
+    super::pargcn::PRIOR_FLOOR
 }
 
 impl ModelInfo {

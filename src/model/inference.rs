@@ -13,7 +13,10 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
     let device = &checkpoint.device;
     let line_graph = LineGraph::of(cloud, graph, device);
     let features = edge_features(&cloud.points, &line_graph.edges, device);
-    let prior = checkpoint.info.prior.logits(cloud, graph).map(|p| {
+    let prior = checkpoint
+        .info
+        .prior
+        .logits(cloud, graph, checkpoint.info.prior_floor).map(|p| {
         let e = p.len();
         Tensor::<1>::from_data(TensorData::new(p, [e]), device)
     });

@@ -192,15 +192,19 @@ pub enum Prior {
     Lpsp,
 }
 
-/// The weight floor of the LPSP prior's logarithm.
+/// The default weight floor ε of the LPSP prior's logarithm ln(λ_lpsp + ε): small enough that
+/// the untrained model is LPSP to 1e-6 relative. A larger floor gives the edges off the LPSP
+/// ring weight (and gradient) from the start.
 pub const PRIOR_FLOOR: f64 = 1e-6;
 
 impl Prior {
-    /// The prior's logits on the edges of `graph` (edge order), or `None` for no prior.
+    /// The prior's logits on the edges of `graph` (edge order) with weight floor `floor`, or
+    /// `None` for no prior.
     pub fn logits(
         self,
         cloud: &crate::geometry::Cloud,
         graph: &crate::geometry::RadiusGraph,
+        floor: f64,
     ) -> Option<Vec<f32>> {
         match self {
             Prior::None => None,
@@ -213,7 +217,7 @@ impl Prior {
                 Some(
                     w.onto_graph(graph)
                         .into_iter()
-                        .map(|x| (x + PRIOR_FLOOR).ln() as f32)
+                        .map(|x| (x + floor).ln() as f32)
                         .collect(),
                 )
             }

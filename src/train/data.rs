@@ -34,12 +34,17 @@ pub struct Sample {
 }
 
 impl Sample {
-    /// The cloud of `spec` for `seed`, its radius graph and `prior`'s logits.
-    pub fn generate(spec: &CloudSpec, radius: f64, prior: Prior, seed: u64) -> Result<Sample> {
+    /// The cloud of `spec` for `seed`, its radius graph and the logits of `prior` (with its floor).
+    pub fn generate(
+        spec: &CloudSpec,
+        radius: f64,
+        prior: (Prior, f64),
+        seed: u64,
+    ) -> Result<Sample> {
         let cloud = bezier_cloud(spec, seed).to_cloud()?;
         let graph = RadiusGraph::build(&cloud, radius)?;
         graph.check_reachability(&cloud)?;
-        let prior = prior.logits(&cloud, &graph);
+        let prior = prior.0.logits(&cloud, &graph, prior.1);
         Ok(Sample {
             cloud,
             graph,
@@ -124,7 +129,7 @@ pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
 pub fn for_each_batch<E>(
     spec: &CloudSpec,
     radius: f64,
-    prior: Prior,
+    prior: (Prior, f64),
     seeds: &[u64],
     batch: usize,
     mut consume: impl FnMut(Batch) -> std::result::Result<(), E>,

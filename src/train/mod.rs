@@ -77,6 +77,10 @@ pub struct TrainArgs {
     /// correction of LPSP's weights, starting from them; see `model::Prior`).
     #[arg(long, value_enum, default_value_t = PriorArg::None)]
     pub prior: PriorArg,
+    /// The LPSP prior's weight floor ε in ln(λ_lpsp + ε).
+    #[arg(long, default_value_t = crate::model::pargcn::PRIOR_FLOOR)]
+    #[serde(default = "default_floor")]
+    pub prior_floor: f64,
     /// The checkpoint directory, `models/<name>/<version>`.
     #[arg(long)]
     pub out: PathBuf,
@@ -91,6 +95,10 @@ pub struct TrainArgs {
     #[arg(long)]
     #[serde(skip)]
     pub quiet: bool,
+}
+
+fn default_floor() -> f64 {
+    crate::model::pargcn::PRIOR_FLOOR
 }
 
 /// `--prior`.
@@ -213,7 +221,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             Sample::generate(
                 &spec,
                 args.radius,
-                args.prior.into(),
+                (args.prior.into(), args.prior_floor),
                 validation_seed(args.seed, v),
             )
             .ok()
@@ -285,7 +293,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         let skipped = for_each_batch(
             &spec,
             args.radius,
-            args.prior.into(),
+            (args.prior.into(), args.prior_floor),
             &seeds,
             args.batch,
             |batch| {
@@ -527,6 +535,7 @@ fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) ->
         created: String::new(),
         sha256: String::new(),
         prior: args.prior.into(),
+        prior_floor: args.prior_floor,
     }
 }
 
