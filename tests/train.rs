@@ -149,6 +149,7 @@ fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
         prior: pargcn::train::PriorArg::None,
         prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
         out: out.to_path_buf(),
+        init: None,
         name: Some("tiny".into()),
         resume,
         quiet: true,

@@ -87,6 +87,10 @@ pub struct TrainArgs {
     /// Model name in model.json (default: the directory's parent's name).
     #[arg(long)]
     pub name: Option<String>,
+    /// Start from the weights of this checkpoint directory (a fresh optimizer; to fine-tune,
+    /// e.g. at a lower --lr) instead of a new initialization.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// Continue the run in --out where it stopped (a directory without one starts afresh).
     #[arg(long)]
     #[serde(skip)]
@@ -256,9 +260,28 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             lpsp_validation: lpsp,
             curve: Vec::new(),
         };
-        let model = match Prior::from(args.prior) {
-            Prior::None => config.init(&device),
-            Prior::Lpsp => config.init(&device).with_zero_output(),
+        let model = match (&args.init, Prior::from(args.prior)) {
+            (Some(dir), prior) => {
+                let (info, model) =
+                    checkpoint::load_trainable(dir, &device).map_err(|e| e.to_string())?;
+                if info.prior != prior
+                    || info.prior_floor != args.prior_floor
+                    || info.degree != args.degree
+                    || info.hidden != args.hidden
+                {
+                    return Err(format!(
+                        "--init {}: its network (degree {}, hidden {}, prior {:?}, floor {}) differs from this run's",
+                        dir.display(),
+                        info.degree,
+                        info.hidden,
+                        info.prior,
+                        info.prior_floor
+                    ));
+                }
+                model
+            }
+            (None, Prior::None) => config.init(&device),
+            (None, Prior::Lpsp) => config.init(&device).with_zero_output(),
         };
         let [v, vp] = validation_loss(&model.valid(), &validation, args.degree);
         tracing::info!(
@@ -517,6 +540,7 @@ fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) ->
             },
             "batch": args.batch,
             "optimizer": format!("Adam, lr {}", args.lr),
+            "init": args.init.as_ref().map(|p| p.display().to_string()),
             "epoch": epoch,
             "epochs": state.epochs_done,
             "clouds_seen": row.map_or(state.clouds_seen, |r| r.clouds_seen),
