@@ -16,10 +16,11 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
     let prior = checkpoint
         .info
         .prior
-        .logits(cloud, graph, checkpoint.info.prior_floor).map(|p| {
-        let e = p.len();
-        Tensor::<1>::from_data(TensorData::new(p, [e]), device)
-    });
+        .logits(cloud, graph, checkpoint.info.prior_floor)
+        .map(|p| {
+            let e = p.len();
+            Tensor::<1>::from_data(TensorData::new(p, [e]), device)
+        });
     let lambda = on_network_threads(line_graph.len(), || {
         checkpoint
             .model

@@ -76,6 +76,7 @@ pub struct TrainArgs {
     /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (a learned
     /// correction of LPSP's weights, starting from them; see `model::Prior`).
     #[arg(long, value_enum, default_value_t = PriorArg::None)]
+    #[serde(default = "no_prior")]
     pub prior: PriorArg,
     /// The LPSP prior's weight floor ε in ln(λ_lpsp + ε).
     #[arg(long, default_value_t = crate::model::pargcn::PRIOR_FLOOR)]
@@ -99,6 +100,10 @@ pub struct TrainArgs {
     #[arg(long)]
     #[serde(skip)]
     pub quiet: bool,
+}
+
+fn no_prior() -> PriorArg {
+    PriorArg::None
 }
 
 fn default_floor() -> f64 {
