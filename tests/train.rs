@@ -5,6 +5,7 @@
 use burn::module::Param;
 use burn::tensor::{Device, Tensor, TensorData};
 use pargcn::geometry::{Cloud, RadiusGraph, WeightMethod, Weights};
+use pargcn::model::inference::to_f64;
 use pargcn::model::{LineGraph, Pargcn, PargcnConfig, edge_features};
 use pargcn::synth::{CloudSpec, Rng, bezier_cloud};
 use pargcn::train::loss::{loss, loss_and_gradient};
@@ -65,15 +66,7 @@ fn loss_gradient_matches_central_differences() {
 fn network_loss(model: &Pargcn, cloud: &Cloud, graph: &RadiusGraph, device: &Device) -> f64 {
     let lg = LineGraph::of(cloud, graph, device);
     let features = edge_features(&cloud.points, &lg.edges, device);
-    let lambda: Vec<f64> = model
-        .forward(&lg, features)
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap()
-        .into_iter()
-        .map(f64::from)
-        .collect();
+    let lambda = to_f64(model.forward(&lg, features));
     loss(cloud, graph, &lambda, 2).unwrap()
 }
 
@@ -86,15 +79,7 @@ fn surrogate_gives_the_network_gradient() {
     let lg = LineGraph::of(&cloud, &graph, &device);
     let features = edge_features(&cloud.points, &lg.edges, &device);
     let lambda = model.forward(&lg, features);
-    let values: Vec<f64> = lambda
-        .clone()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap()
-        .into_iter()
-        .map(f64::from)
-        .collect();
+    let values = to_f64(lambda.clone());
     let g = loss_and_gradient(&cloud, &graph, &values, 2)
         .unwrap()
         .gradient;

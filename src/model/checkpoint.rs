@@ -218,14 +218,7 @@ pub fn save(
 
 /// Loads and verifies the checkpoint in `dir`.
 pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint, CheckpointError> {
-    let io = |path: &Path, e: std::io::Error| CheckpointError::Io {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    };
-    let json = dir.join("model.json");
-    let text = std::fs::read_to_string(&json).map_err(|e| io(&json, e))?;
-    let mpk = dir.join("model.mpk");
-    let bytes = std::fs::read(&mpk).map_err(|e| io(&mpk, e))?;
+    let (text, bytes, json, mpk) = read_files(dir)?;
     let mut checkpoint = from_parts(&text, bytes, device, &json, &mpk)?;
     checkpoint.source = Some(dir.to_path_buf());
     Ok(checkpoint)
@@ -253,6 +246,12 @@ pub fn from_parts(
 /// training on an autodiff `device`); the parameters keep their saved ids, which the
 /// optimizer's state refers to.
 pub fn load_trainable(dir: &Path, device: &Device) -> Result<(ModelInfo, Pargcn), CheckpointError> {
+    let (text, bytes, json, mpk) = read_files(dir)?;
+    verified(&text, bytes, device, &json, &mpk)
+}
+
+/// model.json's text and model.mpk's bytes in `dir`, with their paths.
+fn read_files(dir: &Path) -> Result<(String, Vec<u8>, PathBuf, PathBuf), CheckpointError> {
     let io = |path: &Path, e: std::io::Error| CheckpointError::Io {
         path: path.to_path_buf(),
         reason: e.to_string(),
@@ -261,7 +260,7 @@ pub fn load_trainable(dir: &Path, device: &Device) -> Result<(ModelInfo, Pargcn)
     let text = std::fs::read_to_string(&json).map_err(|e| io(&json, e))?;
     let mpk = dir.join("model.mpk");
     let bytes = std::fs::read(&mpk).map_err(|e| io(&mpk, e))?;
-    verified(&text, bytes, device, &json, &mpk)
+    Ok((text, bytes, json, mpk))
 }
 
 fn verified(

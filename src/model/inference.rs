@@ -26,15 +26,19 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
             .model
             .forward_with_prior(&line_graph, features, prior)
     });
-    let values: Vec<f64> = lambda
+    Weights::on_graph(graph, to_f64(lambda))
+}
+
+/// The network's f32 weights as the f64 values the geometry and the loss work in.
+pub fn to_f64(lambda: Tensor<1>) -> Vec<f64> {
+    lambda
         .into_data()
         .convert::<f32>()
         .try_to_vec::<f32>()
         .unwrap_or_default()
         .into_iter()
         .map(f64::from)
-        .collect();
-    Weights::on_graph(graph, values)
+        .collect()
 }
 
 /// Up to this many edges the network runs on one thread.

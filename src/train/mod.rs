@@ -25,6 +25,7 @@ pub mod loss;
 
 use crate::geometry::{Weights, postprocess};
 use crate::model::checkpoint::{self, ModelInfo};
+use crate::model::inference::to_f64;
 use crate::model::{Pargcn, PargcnConfig, Prior};
 use crate::synth::CloudSpec;
 use burn::module::Module;
@@ -392,15 +393,7 @@ struct Step {
 fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> Step {
     let (graph, features, prior) = batch.tensors(device);
     let lambda = model.forward_with_prior(&graph, features, prior);
-    let values: Vec<f64> = lambda
-        .clone()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap_or_default()
-        .into_iter()
-        .map(f64::from)
-        .collect();
+    let values = to_f64(lambda.clone());
     let results: Vec<Option<loss::LossGradient>> = batch
         .samples
         .par_iter()
@@ -451,15 +444,7 @@ pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f6
     for chunk in samples.chunks(16) {
         let batch = Batch::new(chunk.to_vec());
         let (graph, features, prior) = batch.tensors(&device);
-        let values: Vec<f64> = model
-            .forward_with_prior(&graph, features, prior)
-            .into_data()
-            .convert::<f32>()
-            .try_to_vec::<f32>()
-            .unwrap_or_default()
-            .into_iter()
-            .map(f64::from)
-            .collect();
+        let values = to_f64(model.forward_with_prior(&graph, features, prior));
         for (s, r) in batch.samples.iter().zip(&batch.ranges) {
             let Some(lambda) = values.get(r.clone()) else {
                 continue;
