@@ -11,6 +11,10 @@ use pargcn::synth::{CloudSpec, Rng, bezier_cloud};
 use pargcn::train::loss::{loss, loss_and_gradient};
 use pargcn::train::{TrainArgs, train};
 
+/// burn's random initialization draws from one process-wide generator: the tests that seed it
+/// and initialize take turns, or a concurrent one would move the other's draws.
+static RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn small_cloud(seed: u64) -> (Cloud, RadiusGraph) {
     let s = bezier_cloud(
         &CloudSpec {
@@ -72,6 +76,7 @@ fn network_loss(model: &Pargcn, cloud: &Cloud, graph: &RadiusGraph, device: &Dev
 
 #[test]
 fn surrogate_gives_the_network_gradient() {
+    let _turn = RNG.lock().unwrap_or_else(|e| e.into_inner());
     let device = Device::flex().autodiff();
     device.seed(5);
     let model = PargcnConfig::new().with_hidden(8).init(&device);
@@ -143,6 +148,7 @@ fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
 
 #[test]
 fn resumed_training_equals_an_uninterrupted_run() {
+    let _turn = RNG.lock().unwrap_or_else(|e| e.into_inner());
     let root = std::env::temp_dir().join(format!("pargcn-train-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let straight = root.join("straight/tiny/1");

@@ -374,8 +374,12 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         save_epoch(args, &config, &model, &optimizer, &state, improved)?;
     }
     progress.finish_and_clear();
-    // Also when no epoch ran (a resume at its target): redraws the curve with this build.
+    // Also when no epoch ran (a resume at its target): redraws the curve and restates the
+    // best checkpoint's record (epochs done, clouds seen so far) with this build.
     curve::write(out, &state.curve, state.lpsp_validation)?;
+    if state.best_epoch > 0 {
+        restate_best(args, &state)?;
+    }
     Ok(state)
 }
 
@@ -531,6 +535,13 @@ fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) ->
             "batch": args.batch,
             "optimizer": format!("Adam, lr {}", args.lr),
             "init": args.init.as_ref().map(|p| p.display().to_string()),
+            // The training the starting weights had, so that the record covers the whole
+            // history of a fine-tuned model.
+            "init_train": args.init.as_ref().and_then(|p| {
+                let text = std::fs::read_to_string(p.join("model.json")).ok()?;
+                let info: ModelInfo = serde_json::from_str(&text).ok()?;
+                Some(serde_json::json!({ "train": info.train, "metrics": info.metrics }))
+            }),
             "epoch": epoch,
             "epochs": state.epochs_done,
             "clouds_seen": row.map_or(state.clouds_seen, |r| r.clouds_seen),
@@ -551,6 +562,19 @@ fn model_info(args: &TrainArgs, state: &TrainState, epoch: usize, kind: &str) ->
         prior: args.prior.into(),
         prior_floor: args.prior_floor,
     }
+}
+
+/// Rewrites the `train` and `metrics` blocks of the best checkpoint's model.json from
+/// `state`; the record (and so its sha256) is untouched.
+fn restate_best(args: &TrainArgs, state: &TrainState) -> Result<(), String> {
+    let path = args.out.join("model.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
+    let mut info: ModelInfo = serde_json::from_str(&text).map_err(|e| io_error(&path, e))?;
+    let fresh = model_info(args, state, state.best_epoch, "best");
+    info.train = fresh.train;
+    info.metrics = fresh.metrics;
+    let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?;
+    write_atomic(&path, (text + "\n").as_bytes())
 }
 
 fn save_epoch(
