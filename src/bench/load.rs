@@ -5,7 +5,8 @@
 //! The server runs in this process on a free loopback port with the embedded model; clients
 //! are threads holding one keep-alive connection each. For each method: the library's median
 //! time of `parameterize_with` called directly, the server's latency with one client (p50,
-//! p99; overhead = p50 / library − 1), and its throughput with as many clients as workers.
+//! p99; overhead = p50 / library − 1), the pipeline time the server reports for itself, a bare
+//! HTTP round trip for scale, and the throughput with as many clients as workers.
 
 use crate::model::Models;
 use crate::pipeline::{Request, parameterize_with};
@@ -20,6 +21,10 @@ pub struct LoadRow {
     pub method: String,
     /// Median ms of the library call.
     pub library_ms: f64,
+    /// Median of the pipeline time the server itself reports (`timings_ms.total`).
+    pub server_pipeline_ms: f64,
+    /// Median ms of a bare HTTP round trip (GET /healthz) on a keep-alive connection.
+    pub round_trip_ms: f64,
     /// Server latency with one client, ms.
     pub p50_ms: f64,
     pub p99_ms: f64,
@@ -35,8 +40,8 @@ fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// One keep-alive POST; returns the status.
-fn post(stream: &mut BufReader<TcpStream>, body: &[u8]) -> std::io::Result<u16> {
+/// One keep-alive POST; returns the status and the body.
+fn post(stream: &mut BufReader<TcpStream>, body: &[u8]) -> std::io::Result<(u16, Vec<u8>)> {
     let head = format!(
         "POST /v1/parameterize HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
         body.len()
@@ -66,7 +71,7 @@ fn post(stream: &mut BufReader<TcpStream>, body: &[u8]) -> std::io::Result<u16> 
     }
     let mut body = vec![0; length];
     stream.read_exact(&mut body)?;
-    Ok(status)
+    Ok((status, body))
 }
 
 fn connect(addr: &str) -> Result<BufReader<TcpStream>, String> {
@@ -114,6 +119,37 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
     runtime.spawn(async move {
         let _ = axum::serve(listener, router).await;
     });
+    // The HTTP round trip alone, for scale: GET /healthz on a keep-alive connection.
+    let round_trip_ms;
+    {
+        let mut stream = connect(&addr)?;
+        let mut times = Vec::new();
+        for _ in 0..200 {
+            let t = Instant::now();
+            let s = stream.get_mut();
+            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: bench\r\n\r\n")
+                .map_err(|e| e.to_string())?;
+            let mut line = String::new();
+            let mut length = 0usize;
+            stream.read_line(&mut line).map_err(|e| e.to_string())?;
+            loop {
+                line.clear();
+                stream.read_line(&mut line).map_err(|e| e.to_string())?;
+                if line == "\r\n" {
+                    break;
+                }
+                if let Some((k, v)) = line.split_once(':') {
+                    if k.eq_ignore_ascii_case("content-length") {
+                        length = v.trim().parse().unwrap_or(0);
+                    }
+                }
+            }
+            let mut body = vec![0; length];
+            stream.read_exact(&mut body).map_err(|e| e.to_string())?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        round_trip_ms = quantile(times, 0.5);
+    }
     let (models, _) = Models::with_embedded(None, &crate::model::inference_device());
 
     let mut rows = Vec::new();
@@ -136,13 +172,17 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
             post(&mut stream, &body).map_err(|e| e.to_string())?;
         }
         let mut latencies = Vec::with_capacity(requests);
+        let mut pipeline = Vec::with_capacity(requests);
         for _ in 0..requests {
             let t = Instant::now();
-            let status = post(&mut stream, &body).map_err(|e| e.to_string())?;
+            let (status, answer) = post(&mut stream, &body).map_err(|e| e.to_string())?;
+            latencies.push(t.elapsed().as_secs_f64() * 1e3);
             if status != 200 {
                 return Err(format!("{method}: the server answered {status}"));
             }
-            latencies.push(t.elapsed().as_secs_f64() * 1e3);
+            let answer: serde_json::Value =
+                serde_json::from_slice(&answer).map_err(|e| e.to_string())?;
+            pipeline.push(answer["timings_ms"]["total"].as_f64().unwrap_or(f64::NAN));
         }
         let clients = workers;
         let t = Instant::now();
@@ -155,7 +195,7 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                             return 0;
                         };
                         (0..requests.div_ceil(clients))
-                            .filter(|_| post(&mut stream, body).ok() == Some(200))
+                            .filter(|_| post(&mut stream, body).is_ok_and(|(s, _)| s == 200))
                             .count()
                     })
                 })
@@ -168,6 +208,8 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         rows.push(LoadRow {
             method: method.into(),
             library_ms,
+            server_pipeline_ms: quantile(pipeline, 0.5),
+            round_trip_ms,
             p50_ms: p50,
             p99_ms: quantile(latencies, 0.99),
             overhead: p50 / library_ms - 1.0,
@@ -186,19 +228,29 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         case.display()
     );
     println!(
-        "{:>8} {:>12} {:>10} {:>10} {:>10} {:>14} {:>8}",
-        "method", "library ms", "p50 ms", "p99 ms", "overhead", "requests/s", "clients"
+        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>8} {:>13}",
+        "method",
+        "library ms",
+        "server pipe ms",
+        "p50 ms",
+        "p99 ms",
+        "overhead",
+        "requests/s",
+        "clients",
+        "HTTP rtt ms"
     );
     for r in rows {
         println!(
-            "{:>8} {:>12.2} {:>10.2} {:>10.2} {:>9.1}% {:>14.1} {:>8}",
+            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>8} {:>13.3}",
             r.method,
             r.library_ms,
+            r.server_pipeline_ms,
             r.p50_ms,
             r.p99_ms,
             100.0 * r.overhead,
             r.throughput,
-            r.clients
+            r.clients,
+            r.round_trip_ms
         );
     }
 }

@@ -120,6 +120,10 @@ impl Registry {
 pub struct WorkPool {
     running: Arc<Semaphore>,
     admitted: Arc<Semaphore>,
+    /// Long-lived worker threads (rayon's, which spin briefly before sleeping): measured at
+    /// m = 264, tokio's spawn_blocking ran the same pipeline 30–40 % slower than a hot
+    /// thread, as each job landed on whichever idle thread woke; `None` falls back to it.
+    threads: Option<rayon::ThreadPool>,
     pub timeout: Duration,
 }
 
@@ -128,11 +132,16 @@ impl WorkPool {
         WorkPool {
             running: Arc::new(Semaphore::new(workers.max(1))),
             admitted: Arc::new(Semaphore::new(workers.max(1) + queue)),
+            threads: rayon::ThreadPoolBuilder::new()
+                .num_threads(workers.max(1))
+                .thread_name(|i| format!("pargcn-worker-{i}"))
+                .build()
+                .ok(),
             timeout,
         }
     }
 
-    /// Runs `f` on tokio's blocking pool once a worker is free: 503 at once if the queue is
+    /// Runs `f` on a worker thread once a worker is free: 503 at once if the queue is
     /// full, 504 if the answer is not ready within the time limit (queueing included). A
     /// timed-out job runs to its end and keeps its worker until then, so the pool never
     /// runs more than `workers` jobs. A panic in `f` is a 500, and the server stays up.
@@ -146,18 +155,32 @@ impl WorkPool {
             return Err(Problem::overloaded(1));
         };
         let running = self.running.clone();
+        let threads = self.threads.as_ref();
         let job = async move {
             let permit = running.acquire_owned().await;
-            tokio::task::spawn_blocking(move || {
+            let work = move || {
                 let _held = (admission, permit);
-                f()
-            })
-            .await
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+                    .map_err(|_| "panicked".to_string())
+            };
+            match threads {
+                Some(pool) => {
+                    let (tx, rx) = tokio::sync::oneshot::channel();
+                    pool.spawn(move || {
+                        let _ = tx.send(work());
+                    });
+                    rx.await
+                        .unwrap_or_else(|_| Err("worker dropped the job".into()))
+                }
+                None => tokio::task::spawn_blocking(work)
+                    .await
+                    .unwrap_or_else(|e| Err(e.to_string())),
+            }
         };
         match tokio::time::timeout(self.timeout, job).await {
             Ok(Ok(value)) => Ok(value),
             Ok(Err(join)) => {
-                tracing::error!(error = %join, "parameterization panicked");
+                tracing::error!(error = %join, "parameterization failed");
                 Err(Problem::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
                     "internal",
