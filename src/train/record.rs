@@ -1,0 +1,165 @@
+//! What a training run leaves on disk, and how it picks up again: the metadata of each
+//! checkpoint (model.json's `train` and `metrics` blocks), the per-epoch and best checkpoints,
+//! Adam's state and `state.json`, written atomically, and `--resume`.
+
+use super::{TrainArgs, TrainState, curve, io_error};
+use crate::model::checkpoint::{self, ModelInfo};
+use crate::model::{Pargcn, PargcnConfig};
+use burn::optim::{AdamConfig, ModuleOptimizer, OptimizerRecord};
+use burn::tensor::{Bytes, Device};
+use std::path::Path;
+
+pub(super) fn model_info(
+    args: &TrainArgs,
+    state: &TrainState,
+    epoch: usize,
+    kind: &str,
+) -> ModelInfo {
+    let component = |p: Option<&Path>| {
+        p.and_then(|p| p.file_name())
+            .map(|s| s.to_string_lossy().into_owned())
+    };
+    let row = state.curve.iter().find(|r| r.epoch == epoch);
+    ModelInfo {
+        name: args
+            .name
+            .clone()
+            .or_else(|| component(args.out.parent()))
+            .unwrap_or_else(|| format!("pargcn-d{}", args.degree)),
+        version: component(Some(&args.out)).unwrap_or_else(|| "0".into()),
+        degree: args.degree,
+        cheb_k: 0,
+        radius: args.radius,
+        features: String::new(),
+        laplacian: String::new(),
+        hidden: args.hidden,
+        layers: 0,
+        parameter_count: 0,
+        train: serde_json::json!({
+            "trained": true,
+            "checkpoint": kind,
+            "data": {
+                "surfaces": format!("random Bezier of bidegree ({0}, {0}), DESIGN §3", args.degree),
+                "interior": args.interior,
+                "boundary": 4 * (args.interior as f64).sqrt().ceil() as usize + 4,
+                "radius": args.radius,
+                "noise": args.noise,
+                "train_clouds": args.train,
+                "validation_clouds": args.valid,
+                "train_seeds": format!("{}·2^32 + t, t < {}", args.seed, args.train),
+                "validation_seeds": format!("{}·2^32 + 2^31 + v, v < {}", args.seed, args.valid),
+            },
+            "batch": args.batch,
+            "optimizer": format!("Adam, lr {}", args.lr),
+            "init": args.init.as_ref().map(|p| p.display().to_string()),
+            // The training the starting weights had, so that the record covers the whole
+            // history of a fine-tuned model.
+            "init_train": args.init.as_ref().and_then(|p| {
+                let text = std::fs::read_to_string(p.join("model.json")).ok()?;
+                let info: ModelInfo = serde_json::from_str(&text).ok()?;
+                Some(serde_json::json!({ "train": info.train, "metrics": info.metrics }))
+            }),
+            "epoch": epoch,
+            "epochs": state.epochs_done,
+            "clouds_seen": row.map_or(state.clouds_seen, |r| r.clouds_seen),
+            "wall_s": row.map_or(state.wall_s, |r| r.wall_s),
+            "device": "cpu (burn flex)",
+        }),
+        metrics: serde_json::json!({
+            "train_loss": row.map(|r| r.train_loss),
+            "validation_loss": row.map(|r| r.validation_loss),
+            "validation_loss_post": row.map(|r| r.validation_loss_post),
+            "lpsp_validation_loss": state.lpsp_validation[0],
+            "lpsp_validation_loss_post": state.lpsp_validation[1],
+            "loss": "Bezier least-squares MSE (1/3m) sum |S(u_k) - p_k|^2 at the network's parameters",
+            "learning_curve": "learning_curve.csv",
+        }),
+        created: String::new(),
+        sha256: String::new(),
+        prior: args.prior.into(),
+        prior_floor: args.prior_floor,
+    }
+}
+
+/// Rewrites the `train` and `metrics` blocks of the best checkpoint's model.json from
+/// `state`; the record (and so its sha256) is untouched.
+pub(super) fn restate_best(args: &TrainArgs, state: &TrainState) -> Result<(), String> {
+    let path = args.out.join("model.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
+    let mut info: ModelInfo = serde_json::from_str(&text).map_err(|e| io_error(&path, e))?;
+    let fresh = model_info(args, state, state.best_epoch, "best");
+    info.train = fresh.train;
+    info.metrics = fresh.metrics;
+    let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?;
+    write_atomic(&path, (text + "\n").as_bytes())
+}
+
+pub(super) fn save_epoch(
+    args: &TrainArgs,
+    config: &PargcnConfig,
+    model: &Pargcn,
+    optimizer: &ModuleOptimizer,
+    state: &TrainState,
+    best: bool,
+) -> Result<(), String> {
+    let out = &args.out;
+    let epoch = state.epochs_done;
+    let dir = out.join("epochs").join(format!("{epoch:04}"));
+    checkpoint::save(&dir, model, config, model_info(args, state, epoch, "epoch"))
+        .map_err(|e| e.to_string())?;
+    if best {
+        checkpoint::save(out, model, config, model_info(args, state, epoch, "best"))
+            .map_err(|e| e.to_string())?;
+    }
+    let path = out.join("optimizer.bpk");
+    let bytes = optimizer
+        .to_record()
+        .into_bytes()
+        .map_err(|e| io_error(&path, e))?;
+    write_atomic(&path, &bytes)?;
+    let path = out.join("state.json");
+    let text = serde_json::to_string_pretty(state).map_err(|e| e.to_string())?;
+    write_atomic(&path, text.as_bytes())?;
+    curve::write(out, &state.curve, state.lpsp_validation)
+}
+
+/// Writes through a temporary file and a rename, so an interrupted run never leaves half a
+/// state behind.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| io_error(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))
+}
+
+pub(super) fn resume(
+    args: &TrainArgs,
+    device: &Device,
+) -> Result<(Pargcn, ModuleOptimizer, TrainState), String> {
+    let out = &args.out;
+    let path = out.join("state.json");
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
+    let mut state: TrainState =
+        serde_json::from_str(&text).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
+    if !args.same_run(&state.args) {
+        return Err(format!(
+            "--resume: {} was started with other settings ({:?}); only --epochs may change",
+            out.display(),
+            state.args
+        ));
+    }
+    let dir = out.join("epochs").join(format!("{:04}", state.epochs_done));
+    let (_, model) = checkpoint::load_trainable(&dir, device).map_err(|e| e.to_string())?;
+    let path = out.join("optimizer.bpk");
+    let bytes = std::fs::read(&path).map_err(|e| io_error(&path, e))?;
+    let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+        .map_err(|e| io_error(&path, e))?;
+    let optimizer = AdamConfig::new().init().load_record(record);
+    state.args.epochs = args.epochs;
+    tracing::info!(
+        epochs_done = state.epochs_done,
+        "resuming from {}",
+        dir.display()
+    );
+    Ok((model, optimizer, state))
+}
