@@ -196,10 +196,6 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
             if !(1..=10).contains(&degree) {
                 return Err(format!("--degree must be in 1..=10, got {degree}"));
             }
-            let component = |p: Option<&std::path::Path>| {
-                p.and_then(|p| p.file_name())
-                    .map(|s| s.to_string_lossy().into_owned())
-            };
             let config = PargcnConfig::new().with_degree(degree);
             let prior = pargcn::model::Prior::from(prior);
             let model = match prior {
@@ -207,26 +203,16 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
                 pargcn::model::Prior::Lpsp => config.init(&device).with_zero_output(),
             };
             let info = ModelInfo {
-                name: name
-                    .or_else(|| component(out.parent()))
-                    .unwrap_or_else(|| format!("pargcn-d{degree}")),
-                version: version
-                    .or_else(|| component(Some(&out)))
-                    .unwrap_or_else(|| "0".into()),
-                degree,
-                cheb_k: config.cheb_k(),
-                radius: pargcn::pipeline::DEFAULT_RADIUS,
-                features: String::new(),
-                laplacian: String::new(),
-                hidden: config.hidden,
-                layers: config.layers,
-                parameter_count: 0,
                 train: serde_json::json!({ "trained": false, "note": "freshly initialised by `pargcn model init`" }),
-                metrics: serde_json::Value::Null,
-                created: String::new(),
-                sha256: String::new(),
-                prior,
-                prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
+                ..ModelInfo::for_directory(
+                    &out,
+                    name,
+                    version,
+                    &config,
+                    pargcn::pipeline::DEFAULT_RADIUS,
+                    prior,
+                    pargcn::model::pargcn::PRIOR_FLOOR,
+                )
             };
             let info = save(&out, &model, &config, info).map_err(|e| e.to_string())?;
             println!(

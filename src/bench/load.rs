@@ -49,6 +49,11 @@ fn post(stream: &mut BufReader<TcpStream>, body: &[u8]) -> std::io::Result<(u16,
     let s = stream.get_mut();
     s.write_all(head.as_bytes())?;
     s.write_all(body)?;
+    read_answer(stream)
+}
+
+/// Reads one HTTP/1.1 answer with a Content-Length body: (status, body).
+fn read_answer(stream: &mut BufReader<TcpStream>) -> std::io::Result<(u16, Vec<u8>)> {
     let mut line = String::new();
     stream.read_line(&mut line)?;
     let status = line
@@ -126,26 +131,11 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         let mut times = Vec::new();
         for _ in 0..200 {
             let t = Instant::now();
-            let s = stream.get_mut();
-            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: bench\r\n\r\n")
+            stream
+                .get_mut()
+                .write_all(b"GET /healthz HTTP/1.1\r\nHost: bench\r\n\r\n")
                 .map_err(|e| e.to_string())?;
-            let mut line = String::new();
-            let mut length = 0usize;
-            stream.read_line(&mut line).map_err(|e| e.to_string())?;
-            loop {
-                line.clear();
-                stream.read_line(&mut line).map_err(|e| e.to_string())?;
-                if line == "\r\n" {
-                    break;
-                }
-                if let Some((k, v)) = line.split_once(':') {
-                    if k.eq_ignore_ascii_case("content-length") {
-                        length = v.trim().parse().unwrap_or(0);
-                    }
-                }
-            }
-            let mut body = vec![0; length];
-            stream.read_exact(&mut body).map_err(|e| e.to_string())?;
+            read_answer(&mut stream).map_err(|e| e.to_string())?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
         round_trip_ms = quantile(times, 0.5);

@@ -4,7 +4,7 @@
 
 use super::{median, peak_mib};
 use crate::geometry::RadiusGraph;
-use crate::model::checkpoint::{Checkpoint, FEATURES, LAPLACIAN, ModelInfo};
+use crate::model::checkpoint::{Checkpoint, ModelInfo};
 use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
 use crate::pipeline::{Method, Options, run_with};
 use crate::synth::{CloudSpec, bezier_cloud};
@@ -91,22 +91,16 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
 
     let checkpoint = Checkpoint {
         info: ModelInfo {
-            name: "bench".into(),
-            version: "0".into(),
-            degree: config.degree,
-            cheb_k: config.cheb_k(),
-            radius,
-            features: FEATURES.into(),
-            laplacian: LAPLACIAN.into(),
-            hidden: config.hidden,
-            layers: config.layers,
             parameter_count: model.parameter_count(),
-            train: serde_json::Value::Null,
-            metrics: serde_json::Value::Null,
-            created: String::new(),
-            sha256: String::new(),
-            prior: Default::default(),
-            prior_floor: crate::model::pargcn::PRIOR_FLOOR,
+            ..ModelInfo::for_directory(
+                std::path::Path::new("bench/0"),
+                None,
+                None,
+                &config,
+                radius,
+                Default::default(),
+                crate::model::pargcn::PRIOR_FLOOR,
+            )
         },
         model,
         device,

@@ -54,6 +54,47 @@ fn default_floor() -> f64 {
 }
 
 impl ModelInfo {
+    /// Metadata for a `config` network to be saved in `dir` (`models/<name>/<version>`):
+    /// name and version default to the names of the directory's parent and of the directory;
+    /// `train` and `metrics` start null, and [`save`] fills in the parameter count, the time
+    /// and the sha256.
+    pub fn for_directory(
+        dir: &Path,
+        name: Option<String>,
+        version: Option<String>,
+        config: &PargcnConfig,
+        radius: f64,
+        prior: Prior,
+        prior_floor: f64,
+    ) -> ModelInfo {
+        let component = |p: Option<&Path>| {
+            p.and_then(|p| p.file_name())
+                .map(|s| s.to_string_lossy().into_owned())
+        };
+        ModelInfo {
+            name: name
+                .or_else(|| component(dir.parent()))
+                .unwrap_or_else(|| format!("pargcn-d{}", config.degree)),
+            version: version
+                .or_else(|| component(Some(dir)))
+                .unwrap_or_else(|| "0".into()),
+            degree: config.degree,
+            cheb_k: config.cheb_k(),
+            radius,
+            features: FEATURES.into(),
+            laplacian: LAPLACIAN.into(),
+            hidden: config.hidden,
+            layers: config.layers,
+            parameter_count: 0,
+            train: serde_json::Value::Null,
+            metrics: serde_json::Value::Null,
+            created: String::new(),
+            sha256: String::new(),
+            prior,
+            prior_floor,
+        }
+    }
+
     /// The network configuration these metadata describe.
     pub fn config(&self) -> PargcnConfig {
         PargcnConfig::new()

@@ -15,26 +15,8 @@ pub(super) fn model_info(
     epoch: usize,
     kind: &str,
 ) -> ModelInfo {
-    let component = |p: Option<&Path>| {
-        p.and_then(|p| p.file_name())
-            .map(|s| s.to_string_lossy().into_owned())
-    };
     let row = state.curve.iter().find(|r| r.epoch == epoch);
     ModelInfo {
-        name: args
-            .name
-            .clone()
-            .or_else(|| component(args.out.parent()))
-            .unwrap_or_else(|| format!("pargcn-d{}", args.degree)),
-        version: component(Some(&args.out)).unwrap_or_else(|| "0".into()),
-        degree: args.degree,
-        cheb_k: 0,
-        radius: args.radius,
-        features: String::new(),
-        laplacian: String::new(),
-        hidden: args.hidden,
-        layers: 0,
-        parameter_count: 0,
         train: serde_json::json!({
             "trained": true,
             "checkpoint": kind,
@@ -74,10 +56,15 @@ pub(super) fn model_info(
             "loss": "Bezier least-squares MSE (1/3m) sum |S(u_k) - p_k|^2 at the network's parameters",
             "learning_curve": "learning_curve.csv",
         }),
-        created: String::new(),
-        sha256: String::new(),
-        prior: args.prior.into(),
-        prior_floor: args.prior_floor,
+        ..ModelInfo::for_directory(
+            &args.out,
+            args.name.clone(),
+            None,
+            &args.config(),
+            args.radius,
+            args.prior.into(),
+            args.prior_floor,
+        )
     }
 }
 
