@@ -58,6 +58,22 @@ pub enum Error {
     /// The sparse solve failed numerically (a singular system that the reachability
     /// check did not predict).
     SolveFailed { reason: String },
+    /// The work was cancelled (a timeout, the client's disconnect, or shutdown) before it
+    /// finished.
+    Cancelled,
+    /// A number of the answer is not finite (inputs near the range of f64 overflow on the
+    /// way); `field` names the first one.
+    NonFiniteOutput { field: String },
+    /// A key the request format does not have, with the known key closest to it.
+    UnknownKey {
+        path: String,
+        suggestion: Option<String>,
+    },
+    /// The boundary parameters, joined in their given order, cross themselves: edges
+    /// `first` (uv[first] → uv[first + 1]) and `second`.
+    BoundaryNotSimple { first: usize, second: usize },
+    /// The cloud's extent overflows f64 (coordinates of opposite sign near ±1.8e308).
+    ExtentOverflow { axis: usize },
 }
 
 impl Error {
@@ -79,6 +95,11 @@ impl Error {
             Error::MethodUnavailable { .. } => "method-unavailable",
             Error::SolveFailed { .. } => "solve-failed",
             Error::UnknownModel { .. } => "unknown-model",
+            Error::Cancelled => "cancelled",
+            Error::NonFiniteOutput { .. } => "non-finite-output",
+            Error::UnknownKey { .. } => "unknown-key",
+            Error::BoundaryNotSimple { .. } => "boundary-not-simple",
+            Error::ExtentOverflow { .. } => "extent-overflow",
         }
     }
 
@@ -104,6 +125,11 @@ impl Error {
             Error::MethodUnavailable { .. } => "method".into(),
             Error::SolveFailed { .. } => "points".into(),
             Error::UnknownModel { .. } => "model".into(),
+            Error::Cancelled => "".into(),
+            Error::NonFiniteOutput { field } => field.clone(),
+            Error::UnknownKey { path, .. } => path.clone(),
+            Error::BoundaryNotSimple { second, .. } => format!("boundary.uv[{second}]"),
+            Error::ExtentOverflow { axis } => format!("points[*][{axis}]"),
         }
     }
 }
@@ -184,16 +210,51 @@ impl fmt::Display for Error {
                 available,
             } => write!(
                 f,
-                "model '{requested}' is not loaded; available: {}",
+                "model '{}' is not loaded; available: {}",
+                truncated(requested),
                 if available.is_empty() {
                     "none".to_string()
                 } else {
                     available.join(", ")
                 }
             ),
+            Error::Cancelled => write!(
+                f,
+                "the work was cancelled before it finished (time limit, disconnect or shutdown)"
+            ),
+            Error::NonFiniteOutput { field } => write!(
+                f,
+                "{field} of the answer is not a finite number: the input is too close to the range of f64; rescale the coordinates"
+            ),
+            Error::UnknownKey { path, suggestion } => match suggestion {
+                Some(s) => write!(f, "unknown key `{}`; did you mean `{s}`?", truncated(path)),
+                None => write!(f, "unknown key `{}`", truncated(path)),
+            },
+            Error::BoundaryNotSimple { first, second } => write!(
+                f,
+                "the boundary polygon crosses itself: its edge from boundary.uv[{first}] and its edge from boundary.uv[{second}] meet; give the boundary points in their order along the boundary"
+            ),
+            Error::ExtentOverflow { axis } => write!(
+                f,
+                "the cloud's extent along {} overflows f64; rescale the coordinates",
+                ["x", "y", "z"].get(*axis).unwrap_or(&"?")
+            ),
         }
     }
 }
+
+/// At most [`ECHO_LIMIT`] characters of a caller's value, for echoing it in a message.
+pub fn truncated(s: &str) -> String {
+    if s.chars().count() <= ECHO_LIMIT {
+        s.to_string()
+    } else {
+        let head: String = s.chars().take(ECHO_LIMIT).collect();
+        format!("{head}… ({} bytes)", s.len())
+    }
+}
+
+/// The most characters of a caller's value that a message repeats.
+pub const ECHO_LIMIT: usize = 64;
 
 impl std::error::Error for Error {}
 

@@ -38,6 +38,7 @@
 
 pub mod allocator;
 pub mod bench;
+pub mod cancel;
 pub mod error;
 pub mod eval;
 pub mod fit;

@@ -108,6 +108,7 @@ fn correction_from_perturbed_true_parameters_reaches_rounding_level() {
                 iterations: 50,
                 tolerance: 0.0,
             },
+            &pargcn::cancel::Cancel::default(),
         )
         .unwrap();
         assert!(before > 1e-8, "the perturbation must matter: {before:e}");

@@ -518,10 +518,13 @@ fn sigterm_finishes_requests_in_flight() {
         server.signal("TERM");
         inflight.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    for r in &replies {
-        let r = r.as_ref().expect("a request in flight was dropped");
-        assert_eq!(r.status, 200, "{}", r.text());
-    }
+    // Two ran and finished; the third waited for a worker and is refused, not dropped.
+    let mut statuses: Vec<u16> = replies
+        .iter()
+        .map(|r| r.as_ref().expect("a request in flight was dropped").status)
+        .collect();
+    statuses.sort();
+    assert_eq!(statuses, [200, 200, 503]);
     let status = server.child.wait().unwrap();
     assert!(status.success(), "{status:?}");
     // Nothing listens any more.

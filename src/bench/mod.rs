@@ -130,7 +130,10 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         3
     };
     let time_method = |method: Method| -> Result<(Vec<crate::pipeline::Timings>, usize), String> {
-        let opts = Options { method, ..options };
+        let opts = Options {
+            method,
+            ..options.clone()
+        };
         let warm = run(&cloud, &opts).map_err(|e| e.to_string())?;
         let mut t = Vec::with_capacity(reps);
         for _ in 0..reps {

@@ -26,6 +26,7 @@ use super::least_squares::{
 };
 use super::projection::{Freedom, closest_points};
 use super::surface::Surface;
+use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
@@ -84,6 +85,7 @@ pub fn correct(
     spec: &FitSpec,
     surface: Surface,
     correction: &Correction,
+    cancel: &Cancel,
 ) -> Result<Corrected> {
     correction.validate()?;
     let (mut projections, mut error, mut max) = closest_points(&surface, points, params);
@@ -96,6 +98,7 @@ pub fn correct(
         history: Vec::new(),
     };
     for _ in 0..correction.iterations {
+        cancel.check()?;
         let moved: Vec<[f64; 2]> = (0..points.len())
             .map(|k| match freedom[k] {
                 Freedom::Free => projections[k].uv,

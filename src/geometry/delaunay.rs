@@ -39,6 +39,12 @@ pub struct Ring {
     pub closed: bool,
 }
 
+/// A position that no triangulation can hold (non-finite or beyond spade's range).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TriangulationError {
+    pub vertex: usize,
+}
+
 /// A Delaunay triangulation whose vertices keep caller-given indices.
 pub struct Triangulation {
     dt: DelaunayTriangulation<Indexed>,
@@ -47,24 +53,42 @@ pub struct Triangulation {
 }
 
 impl Triangulation {
-    /// Triangulates `positions[k]` as vertex `k`. Positions must be finite; a duplicate
-    /// position keeps its first occurrence only.
-    pub fn new(positions: impl ExactSizeIterator<Item = [f64; 2]>) -> Triangulation {
+    /// Triangulates `positions[k]` as vertex `k`; a duplicate position keeps its first
+    /// occurrence only.
+    ///
+    /// spade refuses coordinates of magnitude below 2⁻¹⁴² (and the whole bulk load with
+    /// them): such coordinates are taken as 0 here, 1e-43 being far below any distance that
+    /// tells parameters in [0, 1]² apart. Positions must be finite and below 2²⁰¹; for
+    /// anything else the error names the first offending vertex.
+    pub fn new(
+        positions: impl ExactSizeIterator<Item = [f64; 2]>,
+    ) -> Result<Triangulation, TriangulationError> {
         let len = positions.len();
-        let vertices: Vec<Indexed> = positions
-            .enumerate()
-            .map(|(k, p)| Indexed {
+        let snap = |c: f64| {
+            if c.abs() < spade::MIN_ALLOWED_VALUE {
+                0.0
+            } else {
+                c
+            }
+        };
+        let mut vertices: Vec<Indexed> = Vec::with_capacity(len);
+        for (k, p) in positions.enumerate() {
+            let p = p.map(snap);
+            if !p.iter().all(|c| c.abs() <= spade::MAX_ALLOWED_VALUE) {
+                return Err(TriangulationError { vertex: k });
+            }
+            vertices.push(Indexed {
                 position: Point2::new(p[0], p[1]),
                 index: k as u32,
-            })
-            .collect();
-        // Finite inputs of magnitude far below spade's limit cannot fail to insert.
-        let dt = DelaunayTriangulation::bulk_load_stable(vertices).unwrap_or_default();
+            });
+        }
+        let dt = DelaunayTriangulation::bulk_load_stable(vertices)
+            .map_err(|_| TriangulationError { vertex: 0 })?;
         let mut handle = vec![u32::MAX; len];
         for v in dt.vertices() {
             handle[v.data().index as usize] = v.fix().index() as u32;
         }
-        Triangulation { dt, handle }
+        Ok(Triangulation { dt, handle })
     }
 
     /// spade's handle index of vertex `k`, or `None` if `k` was a dropped duplicate.
@@ -78,8 +102,15 @@ impl Triangulation {
     /// The caller index of the vertex at spade position `position`, for finding the
     /// survivor of a dropped duplicate.
     pub fn index_at(&self, p: [f64; 2]) -> Option<u32> {
+        let snap = |c: f64| {
+            if c.abs() < spade::MIN_ALLOWED_VALUE {
+                0.0
+            } else {
+                c
+            }
+        };
         self.dt
-            .locate_vertex(Point2::new(p[0], p[1]))
+            .locate_vertex(Point2::new(snap(p[0]), snap(p[1])))
             .map(|v| v.data().index)
     }
 
@@ -115,17 +146,28 @@ impl Triangulation {
 }
 
 /// The Delaunay 1-ring of the origin in the triangulation of {0} ∪ `points` (see the module
-/// docs), as indices into `points`, counter-clockwise. Points at the origin are ignored,
-/// as a triangulation would drop them.
+/// docs), as indices into `points`, counter-clockwise. Points at the origin (or so close that
+/// their inversion overflows) are ignored, as a triangulation would drop them; of several
+/// points at one position the first is kept.
 ///
-/// The hull is found by gift wrapping, O(k·h) for h ≈ 6 ring vertices, from the farthest
-/// inverted point (the nearest neighbour, always a Delaunay neighbour). Wrapping picks, among
-/// candidates on one line, the farthest: collinear inverted points (cocircular ones before
-/// inversion) are left out, one valid choice among the equal Delaunay triangulations.
+/// The hull is Andrew's monotone chain with `robust`'s exact orientation test on the inverted
+/// coordinates, so it is a true convex polygon of those (rounded) points: no neighbour twice,
+/// none out of angular order, whatever ties the input holds. Ties matter because regular grids
+/// are everywhere in real data: the four points of a grid square are cocircular, so their
+/// inversions are collinear up to rounding, and a wrap that decides each turn with inexact
+/// arithmetic can loop or skip. Points exactly on a hull edge are left out (one valid choice
+/// among the equal Delaunay triangulations). When the origin lies on a hull edge without being
+/// a vertex (its neighbourhood lies in a closed half-plane), the ring is open at that edge.
 pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedPoints) {
     ring.neighbours.clear();
     ring.closed = false;
-    let InvertedPoints { x, y, index, hull } = scratch;
+    let InvertedPoints {
+        x,
+        y,
+        index,
+        order,
+        hull,
+    } = scratch;
     x.clear();
     y.clear();
     index.clear();
@@ -133,17 +175,12 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
     x.push(0.0);
     y.push(0.0);
     index.push(u32::MAX);
-    let mut start = 0;
-    let mut farthest = 0.0;
     for (k, q) in points.iter().enumerate() {
         let r2 = q[0] * q[0] + q[1] * q[1];
-        if r2 > 0.0 {
-            if 1.0 / r2 > farthest {
-                farthest = 1.0 / r2;
-                start = x.len();
-            }
-            x.push(q[0] / r2);
-            y.push(q[1] / r2);
+        let (ix, iy) = (q[0] / r2, q[1] / r2);
+        if r2 > 0.0 && ix.is_finite() && iy.is_finite() {
+            x.push(ix);
+            y.push(iy);
             index.push(k as u32);
         }
     }
@@ -152,37 +189,54 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
         ring.neighbours.extend(index.iter().skip(1));
         return;
     }
+    // Sorted by (x, y); equal positions keep the first entry (the origin before any point).
+    order.clear();
+    order.extend(0..n);
+    order.sort_unstable_by(|&a, &b| {
+        x[a].total_cmp(&x[b])
+            .then(y[a].total_cmp(&y[b]))
+            .then(a.cmp(&b))
+    });
+    order.dedup_by(|b, a| x[*a] == x[*b] && y[*a] == y[*b]);
+    let at = |i: usize| robust::Coord { x: x[i], y: y[i] };
+    let turns_left = |a: usize, b: usize, c: usize| robust::orient2d(at(a), at(b), at(c)) > 0.0;
+    // Lower chain left to right, then upper chain right to left: counter-clockwise, strictly
+    // convex (a non-left turn pops).
     hull.clear();
-    let mut current = start;
-    loop {
-        if hull.len() > n {
-            break; // cannot happen for finite input; a guard against an endless wrap
+    for &i in order.iter() {
+        while hull.len() >= 2 && !turns_left(hull[hull.len() - 2], hull[hull.len() - 1], i) {
+            hull.pop();
         }
-        hull.push(current);
-        let (ax, ay) = (x[current], y[current]);
-        let mut next = if current == 0 { 1 } else { 0 };
-        let (mut nx, mut ny) = (x[next] - ax, y[next] - ay);
-        for i in 0..n {
-            let (sx, sy) = (x[i] - ax, y[i] - ay);
-            let c = nx * sy - ny * sx;
-            // Counter-clockwise wrapping: `next` must have every point on its left; on a tie,
-            // the farther point.
-            let better = c < 0.0 || (c == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny);
-            if better && i != current {
-                next = i;
-                nx = sx;
-                ny = sy;
-            }
-        }
-        current = next;
-        if current == start {
-            break;
-        }
+        hull.push(i);
     }
+    let lower = hull.len() + 1;
+    for &i in order.iter().rev().skip(1) {
+        while hull.len() >= lower && !turns_left(hull[hull.len() - 2], hull[hull.len() - 1], i) {
+            hull.pop();
+        }
+        hull.push(i);
+    }
+    hull.pop(); // the leftmost point, reached again
     let len = hull.len();
-    match hull.iter().position(|&h| h == 0) {
+    if len < 3 {
+        // All points on one line through the origin's neighbourhood: no triangle, no star.
+        ring.neighbours
+            .extend(hull.iter().filter(|&&h| h != 0).map(|&h| index[h]));
+        return;
+    }
+    let open_after = hull.iter().position(|&h| h == 0).or_else(|| {
+        // The origin on the edge (hull[e], hull[e + 1]): open between them.
+        (0..len)
+            .find(|&e| robust::orient2d(at(hull[e]), at(hull[(e + 1) % len]), at(0)) == 0.0)
+            .map(|e| {
+                hull.insert(e + 1, 0);
+                e + 1
+            })
+    });
+    let len = hull.len();
+    match open_after {
         None => {
-            ring.closed = len >= 3;
+            ring.closed = true;
             ring.neighbours.extend(hull.iter().map(|&h| index[h]));
         }
         Some(o) => {
@@ -198,6 +252,7 @@ pub struct InvertedPoints {
     x: Vec<f64>,
     y: Vec<f64>,
     index: Vec<u32>,
+    order: Vec<usize>,
     hull: Vec<usize>,
 }
 
@@ -242,7 +297,8 @@ mod tests {
                     .chain(pts.iter().copied())
                     .collect::<Vec<_>>()
                     .into_iter(),
-            );
+            )
+            .unwrap();
             let mut expected = tri.ring(0);
             expected.neighbours.iter_mut().for_each(|t| *t -= 1);
             let mut got = Ring::default();
@@ -251,5 +307,50 @@ mod tests {
             open += !got.closed as usize;
         }
         assert!(open > 50, "the test must exercise open rings too ({open})");
+    }
+
+    /// Grid neighbourhoods, rotated and shifted by rounding-size amounts: every ring is a
+    /// star (each neighbour once, angles strictly increasing through one turn), whichever
+    /// of the equal triangulations the ties pick.
+    #[test]
+    fn cocircular_neighbourhoods_give_simple_stars() {
+        let mut scratch = InvertedPoints::default();
+        let mut ring = Ring::default();
+        for trial in 0..2000 {
+            let angle = trial as f64 * 0.013;
+            let (c, s) = (angle.cos(), angle.sin());
+            let h = 1.0 / (3 + trial % 57) as f64;
+            let pts: Vec<[f64; 2]> = (-3i32..=3)
+                .flat_map(|j| (-3i32..=3).map(move |i| (i, j)))
+                .filter(|&(i, j)| (i, j) != (0, 0))
+                .map(|(i, j)| {
+                    let (x, y) = (i as f64 * h, j as f64 * h);
+                    [c * x - s * y, s * x + c * y]
+                })
+                .collect();
+            origin_ring(&pts, &mut ring, &mut scratch);
+            assert!(ring.closed, "trial {trial}");
+            let mut seen = ring.neighbours.clone();
+            seen.sort_unstable();
+            seen.dedup();
+            assert_eq!(
+                seen.len(),
+                ring.neighbours.len(),
+                "trial {trial}: a repeated neighbour"
+            );
+            let turn: f64 = (0..ring.neighbours.len())
+                .map(|k| {
+                    let a = pts[ring.neighbours[k] as usize];
+                    let b = pts[ring.neighbours[(k + 1) % ring.neighbours.len()] as usize];
+                    let step = (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]);
+                    assert!(step > 0.0 && step < std::f64::consts::PI, "trial {trial}");
+                    step
+                })
+                .sum();
+            assert!(
+                (turn - std::f64::consts::TAU).abs() < 1e-9,
+                "trial {trial}: {turn}"
+            );
+        }
     }
 }

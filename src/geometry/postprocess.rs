@@ -13,13 +13,18 @@ use super::cloud::Cloud;
 use super::delaunay::{Ring, Triangulation};
 use super::solve::{ParameterSystem, Solver};
 use super::weights::{StarScratch, Weights, star_weights};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use rayon::prelude::*;
 
 /// The post-processing weights for parameters `params` (all m points, input order).
-pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
-    let tri = Triangulation::new(params.iter().copied());
-    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> = cloud
+pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights> {
+    let tri = Triangulation::new(params.iter().copied()).map_err(|e| Error::SolveFailed {
+        reason: format!(
+            "the parameter of point {} is {:?}, which cannot be triangulated for post-processing",
+            e.vertex, params[e.vertex]
+        ),
+    })?;
+    let rows: Vec<Result<(Vec<u32>, Vec<f64>, bool)>> = cloud
         .interior
         .par_iter()
         .with_min_len(256)
@@ -28,17 +33,23 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Weights {
             |(scratch, ring), &i| {
                 let i = i as usize;
                 if tri.vertex_of(i).is_none() {
-                    let twin = tri.index_at(params[i]).unwrap_or(i as u32);
-                    return (vec![twin], vec![1.0], true);
+                    return match tri.index_at(params[i]) {
+                        Some(twin) if twin as usize != i => Ok((vec![twin], vec![1.0], true)),
+                        _ => Err(Error::SolveFailed {
+                            reason: format!(
+                                "the parameter of point {i} was dropped from the post-processing triangulation without a twin"
+                            ),
+                        }),
+                    };
                 }
                 tri.ring_into(i, ring);
                 let (values, fell_back) =
                     star_weights(&cloud.points, cloud.points[i], ring, scratch);
-                (ring.neighbours.clone(), values, fell_back)
+                Ok((ring.neighbours.clone(), values, fell_back))
             },
         )
         .collect();
-    Weights::from_rows(rows)
+    Ok(Weights::from_rows(rows.into_iter().collect::<Result<_>>()?))
 }
 
 /// The most unknowns for which post-processing reuses the first system's ordering.
@@ -57,7 +68,7 @@ pub fn postprocess(
     solver: Solver,
     ordering: Option<Vec<usize>>,
 ) -> Result<Weights> {
-    let weights = postprocess_weights(cloud, params);
+    let weights = postprocess_weights(cloud, params)?;
     let ordering = ordering.filter(|_| cloud.interior.len() <= REUSE_ORDERING_LIMIT);
     let system = ParameterSystem::new(cloud, &weights).with_ordering(ordering);
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();

@@ -11,6 +11,7 @@ pub use run::{
     DEFAULT_RADIUS, Diagnostics, Method, Options, Outcome, Timings, run, run_with, scaled_radius,
 };
 
+use crate::cancel::Cancel;
 use crate::error::Result;
 use crate::model::Models;
 use std::time::Instant;
@@ -24,8 +25,18 @@ pub fn parameterize(request: &Request) -> Result<Response> {
 /// [`parameterize`] with `models` for `"method": "pargcn"` (`model` picks one by `name` or
 /// `name@version`).
 pub fn parameterize_with(request: &Request, models: &Models) -> Result<Response> {
+    parameterize_cancellable(request, models, Cancel::default())
+}
+
+/// [`parameterize_with`], stopping with [`crate::Error::Cancelled`] once `cancel` is set.
+pub fn parameterize_cancellable(
+    request: &Request,
+    models: &Models,
+    cancel: Cancel,
+) -> Result<Response> {
     let start = Instant::now();
-    let (cloud, options) = request.prepare()?;
+    let (cloud, mut options) = request.prepare()?;
+    options.cancel = cancel;
     let checkpoint = match options.method {
         Method::Pargcn => Some(models.select(request.model.as_deref())?),
         Method::Closed(_) => None,

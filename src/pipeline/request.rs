@@ -174,6 +174,7 @@ impl Request {
                 tolerance: c.tolerance.unwrap_or(DEFAULT_CORRECTION_TOLERANCE),
             }),
             slide_boundary: self.correction.and_then(|c| c.boundary) == Some(BoundaryMode::Slide),
+            cancel: Default::default(),
         };
         if let Some(c) = &options.correction {
             c.validate()?;

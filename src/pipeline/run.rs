@@ -2,6 +2,7 @@
 //! post-processing → fit, with the time of each stage. The CLI, the evaluation, the benchmark
 //! and (later) the server all run clouds through [`run`].
 
+use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use crate::fit::{Correction, FitSpec, Freedom, Surface, correct, edge_freedom, fit};
 use crate::geometry::Role;
@@ -43,7 +44,7 @@ impl Method {
 }
 
 /// How to run the pipeline.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Options {
     pub method: Method,
     pub radius: f64,
@@ -58,6 +59,10 @@ pub struct Options {
     /// During correction, boundary points slide along their edge instead of keeping the
     /// caller's parameters.
     pub slide_boundary: bool,
+    /// Checked between stages and in every correction iteration; once set, the pipeline
+    /// returns [`Error::Cancelled`]. The longest stretch between two checks is one stage of
+    /// the pipeline (the network's forward pass, a factorization, one fit).
+    pub cancel: Cancel,
 }
 
 impl Default for Options {
@@ -71,6 +76,7 @@ impl Default for Options {
             closest: true,
             correction: None,
             slide_boundary: false,
+            cancel: Cancel::default(),
         }
     }
 }
@@ -154,6 +160,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     let graph = RadiusGraph::build(cloud, options.radius)?;
     graph.check_reachability(cloud)?;
     timings.graph = ms(t);
+    options.cancel.check()?;
 
     let t = Instant::now();
     let (weights, system) = match (options.method, network) {
@@ -177,6 +184,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         (Method::Pargcn, None) => unreachable!("checked above"),
     };
     timings.weights = ms(t);
+    options.cancel.check()?;
 
     let t = Instant::now();
     let (mut params, ordering) = match &system {
@@ -184,6 +192,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         None => solve_params_with_ordering(cloud, &weights, options.solver)?,
     };
     timings.solve = ms(t);
+    options.cancel.check()?;
 
     let mut diagnostics = Diagnostics {
         interior: cloud.interior.len(),
@@ -197,6 +206,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         let post = postprocess(cloud, &mut params, options.solver, ordering)?;
         diagnostics.postprocess_fallbacks = post.fallbacks;
         timings.postprocess = ms(t);
+        options.cancel.check()?;
     }
 
     let (mut surface, mut mse, mut max_error) = (None, None, None);
@@ -205,6 +215,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         let t = Instant::now();
         let mut s = fit(&cloud.points, &params, spec)?;
         timings.fit = ms(t);
+        options.cancel.check()?;
         if options.closest || options.correction.is_some() {
             let t = Instant::now();
             let freedom: Vec<Freedom> = cloud
@@ -222,7 +233,15 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                 iterations: 0,
                 tolerance: 0.0,
             });
-            let corrected = correct(&cloud.points, &params, &freedom, spec, s, &c)?;
+            let corrected = correct(
+                &cloud.points,
+                &params,
+                &freedom,
+                spec,
+                s,
+                &c,
+                &options.cancel,
+            )?;
             closest_mse = Some(corrected.closest_mse);
             closest_max_error = Some(corrected.closest_max_error);
             if options.correction.is_some() {

@@ -1,10 +1,11 @@
 //! The endpoints of DESIGN §5. Parsing, negotiation and limits happen here; the work is one
 //! call of [`crate::pipeline::parameterize_with`] on the work pool.
 
+use super::metrics::Metrics;
 use super::problem::Problem;
 use super::proto::{request_from_proto, response_to_proto, v1};
 use super::state::AppState;
-use crate::pipeline::{Request, Response as PipelineResponse, parameterize_with};
+use crate::pipeline::{Request, Response as PipelineResponse, parameterize_cancellable};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -164,15 +165,35 @@ pub async fn parameterize(
         .with_field("points"));
     }
     let models = state.registry.models();
-    state.metrics.in_flight.fetch_add(1, Ordering::Relaxed);
-    let result = state
-        .pool
-        .run(&state.metrics, move || parameterize_with(&request, &models))
-        .await;
-    state.metrics.in_flight.fetch_sub(1, Ordering::Relaxed);
+    let result = {
+        let _in_flight = InFlight::enter(&state.metrics);
+        state
+            .pool
+            .run(&state.metrics, move |cancel| {
+                parameterize_cancellable(&request, &models, cancel)
+            })
+            .await
+    };
     let response = result?.map_err(Problem::from)?;
     observe_stages(&state, &response);
     Ok(encode(&response, output))
+}
+
+/// One parameterization in flight for the gauge, left on drop: a request whose client went
+/// away (its future dropped mid-await) leaves it too.
+struct InFlight<'a>(&'a Metrics);
+
+impl<'a> InFlight<'a> {
+    fn enter(metrics: &'a Metrics) -> InFlight<'a> {
+        metrics.in_flight.fetch_add(1, Ordering::Relaxed);
+        InFlight(metrics)
+    }
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::Relaxed);
+    }
 }
 
 fn observe_stages(state: &AppState, r: &PipelineResponse) {

@@ -109,16 +109,45 @@ async fn observe(State(state): State<Arc<AppState>>, request: Request, next: Nex
             )
         });
     let span = tracing::info_span!("request", id = %id, method = %request.method(), route = %route);
-    let mut response = next.run(request).instrument(span.clone()).await;
-    let status = response.status().as_u16();
-    let seconds = started.elapsed().as_secs_f64();
-    state.metrics.request(&route, status, seconds);
-    span.in_scope(|| tracing::info!(status, ms = seconds * 1e3, "answered"));
+    let mut answered = Answered {
+        state: &state,
+        route,
+        started,
+        status: None,
+        span: span.clone(),
+    };
+    let mut response = next.run(request).instrument(span).await;
+    answered.status = Some(response.status().as_u16());
     if let Ok(v) = HeaderValue::from_str(&id) {
         response.headers_mut().insert("x-request-id", v);
     }
     response
 }
+
+/// Counts and times a request when it ends, answered or not: a request whose client went
+/// away before the answer is counted with status 499 (nginx's "client closed request").
+struct Answered<'a> {
+    state: &'a AppState,
+    route: String,
+    started: Instant,
+    status: Option<u16>,
+    span: tracing::Span,
+}
+
+impl Drop for Answered<'_> {
+    fn drop(&mut self) {
+        let seconds = self.started.elapsed().as_secs_f64();
+        let status = self.status.unwrap_or(CLIENT_CLOSED_REQUEST);
+        self.state.metrics.request(&self.route, status, seconds);
+        self.span.in_scope(|| match self.status {
+            Some(_) => tracing::info!(status, ms = seconds * 1e3, "answered"),
+            None => tracing::info!(ms = seconds * 1e3, "client went away; work cancelled"),
+        });
+    }
+}
+
+/// The status counted for a request whose client disconnected first.
+pub const CLIENT_CLOSED_REQUEST: u16 = 499;
 
 /// Builds the shared state: loads the models, sizes the pool.
 pub fn state(args: &ServeArgs) -> Arc<AppState> {
@@ -226,6 +255,9 @@ async fn shutdown_signal() {
     }
 }
 
+/// After the drain bound, how long aborted requests have to send their 503.
+const ABORT_GRACE: Duration = Duration::from_secs(2);
+
 /// Runs the server until SIGTERM or Ctrl-C.
 pub fn main(args: &ServeArgs) -> Result<(), String> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -259,7 +291,10 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
     let graceful = async move {
         shutdown_signal().await;
         signal_state.ready.store(false, Ordering::Relaxed);
-        tracing::info!("shutting down: no new connections, finishing requests in flight");
+        signal_state.pool.close();
+        tracing::info!(
+            "shutting down: no new connections, queued work refused, finishing work in flight"
+        );
         notify.notify_waiters();
     };
     let server = axum::serve(listener, app(state.clone())).with_graceful_shutdown(graceful);
@@ -267,10 +302,17 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
     let bound = async {
         draining.notified().await;
         tokio::time::sleep(drain).await;
+        // Work still running is cancelled; its requests answer 503, and get a moment to go out.
+        tracing::warn!(
+            seconds = drain.as_secs_f64(),
+            "drain bound reached; aborting work in flight"
+        );
+        state.pool.abort();
+        tokio::time::sleep(ABORT_GRACE).await;
     };
     tokio::select! {
         result = server => result.map_err(|e| format!("server: {e}"))?,
-        _ = bound => tracing::warn!(seconds = drain.as_secs_f64(), "drain bound reached; exiting with requests still open"),
+        _ = bound => tracing::warn!("exiting with connections still open"),
     }
     tracing::info!("stopped");
     Ok(())

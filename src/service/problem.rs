@@ -66,6 +66,18 @@ impl Problem {
         p
     }
 
+    /// Shutdown has begun: the request was not started (or was aborted at the drain bound).
+    pub fn shutting_down() -> Problem {
+        let mut p = Problem::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "shutting-down",
+            "Shutting down",
+            "this server is shutting down and did not run the request; send it to another instance or retry",
+        );
+        p.retry_after = Some(1);
+        p
+    }
+
     pub fn status(&self) -> StatusCode {
         StatusCode::from_u16(self.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR)
     }
@@ -81,6 +93,13 @@ impl From<Error> for Problem {
             }
             Error::UnknownModel { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Unknown model"),
             Error::InvalidOption { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Invalid option"),
+            Error::UnknownKey { .. } => (StatusCode::BAD_REQUEST, "Unknown key"),
+            // Only shutdown's abort cancels a job whose answer is still awaited (a timeout
+            // answers 504 first, a disconnect has no one to answer).
+            Error::Cancelled => return Problem::shutting_down(),
+            Error::NonFiniteOutput { .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, "Answer not finite")
+            }
             Error::UnderdeterminedFit { .. } | Error::SingularFit { .. } => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "Fit cannot be computed")
             }

@@ -3,6 +3,7 @@
 
 use super::metrics::Metrics;
 use super::problem::Problem;
+use crate::cancel::{Cancel, CancelOnDrop};
 use crate::model::Models;
 use axum::http::StatusCode;
 use std::path::PathBuf;
@@ -117,6 +118,11 @@ impl Registry {
 
 /// At most `workers` parameterizations run at once, at most `queue` more wait; the rest are
 /// refused at once.
+///
+/// Each job gets a [`Cancel`] token, set when its time limit passes (the worker is free again
+/// at the pipeline's next check, not when the job would have ended), when the request future is
+/// dropped (the client went away), and, through the pool's own token, when shutdown's drain
+/// bound passes. [`WorkPool::close`] turns every waiting and later job into a 503.
 pub struct WorkPool {
     running: Arc<Semaphore>,
     admitted: Arc<Semaphore>,
@@ -125,6 +131,9 @@ pub struct WorkPool {
     /// thread, as each job landed on whichever idle thread woke; `None` falls back to it.
     threads: Option<rayon::ThreadPool>,
     pub timeout: Duration,
+    /// The parent of every job's token: set to abort the jobs still running at shutdown.
+    abort: Cancel,
+    closing: tokio::sync::watch::Sender<bool>,
 }
 
 impl WorkPool {
@@ -138,30 +147,53 @@ impl WorkPool {
                 .build()
                 .ok(),
             timeout,
+            abort: Cancel::new(),
+            closing: tokio::sync::watch::Sender::new(false),
         }
     }
 
+    /// Shutdown begins: jobs waiting for a worker, and any new one, are answered 503.
+    pub fn close(&self) {
+        self.closing.send_replace(true);
+    }
+
+    /// Shutdown's drain bound passed: running jobs stop at their next check (and answer 503).
+    pub fn abort(&self) {
+        self.abort.cancel();
+    }
+
     /// Runs `f` on a worker thread once a worker is free: 503 at once if the queue is
-    /// full, 504 if the answer is not ready within the time limit (queueing included). A
-    /// timed-out job runs to its end and keeps its worker until then, so the pool never
-    /// runs more than `workers` jobs. A panic in `f` is a 500, and the server stays up.
+    /// full or the pool is closing, 504 if the answer is not ready within the time limit
+    /// (queueing included). A panic in `f` is a 500, and the server stays up.
     pub async fn run<T: Send + 'static>(
         &self,
         metrics: &Metrics,
-        f: impl FnOnce() -> T + Send + 'static,
+        f: impl FnOnce(Cancel) -> T + Send + 'static,
     ) -> Result<T, Problem> {
+        let mut closing = self.closing.subscribe();
+        if *closing.borrow() {
+            return Err(Problem::shutting_down());
+        }
         let Ok(admission) = self.admitted.clone().try_acquire_owned() else {
             metrics.rejected.fetch_add(1, Ordering::Relaxed);
             return Err(Problem::overloaded(1));
         };
+        let token = Cancel::child_of(&self.abort);
+        // Dropped with this future: a client that goes away cancels its job.
+        let mut on_drop = CancelOnDrop(Some(token.clone()));
         let running = self.running.clone();
         let threads = self.threads.as_ref();
+        let job_token = token.clone();
         let job = async move {
-            let permit = running.acquire_owned().await;
+            let permit = tokio::select! {
+                biased;
+                _ = closing.wait_for(|c| *c) => return Err(None),
+                permit = running.acquire_owned() => permit,
+            };
             let work = move || {
                 let _held = (admission, permit);
-                std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
-                    .map_err(|_| "panicked".to_string())
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
+                    .map_err(|_| Some("panicked".to_string()))
             };
             match threads {
                 Some(pool) => {
@@ -170,16 +202,19 @@ impl WorkPool {
                         let _ = tx.send(work());
                     });
                     rx.await
-                        .unwrap_or_else(|_| Err("worker dropped the job".into()))
+                        .unwrap_or_else(|_| Err(Some("worker dropped the job".into())))
                 }
                 None => tokio::task::spawn_blocking(work)
                     .await
-                    .unwrap_or_else(|e| Err(e.to_string())),
+                    .unwrap_or_else(|e| Err(Some(e.to_string()))),
             }
         };
-        match tokio::time::timeout(self.timeout, job).await {
+        let outcome = tokio::time::timeout(self.timeout, job).await;
+        on_drop.0 = None;
+        match outcome {
             Ok(Ok(value)) => Ok(value),
-            Ok(Err(join)) => {
+            Ok(Err(None)) => Err(Problem::shutting_down()),
+            Ok(Err(Some(join))) => {
                 tracing::error!(error = %join, "parameterization failed");
                 Err(Problem::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
@@ -189,6 +224,7 @@ impl WorkPool {
                 ))
             }
             Err(_) => {
+                token.cancel();
                 metrics.timeouts.fetch_add(1, Ordering::Relaxed);
                 Err(Problem::new(
                     StatusCode::GATEWAY_TIMEOUT,

@@ -1,0 +1,146 @@
+//! A request's whole life over real TCP: a client that goes away, work that outlives its time
+//! limit, shutdown with work queued and running. Each was once a lost request or a stuck
+//! worker (issue 11's findings 3–5).
+
+mod common;
+
+use common::{Server, shiphull, shiphull_with, try_request};
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// The shiphull cloud with a fit and correction that run for over a minute (1000 corrections
+/// of a degree-10 B-spline, no tolerance).
+fn long_request() -> String {
+    let mut v: serde_json::Value = serde_json::from_str(&shiphull()).unwrap();
+    v["method"] = "lpsp".into();
+    v["fit"] = serde_json::json!({"kind": "bspline", "degree": [10, 10], "levels": 5});
+    v["correction"] = serde_json::json!({"iterations": 1000, "tolerance": 0, "boundary": "slide"});
+    v.to_string()
+}
+
+fn metric(server: &Server, line_start: &str) -> Option<f64> {
+    server
+        .get("/metrics")
+        .text()
+        .lines()
+        .find(|l| l.starts_with(line_start))
+        .and_then(|l| l.rsplit(' ').next()?.parse().ok())
+}
+
+fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(start.elapsed() < limit, "waited {limit:?} for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Sends `body` on a connection that is closed without reading the answer.
+fn send_and_hang_up(addr: &str, body: &str) {
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    write!(
+        stream,
+        "POST /v1/parameterize HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    stream.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    drop(stream);
+}
+
+#[test]
+fn a_client_that_goes_away_is_counted_and_frees_its_worker() {
+    let server = Server::start(&["--workers", "1"]);
+    send_and_hang_up(&server.addr, &long_request());
+    wait_for(
+        "the gauge to come back to 0",
+        Duration::from_secs(10),
+        || metric(&server, "pargcn_in_flight_requests") == Some(0.0),
+    );
+    wait_for("the request to be counted", Duration::from_secs(10), || {
+        server
+            .get("/metrics")
+            .text()
+            .lines()
+            .any(|l| l.starts_with("pargcn_http_requests_total{") && l.contains("status=\"499\""))
+    });
+    // The only worker is free again: a small request is served at once.
+    let t = Instant::now();
+    let reply = server.post_json(&shiphull_with("lpsp"));
+    assert_eq!(reply.status, 200, "{}", reply.text());
+    assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+}
+
+#[test]
+fn work_is_bounded_by_the_timeout() {
+    let server = Server::start(&["--workers", "1", "--timeout", "2"]);
+    let long = long_request();
+    std::thread::scope(|s| {
+        let first = s.spawn(|| server.post_json(&long));
+        let second = s.spawn(|| {
+            std::thread::sleep(Duration::from_millis(200));
+            server.post_json(&long)
+        });
+        for reply in [first.join().unwrap(), second.join().unwrap()] {
+            assert_eq!(reply.status, 504, "{}", reply.text());
+        }
+    });
+    // Both long jobs were cancelled, not left running: the next small one is served within
+    // 2 s of the time limit.
+    let t = Instant::now();
+    let reply = server.post_json(&shiphull_with("lpsp"));
+    assert_eq!(reply.status, 200, "{}", reply.text());
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+}
+
+#[test]
+fn sigterm_answers_queued_and_running_work() {
+    let mut server = Server::start(&["--workers", "2", "--queue", "16", "--drain-seconds", "2"]);
+    let (long, short) = (long_request(), shiphull_with("lpsp"));
+    let addr = server.addr.clone();
+    let replies: Vec<_> = std::thread::scope(|s| {
+        let post = |body: &str| {
+            let (addr, body) = (addr.clone(), body.to_string());
+            s.spawn(move || {
+                try_request(
+                    &addr,
+                    "POST",
+                    "/v1/parameterize",
+                    &[("Content-Type", "application/json")],
+                    body.as_bytes(),
+                )
+            })
+        };
+        let mut handles: Vec<_> = (0..2).map(|_| post(&long)).collect();
+        wait_for("two long jobs", Duration::from_secs(10), || {
+            metric(&server, "pargcn_in_flight_requests") == Some(2.0)
+        });
+        handles.extend((0..12).map(|_| post(&short)));
+        wait_for("twelve queued", Duration::from_secs(10), || {
+            metric(&server, "pargcn_in_flight_requests") == Some(14.0)
+        });
+        server.signal("TERM");
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mut kinds: Vec<(u16, String)> = replies
+        .iter()
+        .map(|r| {
+            let r = r
+                .as_ref()
+                .expect("a connection was closed without an answer");
+            (
+                r.status,
+                r.json()["type"].as_str().unwrap_or("").to_string(),
+            )
+        })
+        .collect();
+    kinds.dedup();
+    // Queued work is refused at once, running work is aborted at the drain bound: every
+    // one of the 14 is told to retry elsewhere.
+    assert_eq!(
+        kinds,
+        [(503, "urn:pargcn:problem:shutting-down".to_string())]
+    );
+    assert!(server.child.wait().unwrap().success());
+}
