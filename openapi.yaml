@@ -18,8 +18,20 @@ info:
     `--max-points` points (default 1,000,000): beyond either, 413. At most `--workers`
     parameterizations run at once and `--queue` (default 32) wait; beyond that, 503 with
     `Retry-After` at once. A request not answered within `--timeout` seconds (default 60,
-    queueing included) gets 504. Responses are gzip-compressed when the request says
-    `Accept-Encoding: gzip`. Every response carries `x-request-id` (the caller's, if sent).
+    queueing included) gets 504, and its work is cancelled (as is the work of a client that
+    disconnects). On shutdown, queued requests get 503 `shutting-down` at once, running ones
+    finish within `--drain-seconds` or are cancelled with the same 503. Responses are
+    gzip-compressed when the request says `Accept-Encoding: gzip`; a request body may be sent
+    with `Content-Encoding: gzip` (the body limit applies to the inflated size; other
+    encodings get 415). Every response carries `x-request-id` (the caller's, if sent).
+
+    Requests are strict: an unknown key is a 400 `unknown-key` naming the key and the known
+    key closest to it (`did you mean correction?`); `source` and `description` (the case files'
+    metadata) are accepted and ignored. The boundary points must be listed in their order
+    along the boundary (either way round): their uv, joined in that order, must form a simple
+    closed polygon, else 422 `boundary-not-simple`. Every number of an answer is finite; an
+    input whose answer would overflow gets 422 `non-finite-output` instead. Values echoed in
+    an error's `detail` are cut to about 1 KiB.
 servers:
   - url: http://127.0.0.1:8080
 paths:
@@ -197,7 +209,14 @@ components:
     ParameterizeRequest:
       type: object
       required: [points, boundary]
+      additionalProperties: false
       properties:
+        source:
+          type: string
+          description: Metadata (where the cloud came from); ignored.
+        description:
+          type: string
+          description: Metadata; ignored.
         points:
           type: array
           items:
@@ -206,13 +225,17 @@ components:
         boundary:
           type: object
           required: [indices, uv]
+          additionalProperties: false
           properties:
             indices:
               type: array
               items:
                 type: integer
                 minimum: 0
-              description: Indices into points of the points with known parameters (at least 3).
+              description: |
+                Indices into points of the points with known parameters (at least 3), in
+                their order along the boundary: their uv, joined in this order, must form a
+                simple closed polygon.
             uv:
               type: array
               items:
@@ -399,13 +422,16 @@ components:
         type:
           type: string
           description: |
-            urn:pargcn:problem:<kind>. Kinds: malformed-body (400), not-acceptable (406),
-            body-too-large and too-many-points (413), unsupported-media-type (415); 422:
+            urn:pargcn:problem:<kind>. Kinds: malformed-body and unknown-key (400),
+            not-acceptable (406), body-too-large and too-many-points (413),
+            unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
             empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,
-            uv-out-of-range, cut-off-points, invalid-option, underdetermined-fit, singular-fit,
-            solve-failed, unknown-model; 404: not-found, unknown-model; 405: method-not-allowed;
-            500: internal; 503: overloaded, not-ready, method-unavailable; 504: timeout.
+            uv-out-of-range, boundary-not-simple, extent-overflow, cut-off-points,
+            invalid-option, underdetermined-fit, singular-fit, solve-failed, unknown-model,
+            non-finite-output; 404: not-found, unknown-model; 405: method-not-allowed;
+            500: internal; 503: overloaded, not-ready, method-unavailable, shutting-down;
+            504: timeout.
         title:
           type: string
         status:

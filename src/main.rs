@@ -159,8 +159,10 @@ fn run_parameterize(
     } else {
         std::fs::read_to_string(PathBuf::from(file)).map_err(|e| format!("reading {file}: {e}"))?
     };
-    let mut request: Request =
-        serde_json::from_str(&text).map_err(|e| format!("malformed request: {e}"))?;
+    let mut request = Request::from_json(text.as_bytes()).map_err(|e| match e {
+        pargcn::pipeline::request::JsonError::Malformed(e) => format!("malformed request: {e}"),
+        pargcn::pipeline::request::JsonError::Unknown(e) => e.to_string(),
+    })?;
     if let Some(m) = method {
         request.method = serde_json::from_value::<MethodName>(serde_json::Value::String(m))
             .map_err(|e| e.to_string())?;

@@ -107,9 +107,12 @@ fn postprocessing_has_linear_precision_and_corrects_poor_parameters() {
         }
     }
     let first = uv.len();
-    for k in 0..40 {
-        let t = k as f64 / 40.0;
-        uv.extend([[t, 0.0], [1.0, t], [1.0 - t, 1.0], [0.0, 1.0 - t]]);
+    // Along the boundary, counter-clockwise: the boundary uv must form a simple polygon.
+    for side in 0..4 {
+        for k in 0..40 {
+            let t = k as f64 / 40.0;
+            uv.push([[t, 0.0], [1.0, t], [1.0 - t, 1.0], [0.0, 1.0 - t]][side]);
+        }
     }
     let points: Vec<[f64; 3]> = uv.iter().map(|&q| map(q)).collect();
     let boundary: Vec<usize> = (first..uv.len()).collect();
@@ -145,7 +148,13 @@ fn radius_graph_equals_brute_force() {
             .map(|_| [rng.uniform(), rng.uniform(), 0.3 * rng.uniform()])
             .collect();
         let boundary: Vec<usize> = (0..m).step_by(7).collect();
-        let uv = vec![[0.5, 0.5]; boundary.len()];
+        // Any simple polygon will do: the graph does not look at the parameters.
+        let uv: Vec<[f64; 2]> = (0..boundary.len())
+            .map(|k| {
+                let t = std::f64::consts::TAU * k as f64 / boundary.len() as f64;
+                [0.5 + 0.5 * t.cos(), 0.5 + 0.5 * t.sin()]
+            })
+            .collect();
         let cloud = Cloud::new(&points, &boundary, &uv).unwrap();
         let r = 0.15 + 0.01 * seed as f64;
         let graph = RadiusGraph::build(&cloud, r).unwrap();

@@ -274,7 +274,10 @@ fn the_spec_and_the_protobuf_schema_agree() {
     // `no_fit` stands for JSON's `"fit": null`, which protobuf cannot say.
     let mut request = proto_fields(&proto, "ParameterizeRequest");
     request.retain(|f| f != "no_fit");
-    assert_eq!(sorted(request), properties("ParameterizeRequest"));
+    // `source` and `description` are the case files' JSON metadata, ignored by the server.
+    let mut json_request = properties("ParameterizeRequest");
+    json_request.retain(|k| !pargcn::pipeline::request::METADATA_KEYS.contains(&k.as_str()));
+    assert_eq!(sorted(request), json_request);
     assert_eq!(
         sorted(proto_fields(&proto, "ParameterizeResponse")),
         properties("ParameterizeResponse")

@@ -108,7 +108,7 @@ fn protobuf_and_gzip() {
                 .boundary
                 .indices
                 .iter()
-                .map(|&i| i as u32)
+                .map(|&i| i as u64)
                 .collect(),
             uv: request_json.boundary.uv.iter().flatten().copied().collect(),
         }),

@@ -82,7 +82,8 @@ impl Cloud {
     /// `points` in the caller's coordinates, `indices[k]` the point whose parameter is
     /// `uv[k]`. Errors name the first offending point or position, in this order of checks:
     /// empty cloud, non-finite coordinate, boundary lengths, index range, repeated index,
-    /// fewer than 3 boundary points, uv range, duplicate points.
+    /// fewer than 3 boundary points, uv range, a boundary polygon that crosses itself,
+    /// duplicate points, an extent beyond f64.
     pub fn new(points: &[[f64; 3]], indices: &[usize], uv: &[[f64; 2]]) -> Result<Cloud> {
         if points.is_empty() {
             return Err(Error::EmptyCloud);
@@ -128,11 +129,27 @@ impl Cloud {
                 return Err(Error::UvOutOfRange { position, uv: *q });
             }
         }
+        if let Some((first, second)) = super::boundary_polygon::first_crossing(uv) {
+            return Err(Error::BoundaryNotSimple { first, second });
+        }
         if let Some((first, second)) = first_duplicate(points) {
             return Err(Error::DuplicatePoints { first, second });
         }
 
         let frame = Frame::of(points);
+        if !frame.scale.is_finite() {
+            let axis = (0..3)
+                .find(|&a| {
+                    let (lo, hi) = points
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+                            (l.min(p[a]), h.max(p[a]))
+                        });
+                    !(hi - lo).is_finite()
+                })
+                .unwrap_or(0);
+            return Err(Error::ExtentOverflow { axis });
+        }
         let mut roles = Vec::with_capacity(m);
         let mut interior = Vec::with_capacity(m - indices.len());
         for (i, &fp) in first_position.iter().enumerate() {

@@ -58,7 +58,7 @@ impl Models {
         }
         if let Some(dir) = dir {
             for d in checkpoint_dirs(dir) {
-                match load(&d, device) {
+                match load_in_place(&d, device) {
                     Ok(c) => models.entries.push(c),
                     Err(e) => {
                         if let Some(old) = previous
@@ -92,7 +92,7 @@ impl Models {
         let mut models = Models::default();
         let mut broken = Vec::new();
         for d in checkpoint_dirs(dir) {
-            match load(&d, device) {
+            match load_in_place(&d, device) {
                 Ok(c) => models.entries.push(c),
                 Err(e) => broken.push((d, e)),
             }
@@ -154,6 +154,29 @@ fn version_order(a: &str, b: &str) -> std::cmp::Ordering {
         (Ok(x), Ok(y)) => x.cmp(&y),
         _ => a.cmp(b),
     }
+}
+
+/// The checkpoint in `<name>/<version>/`, whose model.json must say that name and version: a
+/// copied directory whose metadata still names its source would otherwise serve (and shadow)
+/// a model it is not.
+fn load_in_place(dir: &Path, device: &Device) -> std::result::Result<Checkpoint, CheckpointError> {
+    let c = load(dir, device)?;
+    let part = |p: Option<&Path>| {
+        p.and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let (name, version) = (part(dir.parent()), part(Some(dir)));
+    if c.info.name != name || c.info.version != version {
+        return Err(CheckpointError::Metadata {
+            path: dir.join("model.json"),
+            reason: format!(
+                "it names {}@{} but lies in {name}/{version}/; set its name and version to the directory's",
+                c.info.name, c.info.version
+            ),
+        });
+    }
+    Ok(c)
 }
 
 /// Every `<dir>/<name>/<version>/` holding a model.json, sorted.

@@ -56,5 +56,6 @@ pub fn parameterize_cancellable(
         version: c.info.version.clone(),
     });
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
+    response.check_finite()?;
     Ok(response)
 }

@@ -3,9 +3,12 @@
 //!
 //! Defaults where the request is silent: `method` "pargcn", `radius` 0.2, `postprocess` true,
 //! `fit` a bicubic Bézier patch (`"fit": null` asks for parameters only), B-spline `levels` 4
-//! and `smoothing` 1e-6. Unknown keys are ignored, so the test clouds' extra keys (`source`,
-//! `description`) pass; `true_uv`, when present, must have one entry per point and is used to
-//! report the parameter error. `correction`, when present, runs parameter correction with
+//! and `smoothing` 1e-6. Keys are strict ([`Request::from_json`]): an unknown key is an
+//! [`Error::UnknownKey`] naming it and the closest known key, since a misspelled option
+//! (`corection`, `radious`) silently answered with defaults is a wrong answer. The metadata
+//! keys the case files carry (`source`, `description`) are accepted and ignored. `boundary`,
+//! `fit` and `correction` must be objects (or `null` where optional). `true_uv`, when present,
+//! must have one entry per point and is used to report the parameter error. `correction`, when present, runs parameter correction with
 //! 20 iterations, tolerance 1e-4 and fixed boundary parameters unless it says otherwise.
 
 use super::run::{DEFAULT_RADIUS, Method, Options};
@@ -19,6 +22,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 pub struct Request {
     pub points: Vec<[f64; 3]>,
+    #[serde(deserialize_with = "object")]
     pub boundary: Boundary,
     #[serde(default)]
     pub method: MethodName,
@@ -32,7 +36,11 @@ pub struct Request {
     #[serde(default = "default_fit", deserialize_with = "present_or_null")]
     pub fit: Option<FitRequest>,
     /// Parameter correction after the fit; absent: none.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "object_or_null"
+    )]
     pub correction: Option<CorrectionRequest>,
     /// The true parameters of every point, when known (test clouds carry them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -48,7 +56,6 @@ pub struct Boundary {
 
 /// `correction` in a request: alternate projection and refitting.
 #[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
 pub struct CorrectionRequest {
     /// At most this many iterations (default 20).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -147,7 +154,137 @@ fn default_fit() -> Option<FitRequest> {
 fn present_or_null<'de, D: Deserializer<'de>>(
     d: D,
 ) -> std::result::Result<Option<FitRequest>, D::Error> {
-    Option::<FitRequest>::deserialize(d)
+    object_or_null(d)
+}
+
+/// `T` from an object only: serde's derived structs (and internally tagged enums) also take a
+/// sequence of their fields, which turns `"correction": []` into the defaults.
+fn object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> std::result::Result<T, D::Error> {
+    object_or_null(d)?.ok_or_else(|| serde::de::Error::custom("expected an object, found null"))
+}
+
+fn object_or_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> std::result::Result<Option<T>, D::Error> {
+    struct Object<T>(std::marker::PhantomData<T>);
+    impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Object<T> {
+        type Value = Option<T>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            map: A,
+        ) -> std::result::Result<Option<T>, A::Error> {
+            T::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(Some)
+        }
+        fn visit_unit<E: serde::de::Error>(self) -> std::result::Result<Option<T>, E> {
+            Ok(None)
+        }
+        fn visit_none<E: serde::de::Error>(self) -> std::result::Result<Option<T>, E> {
+            Ok(None)
+        }
+    }
+    d.deserialize_any(Object(std::marker::PhantomData))
+}
+
+/// The keys a request may carry, by path ("" for the top level), for suggestions.
+const KNOWN_KEYS: &[(&str, &[&str])] = &[
+    (
+        "",
+        &[
+            "points",
+            "boundary",
+            "method",
+            "model",
+            "radius",
+            "postprocess",
+            "fit",
+            "correction",
+            "true_uv",
+        ],
+    ),
+    ("boundary", &["indices", "uv"]),
+    ("fit", &["kind", "degree", "levels", "smoothing"]),
+    ("correction", &["iterations", "tolerance", "boundary"]),
+];
+
+/// Top-level keys accepted and ignored: the case files' metadata.
+pub const METADATA_KEYS: [&str; 2] = ["source", "description"];
+
+/// Why a JSON body is not a request.
+#[derive(Debug)]
+pub enum JsonError {
+    /// Not JSON, or not of the request's shape (serde's message, with line and column).
+    Malformed(String),
+    /// A key the request does not have.
+    Unknown(Error),
+}
+
+impl Request {
+    /// Parses a JSON request strictly: unknown keys are refused with the closest known one.
+    pub fn from_json(bytes: &[u8]) -> std::result::Result<Request, JsonError> {
+        let mut unknown: Option<String> = None;
+        let mut de = serde_json::Deserializer::from_slice(bytes);
+        let request: Request = serde_ignored::deserialize(&mut de, |path| {
+            let path = path.to_string();
+            if unknown.is_none() && !METADATA_KEYS.contains(&path.as_str()) {
+                unknown = Some(path);
+            }
+        })
+        .map_err(|e| JsonError::Malformed(e.to_string()))?;
+        de.end().map_err(|e| JsonError::Malformed(e.to_string()))?;
+        match unknown {
+            Some(path) => Err(JsonError::Unknown(unknown_key(&path))),
+            None => Ok(request),
+        }
+    }
+}
+
+/// [`Error::UnknownKey`] for `path` (`a.b`), with the known key at that level nearest by edit
+/// distance, if any is within half the key's length.
+fn unknown_key(path: &str) -> Error {
+    let (parent, key) = path.rsplit_once('.').unwrap_or(("", path));
+    let known = KNOWN_KEYS
+        .iter()
+        .find(|(p, _)| *p == parent)
+        .map_or(&[][..], |(_, k)| *k);
+    let suggestion = known
+        .iter()
+        .map(|k| (edit_distance(key, k), *k))
+        .min()
+        .filter(|&(d, _)| d <= key.chars().count().div_ceil(2).max(1))
+        .map(|(_, k)| {
+            if parent.is_empty() {
+                k.to_string()
+            } else {
+                format!("{parent}.{k}")
+            }
+        });
+    Error::UnknownKey {
+        path: path.to_string(),
+        suggestion,
+    }
+}
+
+/// Levenshtein distance, by characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (diagonal + (ca != cb) as usize)
+                .min(row[j] + 1)
+                .min(above + 1);
+            diagonal = above;
+        }
+    }
+    row[b.len()]
 }
 
 impl Request {
@@ -159,6 +296,12 @@ impl Request {
                 return Err(Error::InvalidOption {
                     field: "true_uv",
                     reason: format!("has {} entries for {} points", t.len(), self.points.len()),
+                });
+            }
+            if let Some(i) = t.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+                return Err(Error::InvalidOption {
+                    field: "true_uv",
+                    reason: format!("true_uv[{i}] is not a finite pair"),
                 });
             }
         }

@@ -207,3 +207,50 @@ impl Response {
         }
     }
 }
+
+impl Response {
+    /// The first number of this answer that is not finite, as a field path, or `Ok`.
+    ///
+    /// JSON has no NaN or infinity (serde_json would write `null` where openapi.yaml promises
+    /// a number), and a non-finite number is no answer: inputs near the range of f64 overflow
+    /// on the way (a cloud spanning ±1.8e308, `true_uv` of 1e308).
+    pub fn check_finite(&self) -> crate::Result<()> {
+        let bad = |field: String| Err(crate::Error::NonFiniteOutput { field });
+        for (i, p) in self.params.iter().enumerate() {
+            if let Some(a) = p.iter().position(|x| !x.is_finite()) {
+                return bad(format!("params[{i}][{a}]"));
+            }
+        }
+        if let Some(s) = &self.surface {
+            for (i, c) in s.control_points.iter().enumerate() {
+                if let Some(a) = c.iter().position(|x| !x.is_finite()) {
+                    return bad(format!("surface.control_points[{i}][{a}]"));
+                }
+            }
+            for (name, knots) in [("knots_u", &s.knots_u), ("knots_v", &s.knots_v)] {
+                if let Some(i) = knots.iter().position(|x| !x.is_finite()) {
+                    return bad(format!("surface.{name}[{i}]"));
+                }
+            }
+        }
+        let scalars = [
+            ("mse", self.mse),
+            ("max_error", self.max_error),
+            ("closest_mse", self.closest_mse),
+            ("closest_max_error", self.closest_max_error),
+            ("param_error.rms", self.param_error.map(|e| e.rms)),
+            ("param_error.max", self.param_error.map(|e| e.max)),
+        ];
+        for (name, value) in scalars {
+            if value.is_some_and(|x| !x.is_finite()) {
+                return bad(name.to_string());
+            }
+        }
+        if let Some(c) = &self.correction {
+            if let Some(i) = c.closest_mse.iter().position(|x| !x.is_finite()) {
+                return bad(format!("correction.closest_mse[{i}]"));
+            }
+        }
+        Ok(())
+    }
+}

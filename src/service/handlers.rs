@@ -5,6 +5,7 @@ use super::metrics::Metrics;
 use super::problem::Problem;
 use super::proto::{request_from_proto, response_to_proto, v1};
 use super::state::AppState;
+use crate::pipeline::request::JsonError;
 use crate::pipeline::{Request, Response as PipelineResponse, parameterize_cancellable};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
@@ -100,6 +101,44 @@ fn response_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
     .with_field("Accept"))
 }
 
+/// The body as sent (`Content-Encoding` absent or `identity`) or gunzipped (`gzip`), with the
+/// body limit applied to the decompressed size; any other encoding is a 415.
+fn decoded(headers: &HeaderMap, bytes: Bytes, limit: usize) -> Result<Bytes, Problem> {
+    let encoding = headers
+        .get(header::CONTENT_ENCODING)
+        .map(|v| v.to_str().unwrap_or("?").trim().to_ascii_lowercase());
+    match encoding.as_deref() {
+        None | Some("") | Some("identity") => Ok(bytes),
+        Some("gzip") | Some("x-gzip") => {
+            use std::io::Read;
+            let mut out = Vec::new();
+            flate2::read::MultiGzDecoder::new(bytes.as_ref())
+                .take(limit as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| {
+                    Problem::malformed(format!(
+                        "the body is labelled Content-Encoding: gzip but is not valid gzip: {e}"
+                    ))
+                    .with_field("Content-Encoding")
+                })?;
+            if out.len() > limit {
+                return Err(too_large(limit));
+            }
+            Ok(Bytes::from(out))
+        }
+        Some(other) => Err(Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported content encoding",
+            format!(
+                "Content-Encoding {} is not supported; send the body plain or gzip",
+                crate::error::truncated(other)
+            ),
+        )
+        .with_field("Content-Encoding")),
+    }
+}
+
 fn too_large(limit: usize) -> Problem {
     Problem::new(
         StatusCode::PAYLOAD_TOO_LARGE,
@@ -142,9 +181,12 @@ pub async fn parameterize(
                 Problem::malformed(format!("could not read the body: {e}"))
             }
         })?;
+    let bytes = decoded(&headers, bytes, limits.max_body_bytes)?;
     let request: Request = match input {
-        Encoding::Json => serde_json::from_slice(&bytes)
-            .map_err(|e| Problem::malformed(format!("invalid JSON request: {e}")))?,
+        Encoding::Json => Request::from_json(&bytes).map_err(|e| match e {
+            JsonError::Malformed(e) => Problem::malformed(format!("invalid JSON request: {e}")),
+            JsonError::Unknown(e) => Problem::from(e),
+        })?,
         Encoding::Protobuf => {
             let message = v1::ParameterizeRequest::decode(bytes.as_ref())
                 .map_err(|e| Problem::malformed(format!("invalid protobuf request: {e}")))?;

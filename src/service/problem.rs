@@ -34,7 +34,7 @@ impl Problem {
             kind: format!("urn:pargcn:problem:{kind}"),
             title: title.into(),
             status: status.as_u16(),
-            detail: detail.into(),
+            detail: bounded(detail.into()),
             field: None,
             instance: None,
             retry_after: None,
@@ -42,6 +42,7 @@ impl Problem {
     }
 
     pub fn with_field(mut self, field: impl Into<String>) -> Problem {
+        let field = bounded(field.into());
         self.field = Some(field.into());
         self
     }
@@ -128,4 +129,20 @@ impl IntoResponse for Problem {
         }
         response
     }
+}
+
+/// The most bytes of a detail or field: a caller's value echoed in a message (a 5 MB model
+/// name, a serde error quoting a string) is cut there.
+pub const DETAIL_LIMIT: usize = 1024;
+
+fn bounded(mut s: String) -> String {
+    if s.len() > DETAIL_LIMIT {
+        let mut end = DETAIL_LIMIT;
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        s.truncate(end);
+        s.push_str("… (cut)");
+    }
+    s
 }

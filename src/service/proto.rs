@@ -30,12 +30,20 @@ fn pairs(flat: &[f64], field: &str) -> Result<Vec<[f64; 2]>, String> {
     Ok(flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect())
 }
 
-fn degree(d: &[u32]) -> Result<[usize; 2], String> {
+fn degree(d: &[u64]) -> Result<[usize; 2], String> {
     match d {
         [] => Ok([3, 3]),
-        [a, b] => Ok([*a as usize, *b as usize]),
+        [a, b] => Ok([
+            in_range(*a, "fit.degree[0]")?,
+            in_range(*b, "fit.degree[1]")?,
+        ]),
         _ => Err(format!("fit.degree has {} entries; give two", d.len())),
     }
+}
+
+/// A wire integer as the pipeline's type, or an error naming the field and the value.
+fn in_range<T: TryFrom<u64>>(value: u64, field: &str) -> Result<T, String> {
+    T::try_from(value).map_err(|_| format!("{field} = {value} is out of range"))
 }
 
 /// A protobuf request as the pipeline's request; errors are messages for a 400.
@@ -63,7 +71,7 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
                 },
                 "bspline" => FitRequest::Bspline {
                     degree: degree(&f.degree)?,
-                    levels: f.levels,
+                    levels: f.levels.map(|l| in_range(l, "fit.levels")).transpose()?,
                     smoothing: f.smoothing,
                 },
                 other => return Err(format!("fit.kind '{other}' is not bezier or bspline")),
@@ -73,7 +81,10 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
     let correction = match r.correction {
         None => None,
         Some(c) => Some(CorrectionRequest {
-            iterations: c.iterations.map(|i| i as usize),
+            iterations: c
+                .iterations
+                .map(|i| in_range(i, "correction.iterations"))
+                .transpose()?,
             tolerance: c.tolerance,
             boundary: match c.boundary.as_deref() {
                 None | Some("fixed") => Some(BoundaryMode::Fixed),
@@ -89,7 +100,12 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
     Ok(Request {
         points: triples(&r.points, "points")?,
         boundary: Boundary {
-            indices: boundary.indices.iter().map(|&i| i as usize).collect(),
+            indices: boundary
+                .indices
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| in_range(i, &format!("boundary.indices[{k}]")))
+                .collect::<Result<_, _>>()?,
             uv: pairs(&boundary.uv, "boundary.uv")?,
         },
         method,
@@ -135,8 +151,8 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
         postprocess: r.postprocess,
         fit: r.fit.as_ref().map(|f| v1::Fit {
             kind: f.kind.clone(),
-            degree: f.degree.iter().map(|&d| d as u32).collect(),
-            levels: f.levels,
+            degree: f.degree.iter().map(|&d| d as u64).collect(),
+            levels: f.levels.map(u64::from),
             smoothing: f.smoothing,
         }),
         param_error: r.param_error.map(|p| v1::ParamError {
