@@ -66,6 +66,8 @@ paths:
           $ref: '#/components/responses/Problem'
         '406':
           $ref: '#/components/responses/Problem'
+        '408':
+          $ref: '#/components/responses/Problem'
         '413':
           $ref: '#/components/responses/Problem'
         '415':
@@ -423,7 +425,7 @@ components:
           type: string
           description: |
             urn:pargcn:problem:<kind>. Kinds: malformed-body and unknown-key (400),
-            not-acceptable (406), body-too-large and too-many-points (413),
+            not-acceptable (406), body-timeout (408), body-too-large and too-many-points (413),
             unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
             empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,

@@ -144,3 +144,41 @@ fn sigterm_answers_queued_and_running_work() {
     );
     assert!(server.child.wait().unwrap().success());
 }
+
+#[test]
+fn slow_headers_and_slow_bodies_are_cut_off() {
+    use std::io::Read;
+    let server = Server::start(&["--header-timeout", "1", "--body-timeout", "1"]);
+    // Headers a byte at a time, never finished: the connection is closed.
+    let mut slow = std::net::TcpStream::connect(&server.addr).unwrap();
+    slow.set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let t = Instant::now();
+    for b in b"GET /healthz HTTP/1.1\r\nHost: x\r\n".iter() {
+        if slow.write_all(&[*b]).is_err() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let mut rest = Vec::new();
+    let _ = slow.read_to_end(&mut rest);
+    assert!(t.elapsed() < Duration::from_secs(6), "{:?}", t.elapsed());
+    // A body that stalls: 408 with a problem, within the body timeout.
+    let mut stalled = std::net::TcpStream::connect(&server.addr).unwrap();
+    stalled
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    write!(
+        stalled,
+        "POST /v1/parameterize HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{{\"points\""
+    )
+    .unwrap();
+    let t = Instant::now();
+    let mut answer = String::new();
+    let _ = stalled.read_to_string(&mut answer);
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert!(answer.contains("body-timeout"), "{answer}");
+    assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+    // And the server serves the next one.
+    assert_eq!(server.get("/healthz").status, 200);
+}

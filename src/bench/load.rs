@@ -10,7 +10,7 @@
 
 use crate::model::Models;
 use crate::pipeline::{Request, parameterize_with};
-use crate::service::{ServeArgs, app, state};
+use crate::service::{ServeArgs, accept_loop, app, state};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
@@ -99,11 +99,9 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         models: None,
         workers: Some(workers),
         queue: 64,
-        timeout: 60.0,
-        max_body_bytes: 64 << 20,
-        max_points: 1_000_000,
         reload_interval: 0.0,
         drain_seconds: 1.0,
+        ..ServeArgs::defaults()
     };
     let shared = state(&args);
     shared
@@ -121,8 +119,11 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         .map_err(|e| e.to_string())?
         .to_string();
     let router = app(shared);
+    let header_timeout = Duration::from_secs_f64(args.header_timeout);
     runtime.spawn(async move {
-        let _ = axum::serve(listener, router).await;
+        // The server's own connection loop; `closing` never turns true here.
+        let (closing, _) = tokio::sync::watch::channel(false);
+        accept_loop(listener, router, header_timeout, closing).await;
     });
     // The HTTP round trip alone, for scale: GET /healthz on a keep-alive connection.
     let round_trip_ms;

@@ -168,19 +168,33 @@ pub async fn parameterize(
             return Err(too_large(limits.max_body_bytes));
         }
     }
-    let bytes: Bytes = axum::body::to_bytes(body, limits.max_body_bytes)
-        .await
-        .map_err(|e| {
-            let length_limit = std::error::Error::source(&e)
-                .map(|s| s.to_string().contains("length limit"))
-                .unwrap_or(false)
-                || e.to_string().contains("length limit");
-            if length_limit {
-                too_large(limits.max_body_bytes)
-            } else {
-                Problem::malformed(format!("could not read the body: {e}"))
-            }
-        })?;
+    let read = tokio::time::timeout(
+        limits.body_timeout,
+        axum::body::to_bytes(body, limits.max_body_bytes),
+    )
+    .await
+    .map_err(|_| {
+        Problem::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "body-timeout",
+            "Request body too slow",
+            format!(
+                "the body did not arrive within {:.1} s (--body-timeout); send it faster or in protobuf",
+                limits.body_timeout.as_secs_f64()
+            ),
+        )
+    })?;
+    let bytes: Bytes = read.map_err(|e| {
+        let length_limit = std::error::Error::source(&e)
+            .map(|s| s.to_string().contains("length limit"))
+            .unwrap_or(false)
+            || e.to_string().contains("length limit");
+        if length_limit {
+            too_large(limits.max_body_bytes)
+        } else {
+            Problem::malformed(format!("could not read the body: {e}"))
+        }
+    })?;
     let bytes = decoded(&headers, bytes, limits.max_body_bytes)?;
     let request: Request = match input {
         Encoding::Json => Request::from_json(&bytes).map_err(|e| match e {

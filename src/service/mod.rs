@@ -66,6 +66,26 @@ pub struct ServeArgs {
     /// How long shutdown waits for requests in flight, seconds.
     #[arg(long, env = "PARGCN_DRAIN_SECONDS", default_value_t = 30.0)]
     pub drain_seconds: f64,
+    /// How long a client may take to send a request's headers, seconds (then the connection
+    /// is closed).
+    #[arg(long, env = "PARGCN_HEADER_TIMEOUT", default_value_t = 10.0)]
+    pub header_timeout: f64,
+    /// How long a client may take to send a request's body, seconds (then 408).
+    #[arg(long, env = "PARGCN_BODY_TIMEOUT", default_value_t = 60.0)]
+    pub body_timeout: f64,
+}
+
+impl ServeArgs {
+    /// The server's defaults, as `pargcn serve` with no flags (and no PARGCN_* variables
+    /// set) would have them.
+    pub fn defaults() -> ServeArgs {
+        #[derive(clap::Parser)]
+        struct Serve {
+            #[command(flatten)]
+            args: ServeArgs,
+        }
+        <Serve as clap::Parser>::parse_from(["serve"]).args
+    }
 }
 
 /// The router over `state` (also used by tests in-process).
@@ -166,6 +186,7 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
         limits: Limits {
             max_body_bytes: args.max_body_bytes,
             max_points: args.max_points,
+            body_timeout: Duration::from_secs_f64(args.body_timeout.max(0.001)),
         },
         ready: Default::default(),
     });
@@ -255,6 +276,54 @@ async fn shutdown_signal() {
     }
 }
 
+/// Accepts connections until `closing` turns true, each served by hyper's HTTP/1 with a
+/// header read timeout (axum::serve sets no timer, so a client sending its headers one byte a
+/// minute held its connection forever). On `closing`, every connection finishes the request it
+/// is on and closes.
+pub async fn accept_loop(
+    listener: tokio::net::TcpListener,
+    router: Router,
+    header_timeout: Duration,
+    closing: tokio::sync::watch::Sender<bool>,
+) {
+    let mut stop = closing.subscribe();
+    loop {
+        let (stream, peer) = tokio::select! {
+            _ = async { let _ = stop.wait_for(|c| *c).await; } => return,
+            accepted = listener.accept() => match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    // Out of file descriptors, say: keep serving the connections there are.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+        };
+        let service = hyper_util::service::TowerToHyperService::new(router.clone());
+        let mut stop = closing.subscribe();
+        tokio::spawn(async move {
+            let mut builder = hyper::server::conn::http1::Builder::new();
+            builder
+                .timer(hyper_util::rt::TokioTimer::new())
+                .header_read_timeout(header_timeout);
+            let conn = builder.serve_connection(hyper_util::rt::TokioIo::new(stream), service);
+            let mut conn = std::pin::pin!(conn);
+            let result = tokio::select! {
+                result = conn.as_mut() => result,
+                _ = async { let _ = stop.wait_for(|c| *c).await; } => {
+                    conn.as_mut().graceful_shutdown();
+                    conn.await
+                }
+            };
+            if let Err(e) = result {
+                tracing::debug!(%peer, error = %e, "connection ended");
+            }
+            drop(stop);
+        });
+    }
+}
+
 /// After the drain bound, how long aborted requests have to send their 503.
 const ABORT_GRACE: Duration = Duration::from_secs(2);
 
@@ -285,22 +354,27 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
     println!("pargcn listening on http://{local}");
     tracing::info!(%local, models = ?state.registry.models().names(), "listening");
 
-    let draining = Arc::new(tokio::sync::Notify::new());
-    let signal_state = state.clone();
-    let notify = draining.clone();
-    let graceful = async move {
+    let (closing, _) = tokio::sync::watch::channel(false);
+    let router = app(state.clone());
+    let header_timeout = Duration::from_secs_f64(args.header_timeout.max(0.001));
+    let accept = accept_loop(listener, router, header_timeout, closing.clone());
+    let server = async {
         shutdown_signal().await;
-        signal_state.ready.store(false, Ordering::Relaxed);
-        signal_state.pool.close();
+        state.ready.store(false, Ordering::Relaxed);
+        state.pool.close();
+        closing.send_replace(true);
         tracing::info!(
             "shutting down: no new connections, queued work refused, finishing work in flight"
         );
-        notify.notify_waiters();
     };
-    let server = axum::serve(listener, app(state.clone())).with_graceful_shutdown(graceful);
     let drain = Duration::from_secs_f64(args.drain_seconds.max(0.0));
+    tokio::select! {
+        _ = accept => {}
+        _ = server => {}
+    }
+    // Every connection task holds a receiver: they are all gone when the last one closes.
+    let connections_closed = closing.closed();
     let bound = async {
-        draining.notified().await;
         tokio::time::sleep(drain).await;
         // Work still running is cancelled; its requests answer 503, and get a moment to go out.
         tracing::warn!(
@@ -311,7 +385,7 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
         tokio::time::sleep(ABORT_GRACE).await;
     };
     tokio::select! {
-        result = server => result.map_err(|e| format!("server: {e}"))?,
+        _ = connections_closed => {}
         _ = bound => tracing::warn!("exiting with connections still open"),
     }
     tracing::info!("stopped");

@@ -245,6 +245,8 @@ impl WorkPool {
 pub struct Limits {
     pub max_body_bytes: usize,
     pub max_points: usize,
+    /// The longest a request's body may take to arrive (then 408).
+    pub body_timeout: Duration,
 }
 
 /// Everything the handlers share.
