@@ -15,7 +15,9 @@ info:
     `urn:pargcn:problem:<kind>`; the kinds are listed under the Problem schema.
 
     Limits (server flags): request body at most `--max-body-bytes` (default 64 MiB), at most
-    `--max-points` points (default 1,000,000): beyond either, 413. At most `--workers`
+    `--max-points` points (default 1,000,000): beyond either, 413; a request whose estimated
+    peak memory exceeds `--max-memory` (default half the machine's) also gets 413
+    (`memory-limit`), before its work starts. At most `--workers`
     parameterizations run at once and `--queue` (default 32) wait; beyond that, 503 with
     `Retry-After` at once. A request not answered within `--timeout` seconds (default 60,
     queueing included) gets 504, and its work is cancelled (as is the work of a client that
@@ -425,7 +427,8 @@ components:
           type: string
           description: |
             urn:pargcn:problem:<kind>. Kinds: malformed-body and unknown-key (400),
-            not-acceptable (406), body-timeout (408), body-too-large and too-many-points (413),
+            not-acceptable (406), body-timeout (408), body-too-large, too-many-points and
+            memory-limit (413),
             unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
             empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,

@@ -125,6 +125,19 @@ pub fn release_cached() {
     cache::release();
 }
 
+/// What an idle process should give back: every parked block, and the C allocator's free heap
+/// memory (glibc keeps freed chunks below its dynamic mmap threshold, up to 32 MiB each, in
+/// its arenas: without a trim a server that once served a large cloud stays that large).
+/// The server calls it when its last running job ends.
+pub fn release_idle() {
+    release_cached();
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free memory of the C allocator to the kernel.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 /// Bytes parked in the cache now.
 pub fn parked_bytes() -> usize {
     #[cfg(target_os = "linux")]

@@ -74,6 +74,13 @@ pub enum Error {
     BoundaryNotSimple { first: usize, second: usize },
     /// The cloud's extent overflows f64 (coordinates of opposite sign near ±1.8e308).
     ExtentOverflow { axis: usize },
+    /// The request would need more memory than the limit allows (both in bytes); `advice`
+    /// says what would fit.
+    MemoryLimit {
+        estimate: u64,
+        limit: u64,
+        advice: String,
+    },
 }
 
 impl Error {
@@ -100,6 +107,7 @@ impl Error {
             Error::UnknownKey { .. } => "unknown-key",
             Error::BoundaryNotSimple { .. } => "boundary-not-simple",
             Error::ExtentOverflow { .. } => "extent-overflow",
+            Error::MemoryLimit { .. } => "memory-limit",
         }
     }
 
@@ -130,6 +138,7 @@ impl Error {
             Error::UnknownKey { path, .. } => path.clone(),
             Error::BoundaryNotSimple { second, .. } => format!("boundary.uv[{second}]"),
             Error::ExtentOverflow { axis } => format!("points[*][{axis}]"),
+            Error::MemoryLimit { .. } => "points".into(),
         }
     }
 }
@@ -238,6 +247,16 @@ impl fmt::Display for Error {
                 f,
                 "the cloud's extent along {} overflows f64; rescale the coordinates",
                 ["x", "y", "z"].get(*axis).unwrap_or(&"?")
+            ),
+            Error::MemoryLimit {
+                estimate,
+                limit,
+                advice,
+            } => write!(
+                f,
+                "this request needs about {} of memory, over this server's limit of {} (--max-memory); send {advice}",
+                crate::pipeline::memory::human(*estimate),
+                crate::pipeline::memory::human(*limit)
             ),
         }
     }

@@ -287,3 +287,19 @@ fn model_json_must_agree_with_its_directory() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_request_beyond_the_memory_limit_is_refused_before_it_runs() {
+    let server = Server::start(&["--max-memory", "100M"]);
+    let reply = server.post_json(&shiphull_with("pargcn"));
+    let (status, kind, detail) = problem(&reply);
+    assert_eq!((status, kind.as_str()), (413, "memory-limit"), "{detail}");
+    assert!(
+        detail.contains("100 MiB") && detail.contains("method lpsp needs about"),
+        "{detail}"
+    );
+    // What it suggests fits.
+    assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
+    let metrics = server.get("/metrics").text();
+    assert!(metrics.contains("status=\"413\""), "{metrics}");
+}

@@ -110,6 +110,13 @@ impl FitSpec {
         }
     }
 
+    /// The degrees in u and v.
+    pub fn degree(&self) -> [usize; 2] {
+        match *self {
+            FitSpec::Bezier { degree } | FitSpec::BSpline { degree, .. } => degree,
+        }
+    }
+
     /// The knot vectors of the fitted surface.
     pub fn knots(&self) -> (KnotVector, KnotVector) {
         match *self {

@@ -27,6 +27,8 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
             .forward_with_prior(&line_graph, features, prior)
     });
     let weights = Weights::on_graph(graph, to_f64(lambda));
+    // Everything large is freed before the cache is emptied, or it would stay parked.
+    drop(line_graph);
     crate::allocator::release_cached();
     weights
 }

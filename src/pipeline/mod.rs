@@ -1,6 +1,7 @@
 //! The whole pipeline behind one function, [`parameterize`], that the CLI and the server call:
 //! request in, response out, every failure a typed [`crate::Error`].
 
+pub mod memory;
 pub mod request;
 pub mod response;
 pub mod run;
@@ -25,18 +26,28 @@ pub fn parameterize(request: &Request) -> Result<Response> {
 /// [`parameterize`] with `models` for `"method": "pargcn"` (`model` picks one by `name` or
 /// `name@version`).
 pub fn parameterize_with(request: &Request, models: &Models) -> Result<Response> {
-    parameterize_cancellable(request, models, Cancel::default())
+    parameterize_bounded(request, models, Bounds::default())
 }
 
-/// [`parameterize_with`], stopping with [`crate::Error::Cancelled`] once `cancel` is set.
-pub fn parameterize_cancellable(
+/// What a server holds a request to: a cancellation token, and a memory limit.
+#[derive(Debug, Clone, Default)]
+pub struct Bounds {
+    /// Once set, the pipeline stops with [`crate::Error::Cancelled`].
+    pub cancel: Cancel,
+    /// The most bytes the run may need ([`memory::estimate`]); beyond, [`crate::Error::MemoryLimit`].
+    pub memory: Option<u64>,
+}
+
+/// [`parameterize_with`] held to `bounds`.
+pub fn parameterize_bounded(
     request: &Request,
     models: &Models,
-    cancel: Cancel,
+    bounds: Bounds,
 ) -> Result<Response> {
     let start = Instant::now();
     let (cloud, mut options) = request.prepare()?;
-    options.cancel = cancel;
+    options.cancel = bounds.cancel;
+    options.memory_limit = bounds.memory;
     let checkpoint = match options.method {
         Method::Pargcn => Some(models.select(request.model.as_deref())?),
         Method::Closed(_) => None,

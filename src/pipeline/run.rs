@@ -63,6 +63,9 @@ pub struct Options {
     /// returns [`Error::Cancelled`]. The longest stretch between two checks is one stage of
     /// the pipeline (the network's forward pass, a factorization, one fit).
     pub cancel: Cancel,
+    /// The most memory the run may need, bytes: checked against [`super::memory::estimate`]
+    /// once the radius graph is built, before the weights (`None`: no limit).
+    pub memory_limit: Option<u64>,
 }
 
 impl Default for Options {
@@ -77,6 +80,7 @@ impl Default for Options {
             correction: None,
             slide_boundary: false,
             cancel: Cancel::default(),
+            memory_limit: None,
         }
     }
 }
@@ -126,6 +130,37 @@ pub struct Outcome {
     pub timings: Timings,
 }
 
+/// [`Error::MemoryLimit`] when the estimated peak exceeds `limit`, with what would fit.
+fn check_memory(cloud: &Cloud, options: &Options, edges: usize, limit: u64) -> Result<()> {
+    use super::memory::estimate;
+    let (m, n) = (cloud.len(), cloud.interior.len());
+    let need = estimate(options.method, m, n, edges, options.fit.as_ref());
+    if need <= limit {
+        return Ok(());
+    }
+    let lpsp = Method::Closed(WeightMethod::Lpsp);
+    let mut advice = Vec::new();
+    if options.method != lpsp {
+        let alternative = estimate(lpsp, m, n, edges, options.fit.as_ref());
+        if alternative <= limit {
+            advice.push(format!(
+                "method lpsp needs about {}",
+                super::memory::human(alternative)
+            ));
+        }
+    }
+    advice.push(format!(
+        "a smaller radius (edges grow with its square: {edges} at {})",
+        options.radius
+    ));
+    advice.push("fewer points".into());
+    Err(Error::MemoryLimit {
+        estimate: need,
+        limit,
+        advice: advice.join(", or "),
+    })
+}
+
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
@@ -161,6 +196,9 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     graph.check_reachability(cloud)?;
     timings.graph = ms(t);
     options.cancel.check()?;
+    if let Some(limit) = options.memory_limit {
+        check_memory(cloud, options, graph.edge_count(), limit)?;
+    }
 
     let t = Instant::now();
     let (weights, system) = match (options.method, network) {

@@ -6,7 +6,7 @@ use super::problem::Problem;
 use super::proto::{request_from_proto, response_to_proto, v1};
 use super::state::AppState;
 use crate::pipeline::request::JsonError;
-use crate::pipeline::{Request, Response as PipelineResponse, parameterize_cancellable};
+use crate::pipeline::{Bounds, Request, Response as PipelineResponse, parameterize_bounded};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -226,7 +226,11 @@ pub async fn parameterize(
         state
             .pool
             .run(&state.metrics, move |cancel| {
-                parameterize_cancellable(&request, &models, cancel)
+                let bounds = Bounds {
+                    cancel,
+                    memory: Some(limits.max_memory),
+                };
+                parameterize_bounded(&request, &models, bounds)
             })
             .await
     };

@@ -70,6 +70,11 @@ pub struct ServeArgs {
     /// is closed).
     #[arg(long, env = "PARGCN_HEADER_TIMEOUT", default_value_t = 10.0)]
     pub header_timeout: f64,
+    /// The most memory one request may need (bytes, or with K/M/G/T), checked against its
+    /// estimated peak before the work starts (then 413). Default: half the memory of the
+    /// machine or container.
+    #[arg(long, env = "PARGCN_MAX_MEMORY", value_parser = crate::pipeline::memory::parse_size)]
+    pub max_memory: Option<u64>,
     /// How long a client may take to send a request's body, seconds (then 408).
     #[arg(long, env = "PARGCN_BODY_TIMEOUT", default_value_t = 60.0)]
     pub body_timeout: f64,
@@ -169,6 +174,11 @@ impl Drop for Answered<'_> {
 /// The status counted for a request whose client disconnected first.
 pub const CLIENT_CLOSED_REQUEST: u16 = 499;
 
+/// Half the memory of the machine or container (4 GiB where it cannot be read).
+pub fn default_max_memory() -> u64 {
+    crate::pipeline::memory::available().map_or(4 << 30, |m| m / 2)
+}
+
 /// Builds the shared state: loads the models, sizes the pool.
 pub fn state(args: &ServeArgs) -> Arc<AppState> {
     let workers = args
@@ -187,6 +197,7 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
             max_body_bytes: args.max_body_bytes,
             max_points: args.max_points,
             body_timeout: Duration::from_secs_f64(args.body_timeout.max(0.001)),
+            max_memory: args.max_memory.unwrap_or_else(default_max_memory),
         },
         ready: Default::default(),
     });
@@ -324,6 +335,9 @@ pub async fn accept_loop(
     }
 }
 
+/// How often an idle server returns freed memory to the kernel.
+const IDLE_RELEASE: Duration = Duration::from_secs(2);
+
 /// After the drain bound, how long aborted requests have to send their 503.
 const ABORT_GRACE: Duration = Duration::from_secs(2);
 
@@ -349,6 +363,7 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
         .local_addr()
         .map_err(|e| format!("reading the bound address: {e}"))?;
     spawn_reloaders(state.clone(), args.reload_interval);
+    state.pool.release_when_idle(IDLE_RELEASE);
     state.ready.store(true, Ordering::Relaxed);
     // The first line on stdout says where to connect (tests and scripts read it).
     println!("pargcn listening on http://{local}");

@@ -95,6 +95,10 @@ impl From<Error> for Problem {
             Error::UnknownModel { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Unknown model"),
             Error::InvalidOption { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Invalid option"),
             Error::UnknownKey { .. } => (StatusCode::BAD_REQUEST, "Unknown key"),
+            Error::MemoryLimit { .. } => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "Too large for this server's memory",
+            ),
             // Only shutdown's abort cancels a job whose answer is still awaited (a timeout
             // answers 504 first, a disconnect has no one to answer).
             Error::Cancelled => return Problem::shutting_down(),

@@ -134,6 +134,9 @@ pub struct WorkPool {
     /// The parent of every job's token: set to abort the jobs still running at shutdown.
     abort: Cancel,
     closing: tokio::sync::watch::Sender<bool>,
+    /// Jobs running now and jobs ended so far, for [`WorkPool::release_when_idle`].
+    active: Arc<std::sync::atomic::AtomicUsize>,
+    finished: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl WorkPool {
@@ -149,7 +152,30 @@ impl WorkPool {
             timeout,
             abort: Cancel::new(),
             closing: tokio::sync::watch::Sender::new(false),
+            active: Default::default(),
+            finished: Default::default(),
         }
+    }
+
+    /// Every `interval`, if no job runs and one has run since the last look, returns idle
+    /// memory to the kernel ([`crate::allocator::release_idle`]): a server that served one
+    /// large cloud goes back to its idle size within seconds, at no cost under load.
+    pub fn release_when_idle(&self, interval: Duration) -> tokio::task::JoinHandle<()> {
+        let active = self.active.clone();
+        let finished = self.finished.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(interval);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            let mut seen = 0u64;
+            loop {
+                tick.tick().await;
+                let done = finished.load(Ordering::SeqCst);
+                if done != seen && active.load(Ordering::SeqCst) == 0 {
+                    seen = done;
+                    let _ = tokio::task::spawn_blocking(crate::allocator::release_idle).await;
+                }
+            }
+        })
     }
 
     /// Shutdown begins: jobs waiting for a worker, and any new one, are answered 503.
@@ -184,6 +210,7 @@ impl WorkPool {
         let running = self.running.clone();
         let threads = self.threads.as_ref();
         let job_token = token.clone();
+        let (active, finished) = (self.active.clone(), self.finished.clone());
         let job = async move {
             let permit = tokio::select! {
                 biased;
@@ -192,8 +219,13 @@ impl WorkPool {
             };
             let work = move || {
                 let _held = (admission, permit);
-                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
-                    .map_err(|_| Some("panicked".to_string()))
+                active.fetch_add(1, Ordering::SeqCst);
+                let result =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
+                        .map_err(|_| Some("panicked".to_string()));
+                active.fetch_sub(1, Ordering::SeqCst);
+                finished.fetch_add(1, Ordering::SeqCst);
+                result
             };
             match threads {
                 Some(pool) => {
@@ -247,6 +279,8 @@ pub struct Limits {
     pub max_points: usize,
     /// The longest a request's body may take to arrive (then 408).
     pub body_timeout: Duration,
+    /// The most memory one request may need, bytes (then 413).
+    pub max_memory: u64,
 }
 
 /// Everything the handlers share.

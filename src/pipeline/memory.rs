@@ -1,0 +1,153 @@
+//! A request's peak memory, estimated once its radius graph is built and before the stages
+//! that need the memory run, so that a request too large for the server is refused with a
+//! reason (413) instead of taking the process down or swapping it to a crawl.
+//!
+//! The model is linear in the points m and the directed edges E, per method, fitted to the
+//! peaks `pargcn bench` and `pargcn bench --network` measured (2 cores, this crate's
+//! allocator; lpsp at m = 2k/20k/100k and 1M, the network at E = 82k/832k/4.2M) and rounded
+//! up; it errs on the large side by up to about a third:
+//!
+//! | stage | bytes |
+//! |---|---|
+//! | anything | 48 MiB + 1 KiB·m (the request, the cloud, the answer) |
+//! | lpsp, and every post-processing | 40 B·E + 1.5 KiB·m up to 50k unknowns (M-matrix LU), 6.5 KiB·m above (faer's supernodal LU) |
+//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m |
+//! | pargcn: the network | 4 KiB·E up to 1M edges (its blocks and the allocator's parked ones), then 0.45 KiB per further edge |
+//! | a fit | 16 B·(d+1)²·m + 16 B·K² for K control points |
+
+use super::run::Method;
+use crate::fit::FitSpec;
+use crate::geometry::WeightMethod;
+
+const KIB: f64 = 1024.0;
+const MIB: f64 = 1024.0 * 1024.0;
+
+/// The estimated peak in bytes of running `method` with `fit` on m points, n of them interior,
+/// with E directed radius-graph edges.
+pub fn estimate(
+    method: Method,
+    m: usize,
+    interior: usize,
+    edges: usize,
+    fit: Option<&FitSpec>,
+) -> u64 {
+    let (m, n, e) = (m as f64, interior as f64, edges as f64);
+    let sparse_solve = |per_row_edges: f64| {
+        per_row_edges * 40.0
+            + if n <= 50_000.0 {
+                1.5 * KIB * n
+            } else {
+                6.5 * KIB * n
+            }
+    };
+    let base = 48.0 * MIB + KIB * m;
+    let weights_and_solve = match method {
+        Method::Closed(WeightMethod::Lpsp) => sparse_solve(e),
+        Method::Closed(_) => 300.0 * e + 8.0 * KIB * n,
+        Method::Pargcn => {
+            let network = if e <= 1e6 {
+                4.0 * KIB * e
+            } else {
+                4.0 * KIB * 1e6 + 0.45 * KIB * (e - 1e6)
+            };
+            network + 300.0 * e + 8.0 * KIB * n
+        }
+    };
+    // Post-processing runs after the first system is freed: the larger of the two counts.
+    let post = sparse_solve(6.0 * n);
+    let fit = fit.map_or(0.0, |spec| {
+        let [du, dv] = spec.degree();
+        let (ku, kv) = spec.knots();
+        let k = (ku.len() * kv.len()) as f64;
+        16.0 * ((du + 1) * (dv + 1)) as f64 * m + 16.0 * k * k
+    });
+    (base + weights_and_solve.max(post) + fit) as u64
+}
+
+/// Bytes as the README writes them (`1.5 GiB`, `640 MiB`).
+pub fn human(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1024.0 * MIB {
+        format!("{:.1} GiB", b / (1024.0 * MIB))
+    } else {
+        format!("{:.0} MiB", b / MIB)
+    }
+}
+
+/// A size from the command line: bytes, or a number with K, M, G or T (powers of 1024).
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let (number, unit) = match t.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => (&t[..i], t[i..].to_ascii_uppercase()),
+        None => (t, String::new()),
+    };
+    let scale = match unit.trim_end_matches("IB").trim_end_matches('B') {
+        "" => 1u64,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        "T" => 1 << 40,
+        _ => return Err(format!("'{text}': the unit must be K, M, G or T")),
+    };
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a size (bytes, or a number with K, M, G or T)"))?;
+    if !(value.is_finite() && value > 0.0) {
+        return Err(format!("'{text}' must be positive"));
+    }
+    Ok((value * scale as f64) as u64)
+}
+
+/// The memory this process may use: the cgroup's limit where one is set (a container), else
+/// the machine's (MemTotal), or `None` where neither can be read.
+pub fn available() -> Option<u64> {
+    let cgroup = std::fs::read_to_string("/sys/fs/cgroup/memory.max")
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok());
+    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
+        s.lines()
+            .find(|l| l.starts_with("MemTotal:"))
+            .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+            .map(|kib| kib * 1024)
+    });
+    match (cgroup, total) {
+        (Some(c), Some(t)) => Some(c.min(t)),
+        (c, t) => c.or(t),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_estimate_covers_the_measured_peaks() {
+        // (method, m, interior, edges, measured peak MiB) from the benches named above.
+        let lpsp = Method::Closed(WeightMethod::Lpsp);
+        let fit = FitSpec::Bezier { degree: [3, 3] };
+        for (method, m, n, e, peak) in [
+            (lpsp, 2_184, 2_000, 73_774, 10.0),
+            (lpsp, 101_272, 100_000, 3_738_689, 616.0),
+            (Method::Pargcn, 2_184, 2_000, 82_266, 340.0),
+            (Method::Pargcn, 20_572, 20_000, 831_771, 3_123.0),
+            (Method::Pargcn, 101_272, 100_000, 4_182_792, 5_517.0),
+        ] {
+            let est = estimate(method, m, n, e, Some(&fit)) as f64 / MIB;
+            assert!(
+                est >= peak && est <= 1.6 * peak + 64.0,
+                "{m}: {est} vs {peak}"
+            );
+        }
+    }
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("1024"), Ok(1024));
+        assert_eq!(parse_size("8G"), Ok(8 << 30));
+        assert_eq!(parse_size("1.5 GiB"), Ok(3 << 29));
+        assert_eq!(parse_size("640m"), Ok(640 << 20));
+        assert!(parse_size("12 parsecs").is_err());
+        assert!(parse_size("-1G").is_err());
+    }
+}
