@@ -42,6 +42,7 @@ pub mod cancel;
 pub mod error;
 pub mod eval;
 pub mod fit;
+pub mod fuzz;
 pub mod geometry;
 pub mod model;
 pub mod pipeline;

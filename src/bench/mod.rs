@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 pub mod load;
 pub mod network;
+pub mod soak;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -42,6 +43,13 @@ pub struct BenchArgs {
     /// Requests per measurement with --load.
     #[arg(long, default_value_t = 400)]
     pub requests: usize,
+    /// Run the server at saturation for this many seconds with valid and invalid requests
+    /// mixed: requests/s, p50/p99, statuses, any 5xx, the server's RSS over time.
+    #[arg(long)]
+    pub soak: Option<f64>,
+    /// The directory of the case files, for --soak.
+    #[arg(long, default_value = "../shared/cases/real")]
+    pub cases: PathBuf,
 }
 
 /// One size's measurements, milliseconds.
@@ -212,6 +220,22 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
 }
 
 pub fn main(args: &BenchArgs) -> Result<(), String> {
+    if let Some(seconds) = args.soak {
+        let report = soak::run(seconds, &args.cases)?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+            );
+        } else {
+            soak::print(&report);
+        }
+        return if report.server_errors == 0 && report.unexpected.is_empty() {
+            Ok(())
+        } else {
+            Err("the soak saw unexpected answers (see above)".into())
+        };
+    }
     if let Some(case) = &args.load {
         let rows = load::run(case, args.requests)?;
         if args.json {

@@ -1,0 +1,123 @@
+//! A bounded fuzzing loop on stable Rust (`pargcn::fuzz`): mutated JSON and protobuf bodies
+//! made from the case files, through the decoders and the pipeline, for
+//! `PARGCN_FUZZ_SECONDS` (20 s by default; CI runs the default). A panic, or an answer with a
+//! number that is not finite, fails the test; the input is written to
+//! `target/fuzz-failures/` to replay. The seeds are also written as `fuzz/`'s libFuzzer corpus.
+
+mod common;
+
+use pargcn::fuzz::{Mutator, Outcome, json_target, protobuf_target};
+use prost::Message;
+use std::time::{Duration, Instant};
+
+fn seeds() -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    for method in ["lpsp", "uniform", "pargcn"] {
+        let mut v: serde_json::Value = serde_json::from_str(&common::shiphull()).unwrap();
+        v["method"] = method.into();
+        v.as_object_mut().unwrap().remove("correction");
+        out.push(v);
+    }
+    let mut v = out[0].clone();
+    v["fit"] = serde_json::json!({"kind": "bspline", "degree": [2, 2], "levels": 2});
+    v["correction"] = serde_json::json!({"iterations": 3, "boundary": "slide"});
+    out.push(v);
+    out
+}
+
+fn protobuf_of(v: &serde_json::Value) -> Vec<u8> {
+    use pargcn::service::proto::v1;
+    let r: pargcn::pipeline::Request = serde_json::from_value(v.clone()).unwrap();
+    v1::ParameterizeRequest {
+        points: r.points.iter().flatten().copied().collect(),
+        boundary: Some(v1::Boundary {
+            indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
+            uv: r.boundary.uv.iter().flatten().copied().collect(),
+        }),
+        method: "lpsp".into(),
+        true_uv: r
+            .true_uv
+            .unwrap_or_default()
+            .iter()
+            .flatten()
+            .copied()
+            .collect(),
+        ..Default::default()
+    }
+    .encode_to_vec()
+}
+
+#[test]
+fn mutated_requests_never_panic_and_answers_are_finite() {
+    let seconds: f64 = std::env::var("PARGCN_FUZZ_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20.0);
+    let (models, _) = pargcn::model::Models::with_embedded(None, &burn::tensor::Device::flex());
+    let seeds = seeds();
+    let json_seeds: Vec<Vec<u8>> = seeds.iter().map(|v| v.to_string().into_bytes()).collect();
+    let proto_seeds: Vec<Vec<u8>> = seeds.iter().map(protobuf_of).collect();
+    write_seed_corpus(&json_seeds, &proto_seeds);
+    let mut mutator = Mutator::new(
+        std::env::var("PARGCN_FUZZ_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1),
+    );
+    let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+    let mut counts = std::collections::BTreeMap::<(&str, String), usize>::new();
+    let mut case = 0usize;
+    while Instant::now() < deadline {
+        let s = case % seeds.len();
+        let (target, input): (&str, Vec<u8>) = match case % 3 {
+            0 => (
+                "json-value",
+                mutator.json(&seeds[s]).to_string().into_bytes(),
+            ),
+            1 => ("json-bytes", mutator.bytes(&json_seeds[s])),
+            _ => ("protobuf", mutator.bytes(&proto_seeds[s])),
+        };
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match target {
+            "protobuf" => protobuf_target(&input, &models),
+            _ => json_target(&input, &models),
+        }));
+        let outcome = match result {
+            Ok(o) => o,
+            Err(_) => {
+                let dir = common::root().join("target/fuzz-failures");
+                std::fs::create_dir_all(&dir).unwrap();
+                let path = dir.join(format!("{target}-{case}"));
+                std::fs::write(&path, &input).unwrap();
+                panic!(
+                    "case {case} ({target}) panicked; input in {}",
+                    path.display()
+                );
+            }
+        };
+        *counts.entry((target, format!("{outcome:?}"))).or_default() += 1;
+        case += 1;
+    }
+    println!("{case} cases in {seconds} s: {counts:?}");
+    // The loop must reach the pipeline, not only the decoders.
+    let answered: usize = counts
+        .iter()
+        .filter(|((_, o), _)| o == &format!("{:?}", Outcome::Answered))
+        .map(|(_, n)| n)
+        .sum();
+    assert!(answered > 0, "{counts:?}");
+}
+
+
+/// The seeds as the libFuzzer corpus of `fuzz/` (git-ignored), for `cargo fuzz run json
+/// fuzz/corpus/json` after a test run.
+fn write_seed_corpus(json: &[Vec<u8>], protobuf: &[Vec<u8>]) {
+    let root = common::root().join("fuzz/corpus");
+    for (target, seeds) in [("json", json), ("protobuf", protobuf)] {
+        let dir = root.join(target);
+        if std::fs::create_dir_all(&dir).is_ok() {
+            for (k, bytes) in seeds.iter().enumerate() {
+                let _ = std::fs::write(dir.join(format!("seed-{k}")), bytes);
+            }
+        }
+    }
+}
