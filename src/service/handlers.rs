@@ -1,5 +1,5 @@
 //! The endpoints of DESIGN §5. Parsing, negotiation and limits happen here; the work is one
-//! call of [`crate::pipeline::parameterize_with`] on the work pool.
+//! call of [`crate::pipeline::parameterize_bounded`] on the work pool.
 
 use super::metrics::Metrics;
 use super::problem::Problem;
