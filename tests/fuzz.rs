@@ -107,7 +107,6 @@ fn mutated_requests_never_panic_and_answers_are_finite() {
     assert!(answered > 0, "{counts:?}");
 }
 
-
 /// The seeds as the libFuzzer corpus of `fuzz/` (git-ignored), for `cargo fuzz run json
 /// fuzz/corpus/json` after a test run.
 fn write_seed_corpus(json: &[Vec<u8>], protobuf: &[Vec<u8>]) {

@@ -377,7 +377,14 @@ fn overload_is_refused_at_once_and_slow_requests_time_out() {
     let reply = server.post_json(&slow);
     assert_eq!(reply.status, 504);
     assert_eq!(problem_type(&reply), "urn:pargcn:problem:timeout");
-    assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
+    // The server goes on serving; under a 50 ms limit a small request may itself time out
+    // while the cancelled one still holds the machine's cores, so it gets a few tries.
+    let small = shiphull_with("lpsp");
+    let served = (0..20).any(|_| {
+        std::thread::sleep(Duration::from_millis(100));
+        server.post_json(&small).status == 200
+    });
+    assert!(served);
 }
 
 fn copy_model(from: &std::path::Path, to: &std::path::Path, version: &str) {

@@ -10,6 +10,17 @@ use burn::tensor::{Tensor, TensorData};
 /// The network's weights for `cloud` on `graph` (inference: running BatchNorm statistics, no
 /// autodiff), as f64 rows of the parameter system.
 pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGraph) -> Weights {
+    network_weights_until(checkpoint, cloud, graph, &|| false)
+        .expect("a forward that is never stopped finishes")
+}
+
+/// [`network_weights`], giving up (`None`) when `stop` says so between two layers.
+pub fn network_weights_until(
+    checkpoint: &Checkpoint,
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<Weights> {
     let device = &checkpoint.device;
     let line_graph = LineGraph::of(cloud, graph, device);
     let features = edge_features(&cloud.points, &line_graph.edges, device);
@@ -24,9 +35,9 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
     let lambda = on_network_threads(line_graph.len(), || {
         checkpoint
             .model
-            .forward_with_prior(&line_graph, features, prior)
+            .forward_with_prior_until(&line_graph, features, prior, stop)
     });
-    let weights = Weights::on_graph(graph, to_f64(lambda));
+    let weights = lambda.map(|l| Weights::on_graph(graph, to_f64(l)));
     // Everything large is freed before the cache is emptied, or it would stay parked.
     drop(line_graph);
     crate::allocator::release_cached();

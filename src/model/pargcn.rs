@@ -90,11 +90,23 @@ impl Pargcn {
     /// - `features`: [E, 6]
     /// - output: [E]
     pub fn logits(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        self.logits_until(graph, features, &|| false)
+            .expect("a forward that is never stopped finishes")
+    }
+
+    /// [`Pargcn::logits`], giving up (`None`) when `stop` says so between two convolutions of
+    /// a large cloud (the server's cancellation; a small cloud's whole pass takes milliseconds).
+    pub fn logits_until(
+        &self,
+        graph: &LineGraph,
+        features: Tensor<2>,
+        stop: &dyn Fn() -> bool,
+    ) -> Option<Tensor<1>> {
         let [width, _] = self.mlp_in.weight.dims();
         if features.dims()[0] * width <= STACK_LIMIT {
-            self.logits_stacked(graph, features)
+            Some(self.logits_stacked(graph, features))
         } else {
-            self.logits_blockwise(graph, features)
+            self.logits_blockwise_until(graph, features, stop)
         }
     }
 
@@ -113,6 +125,16 @@ impl Pargcn {
     /// [`Pargcn::logits`] for large clouds: each block multiplied by its rows of the first MLP
     /// weight as soon as it exists, so the 262-wide matrix is never held.
     pub fn logits_blockwise(&self, graph: &LineGraph, features: Tensor<2>) -> Tensor<1> {
+        self.logits_blockwise_until(graph, features, &|| false)
+            .expect("a forward that is never stopped finishes")
+    }
+
+    fn logits_blockwise_until(
+        &self,
+        graph: &LineGraph,
+        features: Tensor<2>,
+        stop: &dyn Fn() -> bool,
+    ) -> Option<Tensor<1>> {
         let weight = self.mlp_in.weight.val();
         let [width, hidden] = weight.dims();
         let mut offset = features.dims()[1];
@@ -121,6 +143,9 @@ impl Pargcn {
             .matmul(weight.clone().slice([0..offset, 0..hidden]));
         let mut h = features;
         for conv in &self.convs {
+            if stop() {
+                return None;
+            }
             h = relu(conv.forward(graph, h));
             let f = h.dims()[1];
             z = z + h
@@ -129,7 +154,7 @@ impl Pargcn {
             offset += f;
         }
         debug_assert_eq!(offset, width);
-        self.head(z)
+        Some(self.head(z))
     }
 
     /// Bias of the first MLP layer, BatchNorm, ReLU, the output layer: [E, 64] → [E].
@@ -160,12 +185,24 @@ impl Pargcn {
         features: Tensor<2>,
         prior: Option<Tensor<1>>,
     ) -> Tensor<1> {
-        let logits = self.logits(graph, features);
+        self.forward_with_prior_until(graph, features, prior, &|| false)
+            .expect("a forward that is never stopped finishes")
+    }
+
+    /// [`Pargcn::forward_with_prior`], giving up as [`Pargcn::logits_until`] does.
+    pub fn forward_with_prior_until(
+        &self,
+        graph: &LineGraph,
+        features: Tensor<2>,
+        prior: Option<Tensor<1>>,
+        stop: &dyn Fn() -> bool,
+    ) -> Option<Tensor<1>> {
+        let logits = self.logits_until(graph, features, stop)?;
         let logits = match prior {
             Some(p) => logits + p,
             None => logits,
         };
-        segment_softmax(logits, graph)
+        Some(segment_softmax(logits, graph))
     }
 
     /// This model with a zero output layer: its logits are 0 everywhere, so with a prior it

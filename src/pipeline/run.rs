@@ -10,8 +10,9 @@ use crate::geometry::{
     Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, postprocess,
     solve_params_on, solve_params_with_ordering,
 };
+use crate::model::Checkpoint;
 use crate::model::inference::SINGLE_THREAD_EDGES;
-use crate::model::{Checkpoint, network_weights};
+use crate::model::inference::network_weights_until;
 use std::time::Instant;
 
 /// The default radius r of the radius graph (unit-cube frame), as in the paper.
@@ -59,9 +60,9 @@ pub struct Options {
     /// During correction, boundary points slide along their edge instead of keeping the
     /// caller's parameters.
     pub slide_boundary: bool,
-    /// Checked between stages and in every correction iteration; once set, the pipeline
-    /// returns [`Error::Cancelled`]. The longest stretch between two checks is one stage of
-    /// the pipeline (the network's forward pass, a factorization, one fit).
+    /// Checked between stages, in every correction iteration and between the network's
+    /// layers on large clouds; once set, the pipeline returns [`Error::Cancelled`]. The
+    /// longest stretch between two checks is one factorization, one fit or one layer.
     pub cancel: Cancel,
     /// The most memory the run may need, bytes: checked against [`super::memory::estimate`]
     /// once the radius graph is built, before the weights (`None`: no limit).
@@ -179,7 +180,12 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         c.validate()?;
     }
     let start = Instant::now();
-    let network = match (options.method, model) {
+    /// The weight rule, with the network it needs resolved up front.
+    enum Rule<'a> {
+        Closed(WeightMethod),
+        Network(&'a Checkpoint),
+    }
+    let rule = match (options.method, model) {
         (Method::Pargcn, None) => {
             return Err(Error::MethodUnavailable {
                 method: "pargcn".into(),
@@ -187,8 +193,8 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                     .into(),
             });
         }
-        (Method::Pargcn, Some(m)) => Some(m),
-        (Method::Closed(_), _) => None,
+        (Method::Pargcn, Some(m)) => Rule::Network(m),
+        (Method::Closed(w), _) => Rule::Closed(w),
     };
     let mut timings = Timings::default();
     let t = Instant::now();
@@ -201,9 +207,11 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     }
 
     let t = Instant::now();
-    let (weights, system) = match (options.method, network) {
-        (Method::Closed(w), _) => (Weights::compute(w, cloud, &graph), None),
-        (Method::Pargcn, Some(m)) if graph.edge_count() > SINGLE_THREAD_EDGES => {
+    let stop = || options.cancel.is_cancelled();
+    let network = |m| network_weights_until(m, cloud, &graph, &stop).ok_or(Error::Cancelled);
+    let (weights, system) = match rule {
+        Rule::Closed(w) => (Ok(Weights::compute(w, cloud, &graph)), None),
+        Rule::Network(m) if graph.edge_count() > SINGLE_THREAD_EDGES => {
             // The network's weights fill the radius graph's whole pattern, which is known
             // before they are: its symbolic analysis (seconds on large clouds) runs beside the
             // network, and the solve below only factors numerically. `weights` time includes it.
@@ -214,13 +222,13 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                     system.analyze(options.solver);
                     system
                 });
-                let weights = network_weights(m, cloud, &graph);
+                let weights = network(m);
                 (weights, ahead.join().ok())
             })
         }
-        (Method::Pargcn, Some(m)) => (network_weights(m, cloud, &graph), None),
-        (Method::Pargcn, None) => unreachable!("checked above"),
+        Rule::Network(m) => (network(m), None),
     };
+    let weights = weights?;
     timings.weights = ms(t);
     options.cancel.check()?;
 
