@@ -120,8 +120,17 @@ impl Weights {
         };
         w.offsets.push(0);
         for (t, v, fell_back) in rows {
-            w.targets.extend_from_slice(&t);
-            w.values.extend_from_slice(&v);
+            // A target twice in one row would be two entries at one position of the sparse
+            // matrix; no rule here produces that, but the solve must never see it: merge.
+            let start = w.targets.len();
+            for (k, (&j, &x)) in t.iter().zip(&v).enumerate() {
+                if !t[..k].contains(&j) {
+                    w.targets.push(j);
+                    w.values.push(x);
+                } else if let Some(p) = w.targets[start..].iter().position(|&seen| seen == j) {
+                    w.values[start + p] += x;
+                }
+            }
             w.offsets.push(w.targets.len());
             w.fallbacks += fell_back as usize;
         }
