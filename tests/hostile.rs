@@ -303,3 +303,27 @@ fn a_request_beyond_the_memory_limit_is_refused_before_it_runs() {
     let metrics = server.get("/metrics").text();
     assert!(metrics.contains("status=\"413\""), "{metrics}");
 }
+
+#[test]
+fn a_chunked_body_over_the_limit_is_413() {
+    use std::io::{Read, Write};
+    let server = Server::start(&["--max-body-bytes", "100000"]);
+    let mut s = std::net::TcpStream::connect(&server.addr).unwrap();
+    write!(
+        s,
+        "POST /v1/parameterize HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let chunk = vec![b' '; 10_000];
+    for _ in 0..20 {
+        if write!(s, "{:x}\r\n", chunk.len()).is_err() || s.write_all(&chunk).is_err() {
+            break;
+        }
+        let _ = s.write_all(b"\r\n");
+    }
+    let _ = s.write_all(b"0\r\n\r\n");
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("body-too-large"), "{answer}");
+}

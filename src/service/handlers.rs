@@ -185,10 +185,13 @@ pub async fn parameterize(
         )
     })?;
     let bytes: Bytes = read.map_err(|e| {
-        let length_limit = std::error::Error::source(&e)
-            .map(|s| s.to_string().contains("length limit"))
-            .unwrap_or(false)
-            || e.to_string().contains("length limit");
+        // axum::body::to_bytes wraps http-body-util's Limited, whose error says the limit hit.
+        let mut source: Option<&(dyn std::error::Error + 'static)> = Some(&e);
+        let mut length_limit = false;
+        while let Some(s) = source {
+            length_limit |= s.is::<http_body_util::LengthLimitError>();
+            source = s.source();
+        }
         if length_limit {
             too_large(limits.max_body_bytes)
         } else {
