@@ -150,7 +150,7 @@ impl Triangulation {
 /// their inversion overflows) are ignored, as a triangulation would drop them; of several
 /// points at one position the first is kept.
 ///
-/// The hull is Andrew's monotone chain with `robust`'s exact orientation test on the inverted
+/// The hull is gift wrapping with `robust`'s exact orientation test on the inverted
 /// coordinates, so it is a true convex polygon of those (rounded) points: no neighbour twice,
 /// none out of angular order, whatever ties the input holds. Ties matter because regular grids
 /// are everywhere in real data: the four points of a grid square are cocircular, so their
@@ -161,13 +161,7 @@ impl Triangulation {
 pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedPoints) {
     ring.neighbours.clear();
     ring.closed = false;
-    let InvertedPoints {
-        x,
-        y,
-        index,
-        order,
-        hull,
-    } = scratch;
+    let InvertedPoints { x, y, index, hull } = scratch;
     x.clear();
     y.clear();
     index.clear();
@@ -175,10 +169,14 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
     x.push(0.0);
     y.push(0.0);
     index.push(u32::MAX);
+    let (mut start, mut nearest) = (0, f64::INFINITY);
     for (k, q) in points.iter().enumerate() {
         let r2 = q[0] * q[0] + q[1] * q[1];
         let (ix, iy) = (q[0] / r2, q[1] / r2);
         if r2 > 0.0 && ix.is_finite() && iy.is_finite() {
+            if r2 < nearest {
+                (start, nearest) = (x.len(), r2);
+            }
             x.push(ix);
             y.push(iy);
             index.push(k as u32);
@@ -189,34 +187,53 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
         ring.neighbours.extend(index.iter().skip(1));
         return;
     }
-    // Sorted by (x, y); equal positions keep the first entry (the origin before any point).
-    order.clear();
-    order.extend(0..n);
-    order.sort_unstable_by(|&a, &b| {
-        x[a].total_cmp(&x[b])
-            .then(y[a].total_cmp(&y[b]))
-            .then(a.cmp(&b))
-    });
-    order.dedup_by(|b, a| x[*a] == x[*b] && y[*a] == y[*b]);
+    // Gift wrapping from the farthest inverted point (the nearest neighbour, `start`, always a
+    // hull vertex: a point of largest norm lies inside no segment of the others), counter-clockwise:
+    // the next vertex has no point strictly to its right; on a tie (collinear, orientation
+    // exactly 0) the farther one, so hull edges hold no vertex in their middle. The
+    // orientation test is exact, so the wrap is a true convex polygon and comes back to its
+    // start within n steps; the bound is only a guard.
     let at = |i: usize| robust::Coord { x: x[i], y: y[i] };
-    let turns_left = |a: usize, b: usize, c: usize| robust::orient2d(at(a), at(b), at(c)) > 0.0;
-    // Lower chain left to right, then upper chain right to left: counter-clockwise, strictly
-    // convex (a non-left turn pops).
     hull.clear();
-    for &i in order.iter() {
-        while hull.len() >= 2 && !turns_left(hull[hull.len() - 2], hull[hull.len() - 1], i) {
-            hull.pop();
+    let mut current = start;
+    loop {
+        if hull.len() > n {
+            hull.clear();
+            ring.neighbours.clear();
+            return; // unreachable with an exact predicate; the caller's fallback rule applies
         }
-        hull.push(i);
-    }
-    let lower = hull.len() + 1;
-    for &i in order.iter().rev().skip(1) {
-        while hull.len() >= lower && !turns_left(hull[hull.len() - 2], hull[hull.len() - 1], i) {
-            hull.pop();
+        hull.push(current);
+        let (cx, cy) = (x[current], y[current]);
+        let mut next = usize::MAX;
+        let (mut nx, mut ny) = (0.0, 0.0);
+        for i in 0..n {
+            let (sx, sy) = (x[i] - cx, y[i] - cy);
+            if i == current || (sx == 0.0 && sy == 0.0) {
+                continue;
+            }
+            if next == usize::MAX {
+                (next, nx, ny) = (i, sx, sy);
+                continue;
+            }
+            // Shewchuk's filter: the float determinant where its sign is certain, the exact
+            // predicate where it is not (ties among cocircular neighbours).
+            let (left, right) = (nx * sy, ny * sx);
+            let det = left - right;
+            let turn = if det.abs() > ORIENT_BOUND * (left.abs() + right.abs()) {
+                det
+            } else {
+                robust::orient2d(at(current), at(next), at(i))
+            };
+            if turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny) {
+                (next, nx, ny) = (i, sx, sy);
+            }
         }
-        hull.push(i);
+        // Back at the start (or at a point on its very position, which the start shadows).
+        if next == usize::MAX || (x[next] == x[start] && y[next] == y[start]) {
+            break;
+        }
+        current = next;
     }
-    hull.pop(); // the leftmost point, reached again
     let len = hull.len();
     if len < 3 {
         // All points on one line through the origin's neighbourhood: no triangle, no star.
@@ -246,13 +263,16 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
     }
 }
 
+/// Shewchuk's error bound for the float orientation determinant, (3 + 16ε)ε with ε = 2⁻⁵³:
+/// beyond it times the magnitude of its terms, the determinant's sign is exact.
+const ORIENT_BOUND: f64 = (3.0 + 16.0 * f64::EPSILON / 2.0) * f64::EPSILON / 2.0;
+
 /// The inverted points of [`origin_ring`], kept between calls to avoid allocation.
 #[derive(Debug, Clone, Default)]
 pub struct InvertedPoints {
     x: Vec<f64>,
     y: Vec<f64>,
     index: Vec<u32>,
-    order: Vec<usize>,
     hull: Vec<usize>,
 }
 
