@@ -67,7 +67,7 @@ pub struct ServeArgs {
     #[arg(long, env = "PARGCN_DRAIN_SECONDS", default_value_t = 30.0)]
     pub drain_seconds: f64,
     /// How long a client may take to send a request's headers, seconds (then the connection
-    /// is closed).
+    /// is closed); also how long an idle keep-alive connection stays open.
     #[arg(long, env = "PARGCN_HEADER_TIMEOUT", default_value_t = 10.0)]
     pub header_timeout: f64,
     /// The most memory one request may need (bytes, or with K/M/G/T), checked against its
