@@ -70,7 +70,9 @@ fn run(request: &Request, models: &Models) -> Outcome {
     };
     let bounds = Bounds {
         cancel,
-        memory: Some(RUN_MEMORY),
+        memory: Some(std::sync::Arc::new(crate::pipeline::memory::Budget::new(
+            RUN_MEMORY,
+        ))),
     };
     let result = parameterize_bounded(request, models, bounds);
     let _ = timer.0.send(());

@@ -16,8 +16,79 @@
 //! | a fit | 16 B·(d+1)²·m + 16 B·K² for K control points |
 
 use super::run::Method;
+use crate::cancel::Cancel;
+use crate::error::Result;
 use crate::fit::FitSpec;
 use crate::geometry::WeightMethod;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// Memory shared by every run of a server: one run may need at most `limit` bytes, and the
+/// runs going on at once together too. A run reserves its estimate before its weights and
+/// gives it back when it ends; a run that does not fit beside the others waits (checking its
+/// cancellation, so the time limit still holds).
+#[derive(Debug)]
+pub struct Budget {
+    pub limit: u64,
+    reserved: AtomicU64,
+}
+
+/// Bytes reserved from a [`Budget`], given back on drop.
+#[derive(Debug)]
+pub struct Reservation<'a> {
+    budget: &'a Budget,
+    bytes: u64,
+}
+
+impl Budget {
+    pub fn new(limit: u64) -> Budget {
+        Budget {
+            limit,
+            reserved: AtomicU64::new(0),
+        }
+    }
+
+    /// Bytes reserved now.
+    pub fn reserved(&self) -> u64 {
+        self.reserved.load(Ordering::SeqCst)
+    }
+
+    /// Reserves `bytes` (at most `limit`), waiting while the runs already going on hold too
+    /// much; `Err(Cancelled)` if `cancel` is set meanwhile.
+    pub fn reserve(&self, bytes: u64, cancel: &Cancel) -> Result<Reservation<'_>> {
+        loop {
+            let now = self.reserved.load(Ordering::SeqCst);
+            if now + bytes <= self.limit || now == 0 {
+                if self
+                    .reserved
+                    .compare_exchange(now, now + bytes, Ordering::SeqCst, Ordering::SeqCst)
+                    .is_ok()
+                {
+                    return Ok(Reservation {
+                        budget: self,
+                        bytes,
+                    });
+                }
+                continue;
+            }
+            cancel.check()?;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// Budgets compare equal when they are the same budget (so `Options` stays comparable).
+impl PartialEq for Budget {
+    fn eq(&self, other: &Budget) -> bool {
+        std::ptr::eq(self, other)
+    }
+}
+
+impl Drop for Reservation<'_> {
+    fn drop(&mut self) {
+        self.budget.reserved.fetch_sub(self.bytes, Ordering::SeqCst);
+    }
+}
 
 const KIB: f64 = 1024.0;
 const MIB: f64 = 1024.0 * 1024.0;
@@ -139,6 +210,31 @@ mod tests {
                 "{m}: {est} vs {peak}"
             );
         }
+    }
+
+    #[test]
+    fn a_budget_holds_the_runs_going_on_together() {
+        let budget = Budget::new(100);
+        let never = Cancel::default();
+        let a = budget.reserve(60, &never).unwrap();
+        assert_eq!(budget.reserved(), 60);
+        // 60 + 50 > 100: the second waits until the first ends.
+        std::thread::scope(|s| {
+            let waiting = s.spawn(|| budget.reserve(50, &never).map(|r| r.bytes));
+            std::thread::sleep(Duration::from_millis(50));
+            assert_eq!(budget.reserved(), 60, "it must not have reserved yet");
+            drop(a);
+            assert_eq!(waiting.join().unwrap(), Ok(50));
+        });
+        assert_eq!(budget.reserved(), 0);
+        // A waiting run that is cancelled gives up.
+        let _held = budget.reserve(90, &never).unwrap();
+        let cancel = Cancel::new();
+        cancel.cancel();
+        assert_eq!(
+            budget.reserve(20, &cancel).map(|r| r.bytes),
+            Err(crate::Error::Cancelled)
+        );
     }
 
     #[test]

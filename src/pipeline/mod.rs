@@ -34,8 +34,9 @@ pub fn parameterize_with(request: &Request, models: &Models) -> Result<Response>
 pub struct Bounds {
     /// Once set, the pipeline stops with [`crate::Error::Cancelled`].
     pub cancel: Cancel,
-    /// The most bytes the run may need ([`memory::estimate`]); beyond, [`crate::Error::MemoryLimit`].
-    pub memory: Option<u64>,
+    /// The memory budget the run shares with the others ([`memory::Budget`]); a run whose
+    /// [`memory::estimate`] exceeds its limit is [`crate::Error::MemoryLimit`].
+    pub memory: Option<std::sync::Arc<memory::Budget>>,
 }
 
 /// [`parameterize_with`] held to `bounds`.
@@ -47,7 +48,7 @@ pub fn parameterize_bounded(
     let start = Instant::now();
     let (cloud, mut options) = request.prepare()?;
     options.cancel = bounds.cancel;
-    options.memory_limit = bounds.memory;
+    options.memory = bounds.memory;
     let checkpoint = match options.method {
         Method::Pargcn => Some(models.select(request.model.as_deref())?),
         Method::Closed(_) => None,

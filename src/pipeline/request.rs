@@ -318,7 +318,7 @@ impl Request {
             }),
             slide_boundary: self.correction.and_then(|c| c.boundary) == Some(BoundaryMode::Slide),
             cancel: Default::default(),
-            memory_limit: None,
+            memory: None,
         };
         if let Some(c) = &options.correction {
             c.validate()?;

@@ -2,6 +2,7 @@
 //! post-processing → fit, with the time of each stage. The CLI, the evaluation, the benchmark
 //! and (later) the server all run clouds through [`run`].
 
+use super::memory::{Budget, Reservation};
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use crate::fit::{Correction, FitSpec, Freedom, Surface, correct, edge_freedom, fit};
@@ -13,6 +14,7 @@ use crate::geometry::{
 use crate::model::Checkpoint;
 use crate::model::inference::SINGLE_THREAD_EDGES;
 use crate::model::inference::network_weights_until;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The default radius r of the radius graph (unit-cube frame), as in the paper.
@@ -64,9 +66,10 @@ pub struct Options {
     /// layers on large clouds; once set, the pipeline returns [`Error::Cancelled`]. The
     /// longest stretch between two checks is one factorization, one fit or one layer.
     pub cancel: Cancel,
-    /// The most memory the run may need, bytes: checked against [`super::memory::estimate`]
-    /// once the radius graph is built, before the weights (`None`: no limit).
-    pub memory_limit: Option<u64>,
+    /// The memory the run may take, shared with the runs going on beside it: its
+    /// [`super::memory::estimate`] is checked against the limit and reserved once the radius
+    /// graph is built, before the weights (`None`: no limit).
+    pub memory: Option<Arc<Budget>>,
 }
 
 impl Default for Options {
@@ -81,7 +84,7 @@ impl Default for Options {
             correction: None,
             slide_boundary: false,
             cancel: Cancel::default(),
-            memory_limit: None,
+            memory: None,
         }
     }
 }
@@ -131,13 +134,20 @@ pub struct Outcome {
     pub timings: Timings,
 }
 
-/// [`Error::MemoryLimit`] when the estimated peak exceeds `limit`, with what would fit.
-fn check_memory(cloud: &Cloud, options: &Options, edges: usize, limit: u64) -> Result<()> {
+/// The run's estimated peak reserved from `budget`, or [`Error::MemoryLimit`] when it exceeds
+/// the limit alone, with what would fit.
+fn reserve_memory<'a>(
+    cloud: &Cloud,
+    options: &Options,
+    edges: usize,
+    budget: &'a Budget,
+) -> Result<Reservation<'a>> {
     use super::memory::estimate;
     let (m, n) = (cloud.len(), cloud.interior.len());
     let need = estimate(options.method, m, n, edges, options.fit.as_ref());
+    let limit = budget.limit;
     if need <= limit {
-        return Ok(());
+        return budget.reserve(need, &options.cancel);
     }
     let lpsp = Method::Closed(WeightMethod::Lpsp);
     let mut advice = Vec::new();
@@ -202,9 +212,10 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     graph.check_reachability(cloud)?;
     timings.graph = ms(t);
     options.cancel.check()?;
-    if let Some(limit) = options.memory_limit {
-        check_memory(cloud, options, graph.edge_count(), limit)?;
-    }
+    let _reserved = match &options.memory {
+        Some(budget) => Some(reserve_memory(cloud, options, graph.edge_count(), budget)?),
+        None => None,
+    };
 
     let t = Instant::now();
     let stop = || options.cancel.is_cancelled();

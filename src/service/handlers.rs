@@ -156,7 +156,7 @@ pub async fn parameterize(
     headers: HeaderMap,
     body: Body,
 ) -> Result<Response, Problem> {
-    let limits = state.limits;
+    let limits = state.limits.clone();
     let input = request_encoding(&headers)?;
     let output = response_encoding(&headers)?;
     if let Some(len) = headers
@@ -229,9 +229,10 @@ pub async fn parameterize(
         state
             .pool
             .run(&state.metrics, move |cancel| {
+                let memory = limits.memory.clone();
                 let bounds = Bounds {
                     cancel,
-                    memory: Some(limits.max_memory),
+                    memory: Some(memory),
                 };
                 parameterize_bounded(&request, &models, bounds)
             })

@@ -71,7 +71,8 @@ pub struct ServeArgs {
     #[arg(long, env = "PARGCN_HEADER_TIMEOUT", default_value_t = 10.0)]
     pub header_timeout: f64,
     /// The most memory one request may need (bytes, or with K/M/G/T), checked against its
-    /// estimated peak before the work starts (then 413). Default: half the memory of the
+    /// estimated peak before the work starts (then 413); the requests running at once share
+    /// it (one that does not fit beside the others waits). Default: half the memory of the
     /// machine or container.
     #[arg(long, env = "PARGCN_MAX_MEMORY", value_parser = crate::pipeline::memory::parse_size)]
     pub max_memory: Option<u64>,
@@ -197,7 +198,9 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
             max_body_bytes: args.max_body_bytes,
             max_points: args.max_points,
             body_timeout: Duration::from_secs_f64(args.body_timeout.max(0.001)),
-            max_memory: args.max_memory.unwrap_or_else(default_max_memory),
+            memory: Arc::new(crate::pipeline::memory::Budget::new(
+                args.max_memory.unwrap_or_else(default_max_memory),
+            )),
         },
         ready: Default::default(),
     });

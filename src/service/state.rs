@@ -273,14 +273,14 @@ impl WorkPool {
 }
 
 /// The limits a request must respect.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Limits {
     pub max_body_bytes: usize,
     pub max_points: usize,
     /// The longest a request's body may take to arrive (then 408).
     pub body_timeout: Duration,
-    /// The most memory one request may need, bytes (then 413).
-    pub max_memory: u64,
+    /// The memory the requests running at once share, and the most one may need (then 413).
+    pub memory: Arc<crate::pipeline::memory::Budget>,
 }
 
 /// Everything the handlers share.
