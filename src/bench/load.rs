@@ -3,7 +3,7 @@
 //! blocking pool) is visible.
 //!
 //! The server runs in this process on a free loopback port with the embedded model; clients
-//! are threads holding one keep-alive connection each. For each method: the library's median
+//! are threads holding one keep-alive connection each (ureq). For each method: the library's median
 //! time of `parameterize_with` called directly, the server's latency with one client (p50,
 //! p99; overhead = p50 / library − 1), the pipeline time the server reports for itself, a bare
 //! HTTP round trip for scale, and the throughput with as many clients as workers.
@@ -11,8 +11,6 @@
 use crate::model::Models;
 use crate::pipeline::{Request, parameterize_with};
 use crate::service::{ServeArgs, accept_loop, app, state};
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 /// One method's measurements.
@@ -40,49 +38,51 @@ fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// One keep-alive POST; returns the status and the body.
-fn post(stream: &mut BufReader<TcpStream>, body: &[u8]) -> std::io::Result<(u16, Vec<u8>)> {
-    let head = format!(
-        "POST /v1/parameterize HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
-        body.len()
-    );
-    let s = stream.get_mut();
-    s.write_all(head.as_bytes())?;
-    s.write_all(body)?;
-    read_answer(stream)
+/// A client holding one keep-alive connection (ureq's agent pools it), as a CAD plugin would.
+struct Client {
+    agent: ureq::Agent,
+    base: String,
 }
 
-/// Reads one HTTP/1.1 answer with a Content-Length body: (status, body).
-fn read_answer(stream: &mut BufReader<TcpStream>) -> std::io::Result<(u16, Vec<u8>)> {
-    let mut line = String::new();
-    stream.read_line(&mut line)?;
-    let status = line
-        .split_whitespace()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    let mut length = 0usize;
-    loop {
-        line.clear();
-        stream.read_line(&mut line)?;
-        if line == "\r\n" || line.is_empty() {
-            break;
-        }
-        if let Some((k, v)) = line.split_once(':') {
-            if k.eq_ignore_ascii_case("content-length") {
-                length = v.trim().parse().unwrap_or(0);
-            }
+impl Client {
+    fn new(addr: &str) -> Client {
+        Client {
+            agent: ureq::Agent::config_builder()
+                .http_status_as_error(false)
+                .build()
+                .into(),
+            base: format!("http://{addr}"),
         }
     }
-    let mut body = vec![0; length];
-    stream.read_exact(&mut body)?;
-    Ok((status, body))
-}
 
-fn connect(addr: &str) -> Result<BufReader<TcpStream>, String> {
-    let s = TcpStream::connect(addr).map_err(|e| e.to_string())?;
-    let _ = s.set_nodelay(true);
-    Ok(BufReader::new(s))
+    /// One POST of a JSON request: (status, body).
+    fn post(&self, body: &[u8]) -> Result<(u16, Vec<u8>), String> {
+        let mut answer = self
+            .agent
+            .post(format!("{}/v1/parameterize", self.base))
+            .header("Content-Type", "application/json")
+            .send(body)
+            .map_err(|e| e.to_string())?;
+        let status = answer.status().as_u16();
+        let body = answer
+            .body_mut()
+            .with_config()
+            .limit(1 << 30)
+            .read_to_vec()
+            .map_err(|e| e.to_string())?;
+        Ok((status, body))
+    }
+
+    /// One GET of `path`: the status.
+    fn get(&self, path: &str) -> Result<u16, String> {
+        let mut answer = self
+            .agent
+            .get(format!("{}{path}", self.base))
+            .call()
+            .map_err(|e| e.to_string())?;
+        let _ = answer.body_mut().read_to_vec();
+        Ok(answer.status().as_u16())
+    }
 }
 
 /// Runs the load benchmark with `requests` requests per measurement.
@@ -128,15 +128,11 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
     // The HTTP round trip alone, for scale: GET /healthz on a keep-alive connection.
     let round_trip_ms;
     {
-        let mut stream = connect(&addr)?;
+        let client = Client::new(&addr);
         let mut times = Vec::new();
         for _ in 0..200 {
             let t = Instant::now();
-            stream
-                .get_mut()
-                .write_all(b"GET /healthz HTTP/1.1\r\nHost: bench\r\n\r\n")
-                .map_err(|e| e.to_string())?;
-            read_answer(&mut stream).map_err(|e| e.to_string())?;
+            client.get("/healthz")?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
         round_trip_ms = quantile(times, 0.5);
@@ -158,15 +154,15 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect();
-        let mut stream = connect(&addr)?;
+        let client = Client::new(&addr);
         for _ in 0..5 {
-            post(&mut stream, &body).map_err(|e| e.to_string())?;
+            client.post(&body)?;
         }
         let mut latencies = Vec::with_capacity(requests);
         let mut pipeline = Vec::with_capacity(requests);
         for _ in 0..requests {
             let t = Instant::now();
-            let (status, answer) = post(&mut stream, &body).map_err(|e| e.to_string())?;
+            let (status, answer) = client.post(&body)?;
             latencies.push(t.elapsed().as_secs_f64() * 1e3);
             if status != 200 {
                 return Err(format!("{method}: the server answered {status}"));
@@ -182,11 +178,9 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                 .map(|_| {
                     let (addr, body) = (&addr, &body);
                     s.spawn(move || {
-                        let Ok(mut stream) = connect(addr) else {
-                            return 0;
-                        };
+                        let client = Client::new(addr);
                         (0..requests.div_ceil(clients))
-                            .filter(|_| post(&mut stream, body).is_ok_and(|(s, _)| s == 200))
+                            .filter(|_| client.post(body).is_ok_and(|(s, _)| s == 200))
                             .count()
                     })
                 })
