@@ -168,3 +168,35 @@ fn model_init_info_and_pargcn_parameterize() {
     assert_eq!(response["params"].as_array().unwrap().len(), 264);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_soak_and_load_benches_run_and_see_no_unexpected_answer() {
+    let cases = common_cases();
+    // A short soak: every kind of the mix answered with its expected status, no 5xx.
+    let out = run_ok(&["bench", "--soak", "3", "--json", "--cases", &cases]);
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["server_errors"], 0, "{report}");
+    assert_eq!(
+        report["unexpected"].as_array().unwrap().len(),
+        0,
+        "{report}"
+    );
+    assert!(report["requests"].as_u64().unwrap() > 13, "{report}");
+    let load = run_ok(&[
+        "bench",
+        "--load",
+        &format!("{cases}/shiphull-264.json"),
+        "--requests",
+        "10",
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_slice(&load.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 2, "{rows}");
+}
+
+fn common_cases() -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/cases/real")
+        .display()
+        .to_string()
+}
