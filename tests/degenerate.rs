@@ -305,7 +305,15 @@ fn lattice_uv(l: &Lattice, seed: u64) -> Vec<[f64; 2]> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    // A fixed seed, so that CI sees the same 32 clouds every run; `PROPTEST_RNG_SEED=N`
+    // explores others.
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(
+            std::env::var("PROPTEST_RNG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(11),
+        ),
+        ..ProptestConfig::default()
+    })]
 
     /// LPSP with and without post-processing, and the network followed by post-processing
     /// (whose first parameters do not fold on these clouds), reproduce the affine map;
