@@ -26,25 +26,9 @@ fn seeds() -> Vec<serde_json::Value> {
 }
 
 fn protobuf_of(v: &serde_json::Value) -> Vec<u8> {
-    use pargcn::service::proto::v1;
-    let r: pargcn::pipeline::Request = serde_json::from_value(v.clone()).unwrap();
-    v1::ParameterizeRequest {
-        points: r.points.iter().flatten().copied().collect(),
-        boundary: Some(v1::Boundary {
-            indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
-            uv: r.boundary.uv.iter().flatten().copied().collect(),
-        }),
-        method: "lpsp".into(),
-        true_uv: r
-            .true_uv
-            .unwrap_or_default()
-            .iter()
-            .flatten()
-            .copied()
-            .collect(),
-        ..Default::default()
-    }
-    .encode_to_vec()
+    let mut r: pargcn::pipeline::Request = serde_json::from_value(v.clone()).unwrap();
+    r.method = pargcn::pipeline::MethodName::Lpsp;
+    pargcn::service::proto::request_to_proto(&r).encode_to_vec()
 }
 
 #[test]

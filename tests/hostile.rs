@@ -150,15 +150,7 @@ fn answers_are_numbers_or_a_422() {
 
 fn proto_of(json: &str, edit: impl FnOnce(&mut v1::ParameterizeRequest)) -> Vec<u8> {
     let r: pargcn::pipeline::Request = serde_json::from_str(json).unwrap();
-    let mut m = v1::ParameterizeRequest {
-        points: r.points.iter().flatten().copied().collect(),
-        boundary: Some(v1::Boundary {
-            indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
-            uv: r.boundary.uv.iter().flatten().copied().collect(),
-        }),
-        method: "lpsp".into(),
-        ..Default::default()
-    };
+    let mut m = pargcn::service::proto::request_to_proto(&r);
     edit(&mut m);
     m.encode_to_vec()
 }

@@ -61,16 +61,7 @@ fn kinds(cases: &Path) -> Result<Vec<Kind>, String> {
         use prost::Message;
         let r: crate::pipeline::Request =
             serde_json::from_slice(&lpsp_ship).map_err(|e| e.to_string())?;
-        crate::service::proto::v1::ParameterizeRequest {
-            points: r.points.iter().flatten().copied().collect(),
-            boundary: Some(crate::service::proto::v1::Boundary {
-                indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
-                uv: r.boundary.uv.iter().flatten().copied().collect(),
-            }),
-            method: "lpsp".into(),
-            ..Default::default()
-        }
-        .encode_to_vec()
+        crate::service::proto::request_to_proto(&r).encode_to_vec()
     };
     Ok(vec![
         kind("shiphull lpsp", lpsp_ship.clone(), 200),

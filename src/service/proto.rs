@@ -122,6 +122,28 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
     })
 }
 
+/// The points, boundary, method and true parameters of a request as protobuf (what a client
+/// of the protobuf encoding sends; the benches and tests use it). Options stay at their
+/// defaults.
+pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
+    let method = match r.method {
+        MethodName::Pargcn => "pargcn",
+        MethodName::Lpsp => "lpsp",
+        MethodName::Recd => "recd",
+        MethodName::Uniform => "uniform",
+    };
+    v1::ParameterizeRequest {
+        points: r.points.iter().flatten().copied().collect(),
+        boundary: Some(v1::Boundary {
+            indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
+            uv: r.boundary.uv.iter().flatten().copied().collect(),
+        }),
+        method: method.into(),
+        true_uv: r.true_uv.iter().flatten().flatten().copied().collect(),
+        ..Default::default()
+    }
+}
+
 /// The pipeline's response as protobuf.
 pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
     v1::ParameterizeResponse {
