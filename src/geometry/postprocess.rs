@@ -16,6 +16,9 @@ use super::weights::{StarScratch, Weights, star_weights};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
+/// One row of post-processing weights: (targets, values, fell back).
+type Row = (Vec<u32>, Vec<f64>, bool);
+
 /// The post-processing weights for parameters `params` (all m points, input order).
 pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights> {
     let tri = Triangulation::new(params.iter().copied()).map_err(|e| Error::SolveFailed {
@@ -24,7 +27,7 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights
             e.vertex, params[e.vertex]
         ),
     })?;
-    let rows: Vec<Result<(Vec<u32>, Vec<f64>, bool)>> = cloud
+    let rows: Vec<Result<Row>> = cloud
         .interior
         .par_iter()
         .with_min_len(256)

@@ -246,10 +246,10 @@ impl Response {
                 return bad(name.to_string());
             }
         }
-        if let Some(c) = &self.correction {
-            if let Some(i) = c.closest_mse.iter().position(|x| !x.is_finite()) {
-                return bad(format!("correction.closest_mse[{i}]"));
-            }
+        if let Some(c) = &self.correction
+            && let Some(i) = c.closest_mse.iter().position(|x| !x.is_finite())
+        {
+            return bad(format!("correction.closest_mse[{i}]"));
         }
         Ok(())
     }

@@ -42,8 +42,7 @@ impl Problem {
     }
 
     pub fn with_field(mut self, field: impl Into<String>) -> Problem {
-        let field = bounded(field.into());
-        self.field = Some(field.into());
+        self.field = Some(bounded(field.into()));
         self
     }
 
