@@ -197,3 +197,37 @@ fn unsafe_code_is_the_allocators_and_only_the_binary_installs_it() {
         }
     }
 }
+
+/// Checkpoint metadata records provenance as `name@version` or a path relative to the
+/// repository, never an absolute path of the machine that trained it.
+#[test]
+fn model_metadata_names_no_absolute_path() {
+    let models = root().join("models");
+    for name in std::fs::read_dir(&models).unwrap() {
+        for version in std::fs::read_dir(name.unwrap().path()).unwrap() {
+            let path = version.unwrap().path().join("model.json");
+            let Ok(text) = std::fs::read_to_string(&path) else {
+                continue;
+            };
+            let value: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let mut strings = Vec::new();
+            collect_strings(&value, &mut strings);
+            for s in strings {
+                assert!(
+                    !s.starts_with('/') && !s.contains(":\\") && !s.contains(" /"),
+                    "{}: '{s}' is an absolute path",
+                    path.display()
+                );
+            }
+        }
+    }
+}
+
+fn collect_strings(v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::String(s) => out.push(s.clone()),
+        serde_json::Value::Array(a) => a.iter().for_each(|x| collect_strings(x, out)),
+        serde_json::Value::Object(o) => o.values().for_each(|x| collect_strings(x, out)),
+        _ => {}
+    }
+}

@@ -33,7 +33,8 @@ pub(super) fn model_info(
             },
             "batch": args.batch,
             "optimizer": format!("Adam, lr {}", args.lr),
-            "init": args.init.as_ref().map(|p| p.display().to_string()),
+            // `name@version` of the starting checkpoint, never a path of this machine.
+            "init": args.init.as_ref().map(|p| checkpoint_name(p)),
             // The training the starting weights had, so that the record covers the whole
             // history of a fine-tuned model.
             "init_train": args.init.as_ref().and_then(|p| {
@@ -149,4 +150,22 @@ pub(super) fn resume(
         dir.display()
     );
     Ok((model, optimizer, state))
+}
+
+/// `name@version` of the checkpoint in `dir` (from its model.json), else the directory's last
+/// two components: provenance that names no path of the machine it ran on.
+fn checkpoint_name(dir: &Path) -> String {
+    let from_json = std::fs::read_to_string(dir.join("model.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<ModelInfo>(&t).ok())
+        .map(|info| format!("{}@{}", info.name, info.version));
+    from_json.unwrap_or_else(|| {
+        let parts: Vec<String> = dir
+            .components()
+            .rev()
+            .take(2)
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
+        parts.into_iter().rev().collect::<Vec<_>>().join("/")
+    })
 }
