@@ -21,14 +21,7 @@ impl Frame {
     /// The frame that maps `points` into the unit cube: subtract the per-axis minimum, divide
     /// by the largest extent. A cloud of coincident points (extent 0) keeps scale 1.
     pub fn of(points: &[[f64; 3]]) -> Frame {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in points {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let (lo, hi) = bounds(points);
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
         Frame {
             offset: lo,
@@ -45,6 +38,19 @@ impl Frame {
     pub fn to_caller(&self, p: [f64; 3]) -> [f64; 3] {
         std::array::from_fn(|a| p[a] * self.scale + self.offset[a])
     }
+}
+
+/// The per-axis minimum and maximum of `points`.
+fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    (lo, hi)
 }
 
 /// Where a point sits in the linear system.
@@ -138,16 +144,8 @@ impl Cloud {
 
         let frame = Frame::of(points);
         if !frame.scale.is_finite() {
-            let axis = (0..3)
-                .find(|&a| {
-                    let (lo, hi) = points
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
-                            (l.min(p[a]), h.max(p[a]))
-                        });
-                    !(hi - lo).is_finite()
-                })
-                .unwrap_or(0);
+            let (lo, hi) = bounds(points);
+            let axis = (0..3).find(|&a| !(hi[a] - lo[a]).is_finite()).unwrap_or(0);
             return Err(Error::ExtentOverflow { axis });
         }
         let mut roles = Vec::with_capacity(m);

@@ -39,6 +39,16 @@ pub struct Ring {
     pub closed: bool,
 }
 
+/// A coordinate as the triangulation holds it: below spade's smallest magnitude, 0 (see
+/// [`Triangulation::new`]).
+fn snap(c: f64) -> f64 {
+    if c.abs() < spade::MIN_ALLOWED_VALUE {
+        0.0
+    } else {
+        c
+    }
+}
+
 /// A position that no triangulation can hold (non-finite or beyond spade's range).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TriangulationError {
@@ -64,13 +74,6 @@ impl Triangulation {
         positions: impl ExactSizeIterator<Item = [f64; 2]>,
     ) -> Result<Triangulation, TriangulationError> {
         let len = positions.len();
-        let snap = |c: f64| {
-            if c.abs() < spade::MIN_ALLOWED_VALUE {
-                0.0
-            } else {
-                c
-            }
-        };
         let mut vertices: Vec<Indexed> = Vec::with_capacity(len);
         for (k, p) in positions.enumerate() {
             let p = p.map(snap);
@@ -102,13 +105,6 @@ impl Triangulation {
     /// The caller index of the vertex at spade position `position`, for finding the
     /// survivor of a dropped duplicate.
     pub fn index_at(&self, p: [f64; 2]) -> Option<u32> {
-        let snap = |c: f64| {
-            if c.abs() < spade::MIN_ALLOWED_VALUE {
-                0.0
-            } else {
-                c
-            }
-        };
         self.dt
             .locate_vertex(Point2::new(snap(p[0]), snap(p[1])))
             .map(|v| v.data().index)

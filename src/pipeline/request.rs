@@ -8,8 +8,9 @@
 //! (`corection`, `radious`) silently answered with defaults is a wrong answer. The metadata
 //! keys the case files carry (`source`, `description`) are accepted and ignored. `boundary`,
 //! `fit` and `correction` must be objects (or `null` where optional). `true_uv`, when present,
-//! must have one entry per point and is used to report the parameter error. `correction`, when present, runs parameter correction with
-//! 20 iterations, tolerance 1e-4 and fixed boundary parameters unless it says otherwise.
+//! must have one entry per point and is used to report the parameter error. `correction`,
+//! when present, runs parameter correction with 20 iterations, tolerance 1e-4 and fixed
+//! boundary parameters unless it says otherwise.
 
 use super::run::{DEFAULT_RADIUS, Method, Options};
 use crate::error::{Error, Result};
@@ -33,7 +34,7 @@ pub struct Request {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub postprocess: Option<bool>,
     /// Absent: the default fit; `null`: no fit.
-    #[serde(default = "default_fit", deserialize_with = "present_or_null")]
+    #[serde(default = "default_fit", deserialize_with = "object_or_null")]
     pub fit: Option<FitRequest>,
     /// Parameter correction after the fit; absent: none.
     #[serde(
@@ -151,12 +152,6 @@ fn default_fit() -> Option<FitRequest> {
     })
 }
 
-fn present_or_null<'de, D: Deserializer<'de>>(
-    d: D,
-) -> std::result::Result<Option<FitRequest>, D::Error> {
-    object_or_null(d)
-}
-
 /// `T` from an object only: serde's derived structs (and internally tagged enums) also take a
 /// sequence of their fields, which turns `"correction": []` into the defaults.
 fn object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
@@ -165,6 +160,7 @@ fn object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
     object_or_null(d)?.ok_or_else(|| serde::de::Error::custom("expected an object, found null"))
 }
 
+/// `T` from an object, `None` from `null` (an absent key is the field's `default`).
 fn object_or_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
     d: D,
 ) -> std::result::Result<Option<T>, D::Error> {

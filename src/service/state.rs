@@ -116,6 +116,14 @@ impl Registry {
     }
 }
 
+/// Why a job gave no value.
+enum JobEnd {
+    /// Shutdown began while it waited for a worker.
+    Closing,
+    /// It panicked, or its worker went away; the reason is logged.
+    Failed(String),
+}
+
 /// At most `workers` parameterizations run at once, at most `queue` more wait; the rest are
 /// refused at once.
 ///
@@ -214,7 +222,7 @@ impl WorkPool {
         let job = async move {
             let permit = tokio::select! {
                 biased;
-                _ = closing.wait_for(|c| *c) => return Err(None),
+                _ = closing.wait_for(|c| *c) => return Err(JobEnd::Closing),
                 permit = running.acquire_owned() => permit,
             };
             let work = move || {
@@ -222,7 +230,7 @@ impl WorkPool {
                 active.fetch_add(1, Ordering::SeqCst);
                 let result =
                     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
-                        .map_err(|_| Some("panicked".to_string()));
+                        .map_err(|_| JobEnd::Failed("panicked".into()));
                 active.fetch_sub(1, Ordering::SeqCst);
                 finished.fetch_add(1, Ordering::SeqCst);
                 result
@@ -234,19 +242,19 @@ impl WorkPool {
                         let _ = tx.send(work());
                     });
                     rx.await
-                        .unwrap_or_else(|_| Err(Some("worker dropped the job".into())))
+                        .unwrap_or_else(|_| Err(JobEnd::Failed("worker dropped the job".into())))
                 }
                 None => tokio::task::spawn_blocking(work)
                     .await
-                    .unwrap_or_else(|e| Err(Some(e.to_string()))),
+                    .unwrap_or_else(|e| Err(JobEnd::Failed(e.to_string()))),
             }
         };
         let outcome = tokio::time::timeout(self.timeout, job).await;
         on_drop.0 = None;
         match outcome {
             Ok(Ok(value)) => Ok(value),
-            Ok(Err(None)) => Err(Problem::shutting_down()),
-            Ok(Err(Some(join))) => {
+            Ok(Err(JobEnd::Closing)) => Err(Problem::shutting_down()),
+            Ok(Err(JobEnd::Failed(join))) => {
                 tracing::error!(error = %join, "parameterization failed");
                 Err(Problem::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
