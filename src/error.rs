@@ -81,6 +81,27 @@ pub enum Error {
         limit: u64,
         advice: String,
     },
+    /// The cloud has no single outer boundary to detect: closed, folded over its best-fit
+    /// plane, or not a surface at all; `reason` says which and how much.
+    NotADisk { reason: String },
+    /// The cloud falls apart into `pieces` parts that the radius does not bridge; `sizes`
+    /// holds the largest parts' point counts.
+    SeveralPieces {
+        pieces: usize,
+        sizes: Vec<usize>,
+        radius: f64,
+    },
+    /// `boundary.corners[position]` (point `index`) cannot be a corner, for `reason`.
+    BoundaryCorner {
+        position: usize,
+        index: usize,
+        reason: String,
+    },
+    /// A point file could not be read; `message` names the format, the line or byte offset
+    /// and what was expected there.
+    PointFile { message: String },
+    /// A point file's format is not known from its name or content type.
+    UnknownFormat { name: String },
 }
 
 impl Error {
@@ -108,6 +129,11 @@ impl Error {
             Error::BoundaryNotSimple { .. } => "boundary-not-simple",
             Error::ExtentOverflow { .. } => "extent-overflow",
             Error::MemoryLimit { .. } => "memory-limit",
+            Error::NotADisk { .. } => "not-a-disk",
+            Error::SeveralPieces { .. } => "several-pieces",
+            Error::BoundaryCorner { .. } => "boundary-corner",
+            Error::PointFile { .. } => "point-file",
+            Error::UnknownFormat { .. } => "unknown-format",
         }
     }
 
@@ -139,6 +165,9 @@ impl Error {
             Error::BoundaryNotSimple { second, .. } => format!("boundary.uv[{second}]"),
             Error::ExtentOverflow { axis } => format!("points[*][{axis}]"),
             Error::MemoryLimit { .. } => "points".into(),
+            Error::NotADisk { .. } | Error::SeveralPieces { .. } => "points".into(),
+            Error::BoundaryCorner { position, .. } => format!("boundary.corners[{position}]"),
+            Error::PointFile { .. } | Error::UnknownFormat { .. } => "cloud".into(),
         }
     }
 }
@@ -257,6 +286,35 @@ impl fmt::Display for Error {
                 "this request needs about {} of memory, over this server's limit of {} (--max-memory); send {advice}",
                 crate::pipeline::memory::human(*estimate),
                 crate::pipeline::memory::human(*limit)
+            ),
+            Error::NotADisk { reason } => write!(
+                f,
+                "no boundary can be detected: {reason}; give the boundary (indices and uv)"
+            ),
+            Error::SeveralPieces {
+                pieces,
+                sizes,
+                radius,
+            } => write!(
+                f,
+                "the cloud is in {pieces} pieces that radius {radius:.4} does not connect (largest: {} points), so it has no single outer boundary; send one piece per request, or a larger radius",
+                sizes
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Error::BoundaryCorner {
+                position,
+                index,
+                reason,
+            } => write!(f, "boundary.corners[{position}] = {index} {reason}"),
+            Error::PointFile { message } => write!(f, "{message}"),
+            Error::UnknownFormat { name } => write!(
+                f,
+                "the point file's format is not known from {}; use one of {}",
+                truncated(name),
+                crate::formats::POINT_EXTENSIONS
             ),
         }
     }

@@ -22,7 +22,7 @@
 //! let cloud = bezier_cloud(&CloudSpec { degree: 2, interior: 200, noise: 0.0 }, 7);
 //! let request = Request {
 //!     points: cloud.points.clone(),
-//!     boundary: pargcn::pipeline::Boundary { indices: cloud.boundary.clone(), uv: cloud.boundary_uv() },
+//!     boundary: pargcn::pipeline::Boundary::fixed(cloud.boundary.clone(), cloud.boundary_uv()),
 //!     method: pargcn::pipeline::MethodName::Lpsp,
 //!     model: None,
 //!     radius: None,
@@ -41,6 +41,7 @@ pub mod bench;
 pub mod cancel;
 pub mod error;
 pub mod eval;
+pub mod formats;
 pub mod fit;
 pub mod fuzz;
 pub mod geometry;

@@ -5,7 +5,8 @@
 use clap::{Parser, Subcommand};
 use pargcn::model::checkpoint::{ModelInfo, load, save};
 use pargcn::model::{Models, PargcnConfig};
-use pargcn::pipeline::{MethodName, Request, parameterize_with};
+use pargcn::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
+use pargcn::pipeline::{MethodName, parameterize_with};
 use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,11 +28,23 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Parameterize one cloud: read a request (DESIGN §5, JSON) from FILE or `-` (stdin),
-    /// print the response as JSON on stdout.
+    /// Parameterize one cloud: read a request (DESIGN §5, JSON) or a point file (PLY, XYZ,
+    /// PTS, TXT, CSV, OBJ, PCD, LAS, LAZ, E57) from FILE or `-` (stdin, JSON), print the
+    /// response as JSON on stdout, and with --output write the surface as a file too.
     Parameterize {
-        /// The request file, or `-` for standard input.
+        /// The request or point file, or `-` for a request on standard input.
         file: String,
+        /// A JSON object of request fields (`fit`, `correction`, `method`, `boundary`, ...)
+        /// without `points`: the options for a point file, or overrides of a request's fields.
+        #[arg(long)]
+        options: Option<PathBuf>,
+        /// Also write the answer to this file, in the format its extension names: .step/.stp,
+        /// .igs/.iges, .obj, .stl (a triangulation of the surface) or .csv (the parameters).
+        #[arg(long)]
+        output: Option<PathBuf>,
+        /// The grid of the .obj and .stl triangulations: resolution² cells, two triangles each.
+        #[arg(long)]
+        resolution: Option<usize>,
         /// Override the request's `method`.
         #[arg(long, value_parser = ["pargcn", "lpsp", "recd", "uniform"])]
         method: Option<String>,
@@ -117,12 +130,25 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Parameterize {
             file,
+            options,
+            output,
+            resolution,
             method,
             radius,
             postprocess,
             pretty,
             models,
-        } => run_parameterize(&file, method, radius, postprocess, pretty, models),
+        } => run_parameterize(
+            &file,
+            options,
+            output,
+            resolution,
+            method,
+            radius,
+            postprocess,
+            pretty,
+            models,
+        ),
         Command::Model(command) => run_model(command),
         Command::Eval(args) => pargcn::eval::main(&args),
         Command::Bench(args) => pargcn::bench::main(&args),
@@ -142,26 +168,55 @@ fn main() -> ExitCode {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_parameterize(
     file: &str,
+    options: Option<PathBuf>,
+    output: Option<PathBuf>,
+    resolution: Option<usize>,
     method: Option<String>,
     radius: Option<f64>,
     postprocess: Option<bool>,
     pretty: bool,
     models: Option<PathBuf>,
 ) -> Result<(), String> {
-    let text = if file == "-" {
-        let mut s = String::new();
+    let bytes = if file == "-" {
+        let mut s = Vec::new();
         std::io::stdin()
-            .read_to_string(&mut s)
+            .read_to_end(&mut s)
             .map_err(|e| format!("reading stdin: {e}"))?;
         s
     } else {
-        std::fs::read_to_string(PathBuf::from(file)).map_err(|e| format!("reading {file}: {e}"))?
+        std::fs::read(PathBuf::from(file)).map_err(|e| format!("reading {file}: {e}"))?
     };
-    let mut request = Request::from_json(text.as_bytes()).map_err(|e| match e {
+    let format = if file == "-" || file.to_ascii_lowercase().ends_with(".json") {
+        None
+    } else {
+        Some(PointFormat::from_name(file).ok_or_else(|| {
+            pargcn::Error::UnknownFormat { name: file.to_string() }.to_string()
+        })?)
+    };
+    let answer = match &output {
+        Some(path) => Some(
+            AnswerFormat::from_name(&path.to_string_lossy()).ok_or_else(|| {
+                format!(
+                    "--output {}: the extension names no format; use one of {}",
+                    path.display(),
+                    pargcn::formats::ANSWER_EXTENSIONS
+                )
+            })?,
+        ),
+        None => None,
+    };
+    let options = match &options {
+        Some(path) => {
+            std::fs::read(path).map_err(|e| format!("reading {}: {e}", path.display()))?
+        }
+        None => Vec::new(),
+    };
+    let mut request = request_from_file(&bytes, format, &options).map_err(|e| match e {
         pargcn::pipeline::request::JsonError::Malformed(e) => format!("malformed request: {e}"),
-        pargcn::pipeline::request::JsonError::Unknown(e) => e.to_string(),
+        pargcn::pipeline::request::JsonError::Invalid(e) => e.to_string(),
     })?;
     if let Some(m) = method {
         request.method = serde_json::from_value::<MethodName>(serde_json::Value::String(m))
@@ -186,6 +241,11 @@ fn run_parameterize(
         serde_json::to_string(&response)
     };
     println!("{}", out.map_err(|e| e.to_string())?);
+    if let (Some(path), Some(answer)) = (output, answer) {
+        let file = write_answer(answer, &response, &request.points, resolution)
+            .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
+        std::fs::write(&path, file).map_err(|e| format!("writing {}: {e}", path.display()))?;
+    }
     Ok(())
 }
 

@@ -137,10 +137,7 @@ fn correction_never_increases_the_closest_point_error() {
         3,
     );
     let synthetic = Request {
-        boundary: pargcn::pipeline::Boundary {
-            indices: noisy.boundary.clone(),
-            uv: noisy.boundary_uv(),
-        },
+        boundary: pargcn::pipeline::Boundary::fixed(noisy.boundary.clone(), noisy.boundary_uv()),
         points: noisy.points,
         method: MethodName::Recd,
         model: None,

@@ -16,10 +16,7 @@ fn synthetic_request(seed: u64) -> Request {
         seed,
     );
     Request {
-        boundary: Boundary {
-            indices: s.boundary.clone(),
-            uv: s.boundary_uv(),
-        },
+        boundary: Boundary::fixed(s.boundary.clone(), s.boundary_uv()),
         points: s.points,
         method: MethodName::Lpsp,
         model: None,
@@ -43,10 +40,7 @@ fn each_bad_input_has_its_own_error() {
 
     let mut r = good.clone();
     r.points.clear();
-    r.boundary = Boundary {
-        indices: vec![],
-        uv: vec![],
-    };
+    r.boundary = Boundary::fixed(vec![], vec![]);
     cases.push((r, "empty-cloud", "points"));
 
     let mut r = good.clone();
@@ -326,10 +320,7 @@ fn a_radius_that_links_everything_is_refused_not_an_out_of_memory() {
         3,
     );
     let request = Request {
-        boundary: Boundary {
-            indices: s.boundary.clone(),
-            uv: s.boundary_uv(),
-        },
+        boundary: Boundary::fixed(s.boundary.clone(), s.boundary_uv()),
         points: s.points,
         method: MethodName::Uniform,
         model: None,

@@ -346,9 +346,10 @@ impl Case {
             .map_err(|e| format!("reading {}: {e}", path.display()))?;
         let request: Request =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        let (cloud, _) = request
+        let cloud = request
             .prepare()
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+            .map_err(|e| format!("{}: {e}", path.display()))?
+            .cloud;
         let radius = radius
             .or(request.radius)
             .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());

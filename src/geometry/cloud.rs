@@ -168,6 +168,30 @@ impl Cloud {
         })
     }
 
+    /// Checks the points alone (not empty, finite, distinct, of finite extent), in the order
+    /// and with the errors of [`Cloud::new`], and returns their frame: what boundary
+    /// detection needs before there is a boundary.
+    pub fn validate_points(points: &[[f64; 3]]) -> Result<Frame> {
+        if points.is_empty() {
+            return Err(Error::EmptyCloud);
+        }
+        for (i, p) in points.iter().enumerate() {
+            if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
+                return Err(Error::NonFiniteCoordinate { point: i, axis });
+            }
+        }
+        if let Some((first, second)) = first_duplicate(points) {
+            return Err(Error::DuplicatePoints { first, second });
+        }
+        let frame = Frame::of(points);
+        if !frame.scale.is_finite() {
+            let (lo, hi) = bounds(points);
+            let axis = (0..3).find(|&a| !(hi[a] - lo[a]).is_finite()).unwrap_or(0);
+            return Err(Error::ExtentOverflow { axis });
+        }
+        Ok(frame)
+    }
+
     /// The number of points m.
     pub fn len(&self) -> usize {
         self.points.len()

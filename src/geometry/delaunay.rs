@@ -94,6 +94,14 @@ impl Triangulation {
         Ok(Triangulation { dt, handle })
     }
 
+    /// The triangles, as caller indices, each counter-clockwise.
+    pub fn triangles(&self) -> Vec<[u32; 3]> {
+        self.dt
+            .inner_faces()
+            .map(|f| f.vertices().map(|v| v.data().index))
+            .collect()
+    }
+
     /// spade's handle index of vertex `k`, or `None` if `k` was a dropped duplicate.
     pub fn vertex_of(&self, k: usize) -> Option<usize> {
         self.handle

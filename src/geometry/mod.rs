@@ -2,6 +2,7 @@
 //! normalization, the radius graph, closed-form weights, the sparse solve and the
 //! post-processing. It knows nothing of networks, fits or HTTP.
 
+pub mod boundary_detection;
 pub mod boundary_polygon;
 pub mod cloud;
 pub mod delaunay;

@@ -6,7 +6,10 @@ pub mod request;
 pub mod response;
 pub mod run;
 
-pub use request::{Boundary, BoundaryMode, CorrectionRequest, FitRequest, MethodName, Request};
+pub use request::{
+    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared, Request,
+    default_radius,
+};
 pub use response::Response;
 pub use run::{
     DEFAULT_RADIUS, Diagnostics, Method, Options, Outcome, Timings, run, run_with, scaled_radius,
@@ -46,7 +49,11 @@ pub fn parameterize_bounded(
     bounds: Bounds,
 ) -> Result<Response> {
     let start = Instant::now();
-    let (cloud, mut options) = request.prepare()?;
+    let Prepared {
+        cloud,
+        mut options,
+        boundary,
+    } = request.prepare()?;
     options.cancel = bounds.cancel;
     options.memory = bounds.memory;
     let checkpoint = match options.method {
@@ -67,6 +74,8 @@ pub fn parameterize_bounded(
         name: c.info.name.clone(),
         version: c.info.version.clone(),
     });
+    response.diagnostics.holes = boundary.holes;
+    response.boundary = Some(boundary);
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
     response.check_finite()?;
     Ok(response)

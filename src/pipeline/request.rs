@@ -1,7 +1,8 @@
 //! The request of DESIGN §5, as JSON (and later protobuf) carries it, and its translation into
 //! a validated [`Cloud`] and [`Options`].
 //!
-//! Defaults where the request is silent: `method` "pargcn", `radius` 0.2, `postprocess` true,
+//! Defaults where the request is silent: `method` "pargcn", `radius` 0.2·√(264/m)
+//! ([`default_radius`]), the boundary detected, `postprocess` true,
 //! `fit` a bicubic Bézier patch (`"fit": null` asks for parameters only), B-spline `levels` 4
 //! and `smoothing` 1e-6. Keys are strict ([`Request::from_json`]): an unknown key is an
 //! [`Error::UnknownKey`] naming it and the closest known key, since a misspelled option
@@ -10,7 +11,8 @@
 //! `fit` and `correction` must be objects (or `null` where optional). `true_uv`, when present,
 //! must have one entry per point and is used to report the parameter error. `correction`,
 //! when present, runs parameter correction with 20 iterations, tolerance 1e-4 and fixed
-//! boundary parameters unless it says otherwise.
+//! boundary parameters unless it says otherwise; when the boundary's uv are ours (detected or
+//! ordered), boundary points slide along their edges unless it says `"boundary": "fixed"`.
 
 use super::run::{DEFAULT_RADIUS, Method, Options};
 use crate::error::{Error, Result};
@@ -23,7 +25,8 @@ use serde::{Deserialize, Deserializer, Serialize};
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 pub struct Request {
     pub points: Vec<[f64; 3]>,
-    #[serde(deserialize_with = "object")]
+    /// Absent (or without indices and uv): detected.
+    #[serde(default, deserialize_with = "object", skip_serializing_if = "Boundary::is_detected")]
     pub boundary: Boundary,
     #[serde(default)]
     pub method: MethodName,
@@ -48,11 +51,36 @@ pub struct Request {
     pub true_uv: Option<Vec<[f64; 2]>>,
 }
 
-/// The boundary points and their fixed parameters.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+/// The boundary points and their fixed parameters, or what is known of them.
+///
+/// - `indices` and `uv`: the caller's boundary, used as given.
+/// - `indices` only: the caller's boundary points, ordered into a loop here, with corners and
+///   chord-length uv found as for a detected boundary.
+/// - neither (or no `boundary` at all): the outer loop is detected
+///   ([`crate::geometry::boundary_detection`]).
+///
+/// `corners` names the four corner points (at uv (0, 0), (1, 0), (1, 1), (0, 1)) when the uv
+/// are ours; with given uv it is refused, since the uv fix the corners already.
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
 pub struct Boundary {
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub indices: Vec<usize>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub uv: Vec<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corners: Option<[usize; 4]>,
+}
+
+impl Boundary {
+    /// The caller's boundary points with their parameters.
+    pub fn fixed(indices: Vec<usize>, uv: Vec<[f64; 2]>) -> Boundary {
+        Boundary { indices, uv, corners: None }
+    }
+
+    /// Whether the boundary is to be detected (no points given).
+    pub fn is_detected(&self) -> bool {
+        self.indices.is_empty() && self.uv.is_empty()
+    }
 }
 
 /// `correction` in a request: alternate projection and refitting.
@@ -202,7 +230,7 @@ const KNOWN_KEYS: &[(&str, &[&str])] = &[
             "true_uv",
         ],
     ),
-    ("boundary", &["indices", "uv"]),
+    ("boundary", &["indices", "uv", "corners"]),
     ("fit", &["kind", "degree", "levels", "smoothing"]),
     ("correction", &["iterations", "tolerance", "boundary"]),
 ];
@@ -215,8 +243,9 @@ pub const METADATA_KEYS: [&str; 2] = ["source", "description"];
 pub enum JsonError {
     /// Not JSON, or not of the request's shape (serde's message, with line and column).
     Malformed(String),
-    /// A key the request does not have.
-    Unknown(Error),
+    /// Parsed, but refused: a key the request does not have ([`Error::UnknownKey`]), or, for a
+    /// point file, what its reader found ([`Error::PointFile`]).
+    Invalid(Error),
 }
 
 impl Request {
@@ -233,7 +262,7 @@ impl Request {
         .map_err(|e| JsonError::Malformed(e.to_string()))?;
         de.end().map_err(|e| JsonError::Malformed(e.to_string()))?;
         match unknown {
-            Some(path) => Err(JsonError::Unknown(unknown_key(&path))),
+            Some(path) => Err(JsonError::Invalid(unknown_key(&path))),
             None => Ok(request),
         }
     }
@@ -283,27 +312,83 @@ fn edit_distance(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
+/// The radius when a request gives none: r = 0.2·√(264/m) in the unit-cube frame, the
+/// paper's 0.2 at its 264 points, about 50 neighbours on surface-like clouds (DESIGN §5.1).
+pub fn default_radius(points: usize) -> f64 {
+    DEFAULT_RADIUS * (264.0 / points.max(1) as f64).sqrt()
+}
+
+/// A request made ready to run: the validated cloud, the options, and the boundary used.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub cloud: Cloud,
+    pub options: Options,
+    pub boundary: BoundaryUsed,
+}
+
+/// The boundary a run used, as the response reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BoundaryUsed {
+    pub indices: Vec<usize>,
+    pub uv: Vec<[f64; 2]>,
+    /// The corner points, when the uv are ours.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corners: Option<[usize; 4]>,
+    /// Whether the uv are ours (the boundary detected, or the caller's points ordered).
+    pub detected: bool,
+    /// Inner holes of a detected boundary (they stay interior).
+    #[serde(default)]
+    pub holes: usize,
+}
+
 impl Request {
     /// The validated cloud and the options of this request.
-    pub fn prepare(&self) -> Result<(Cloud, Options)> {
-        let cloud = Cloud::new(&self.points, &self.boundary.indices, &self.boundary.uv)?;
-        if let Some(t) = &self.true_uv {
-            if t.len() != self.points.len() {
+    pub fn prepare(&self) -> Result<Prepared> {
+        let radius = match self.radius {
+            Some(r) => r,
+            None => default_radius(self.points.len()),
+        };
+        let b = &self.boundary;
+        let (cloud, boundary) = if !b.uv.is_empty() {
+            if b.corners.is_some() {
                 return Err(Error::InvalidOption {
-                    field: "true_uv",
-                    reason: format!("has {} entries for {} points", t.len(), self.points.len()),
+                    field: "boundary.corners",
+                    reason: "given uv fix the corners already; leave out either corners or uv".into(),
                 });
             }
-            if let Some(i) = t.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+            let cloud = Cloud::new(&self.points, &b.indices, &b.uv)?;
+            let used = BoundaryUsed {
+                indices: b.indices.clone(),
+                uv: b.uv.clone(),
+                corners: None,
+                detected: false,
+                holes: 0,
+            };
+            (cloud, used)
+        } else {
+            if !(radius.is_finite() && radius > 0.0) {
                 return Err(Error::InvalidOption {
-                    field: "true_uv",
-                    reason: format!("true_uv[{i}] is not a finite pair"),
+                    field: "radius",
+                    reason: format!("must be a positive number, got {radius}"),
                 });
             }
-        }
+            let frame = Cloud::validate_points(&self.points)?;
+            let unit: Vec<[f64; 3]> = self.points.iter().map(|&p| frame.to_unit(p)).collect();
+            let given = (!b.indices.is_empty()).then_some(&b.indices[..]);
+            let d = crate::geometry::boundary_detection::detect(&unit, radius, given, b.corners)?;
+            let cloud = Cloud::new(&self.points, &d.indices, &d.uv)?;
+            let used = BoundaryUsed {
+                indices: d.indices,
+                uv: d.uv,
+                corners: Some(d.corners),
+                detected: true,
+                holes: d.holes,
+            };
+            (cloud, used)
+        };
         let options = Options {
             method: self.method.method(),
-            radius: self.radius.unwrap_or(DEFAULT_RADIUS),
+            radius,
             postprocess: self.postprocess.unwrap_or(true),
             fit: self.fit.map(FitRequest::spec),
             solver: Solver::Auto,
@@ -312,7 +397,10 @@ impl Request {
                 iterations: c.iterations.unwrap_or(DEFAULT_CORRECTION_ITERATIONS),
                 tolerance: c.tolerance.unwrap_or(DEFAULT_CORRECTION_TOLERANCE),
             }),
-            slide_boundary: self.correction.and_then(|c| c.boundary) == Some(BoundaryMode::Slide),
+            slide_boundary: match self.correction.and_then(|c| c.boundary) {
+                Some(mode) => mode == BoundaryMode::Slide,
+                None => boundary.detected,
+            },
             cancel: Default::default(),
             memory: None,
         };
@@ -328,6 +416,10 @@ impl Request {
         if let Some(spec) = &options.fit {
             spec.validate()?;
         }
-        Ok((cloud, options))
+        Ok(Prepared {
+            cloud,
+            options,
+            boundary,
+        })
     }
 }

@@ -15,6 +15,9 @@ pub struct Response {
     /// Closest-point (orthogonal) errors, unit-cube frame.
     pub closest_mse: Option<f64>,
     pub closest_max_error: Option<f64>,
+    /// Closest-point distances in the caller's units.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub distance: Option<Distance>,
     /// Present when correction was asked for.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub correction: Option<CorrectionOut>,
@@ -27,6 +30,9 @@ pub struct Response {
     /// RMS and largest distance between `params` and the request's `true_uv`, if given.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub param_error: Option<ParamError>,
+    /// The boundary the run used: the caller's, or the one found (`detected: true`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub boundary: Option<super::BoundaryUsed>,
     pub diagnostics: DiagnosticsOut,
     pub timings_ms: TimingsOut,
 }
@@ -65,6 +71,34 @@ pub struct FitOut {
     pub smoothing: Option<f64>,
 }
 
+/// Closest-point distances between the points and the surface, in the caller's units: what a
+/// CAD tool's deviation report shows.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Distance {
+    pub rms: f64,
+    pub max: f64,
+    /// The 95th percentile (nearest rank).
+    pub p95: f64,
+}
+
+impl Distance {
+    /// From unit-cube distances and the frame's scale.
+    pub fn new(unit: &[f64], scale: f64) -> Option<Distance> {
+        if unit.is_empty() {
+            return None;
+        }
+        let mut sorted: Vec<f64> = unit.iter().map(|d| d * scale).collect();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let rms = (sorted.iter().map(|d| d * d).sum::<f64>() / sorted.len() as f64).sqrt();
+        let rank = ((0.95 * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+        Some(Distance {
+            rms,
+            max: *sorted.last().unwrap(),
+            p95: sorted[rank - 1],
+        })
+    }
+}
+
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct ParamError {
     pub rms: f64,
@@ -78,6 +112,9 @@ pub struct DiagnosticsOut {
     pub edges: usize,
     pub fallbacks: usize,
     pub postprocess_fallbacks: usize,
+    /// Inner holes of a detected boundary (their points stay interior).
+    #[serde(default)]
+    pub holes: usize,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
@@ -106,6 +143,20 @@ impl SurfaceOut {
             knots_u: s.u.knots,
             knots_v: s.v.knots,
             control_points: s.control,
+        }
+    }
+}
+
+impl SurfaceOut {
+    /// The surface as the fit module holds it (caller's coordinates), for evaluation and the
+    /// CAD writers.
+    pub fn to_surface(&self) -> Surface {
+        use crate::fit::KnotVector;
+        Surface {
+            kind: if self.kind == "bezier" { SurfaceKind::Bezier } else { SurfaceKind::BSpline },
+            u: KnotVector { degree: self.degree[0], knots: self.knots_u.clone() },
+            v: KnotVector { degree: self.degree[1], knots: self.knots_v.clone() },
+            control: self.control_points.clone(),
         }
     }
 }
@@ -157,6 +208,7 @@ impl From<Diagnostics> for DiagnosticsOut {
             edges: d.edges,
             fallbacks: d.fallbacks,
             postprocess_fallbacks: d.postprocess_fallbacks,
+            holes: 0,
         }
     }
 }
@@ -193,6 +245,10 @@ impl Response {
             max_error: outcome.max_error,
             closest_mse: outcome.closest_mse,
             closest_max_error: outcome.closest_max_error,
+            distance: outcome
+                .closest_distances
+                .as_deref()
+                .and_then(|d| Distance::new(d, frame.scale)),
             correction: outcome.correction.map(|h| CorrectionOut {
                 iterations: h.len(),
                 closest_mse: h,
@@ -202,6 +258,7 @@ impl Response {
             radius,
             postprocess,
             fit: fit.map(FitOut::new),
+            boundary: None,
             diagnostics: outcome.diagnostics.into(),
             timings_ms: outcome.timings.into(),
         }
@@ -238,6 +295,8 @@ impl Response {
             ("max_error", self.max_error),
             ("closest_mse", self.closest_mse),
             ("closest_max_error", self.closest_max_error),
+            ("distance.rms", self.distance.map(|d| d.rms)),
+            ("distance.max", self.distance.map(|d| d.max)),
             ("param_error.rms", self.param_error.map(|e| e.rms)),
             ("param_error.max", self.param_error.map(|e| e.max)),
         ];

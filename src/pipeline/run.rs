@@ -128,6 +128,8 @@ pub struct Outcome {
     /// Closest-point MSE and largest distance (unit-cube frame), if measured.
     pub closest_mse: Option<f64>,
     pub closest_max_error: Option<f64>,
+    /// Every point's distance to its closest point on the surface (unit-cube frame).
+    pub closest_distances: Option<Vec<f64>>,
     /// Closest-point MSE after each kept correction iteration, if correction ran.
     pub correction: Option<Vec<f64>>,
     pub diagnostics: Diagnostics,
@@ -268,6 +270,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
 
     let (mut surface, mut mse, mut max_error) = (None, None, None);
     let (mut closest_mse, mut closest_max_error, mut correction) = (None, None, None);
+    let mut closest_distances = None;
     if let Some(spec) = &options.fit {
         let t = Instant::now();
         let mut s = fit(&cloud.points, &params, spec)?;
@@ -301,6 +304,18 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
             )?;
             closest_mse = Some(corrected.closest_mse);
             closest_max_error = Some(corrected.closest_max_error);
+            closest_distances = Some(
+                corrected
+                    .closest_params
+                    .iter()
+                    .zip(&cloud.points)
+                    .map(|(&uv, p)| {
+                        let q = corrected.surface.eval(uv);
+                        ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2))
+                            .sqrt()
+                    })
+                    .collect(),
+            );
             if options.correction.is_some() {
                 correction = Some(corrected.history);
             }
@@ -321,6 +336,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         max_error,
         closest_mse,
         closest_max_error,
+        closest_distances,
         correction,
         diagnostics,
         timings,

@@ -202,7 +202,7 @@ pub async fn parameterize(
     let request: Request = match input {
         Encoding::Json => Request::from_json(&bytes).map_err(|e| match e {
             JsonError::Malformed(e) => Problem::malformed(format!("invalid JSON request: {e}")),
-            JsonError::Unknown(e) => Problem::from(e),
+            JsonError::Invalid(e) => Problem::from(e),
         })?,
         Encoding::Protobuf => {
             let message = v1::ParameterizeRequest::decode(bytes.as_ref())

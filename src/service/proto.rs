@@ -107,6 +107,17 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
                 .map(|(k, &i)| in_range(i, &format!("boundary.indices[{k}]")))
                 .collect::<Result<_, _>>()?,
             uv: pairs(&boundary.uv, "boundary.uv")?,
+            corners: match boundary.corners.len() {
+                0 => None,
+                4 => {
+                    let mut c = [0; 4];
+                    for (k, &i) in boundary.corners.iter().enumerate() {
+                        c[k] = in_range(i, &format!("boundary.corners[{k}]"))?;
+                    }
+                    Some(c)
+                }
+                n => return Err(format!("boundary.corners has {n} entries; give 4 or none")),
+            },
         },
         method,
         model: r.model.filter(|m| !m.is_empty()),
@@ -137,6 +148,7 @@ pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
         boundary: Some(v1::Boundary {
             indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
             uv: r.boundary.uv.iter().flatten().copied().collect(),
+            corners: r.boundary.corners.iter().flatten().map(|&i| i as u64).collect(),
         }),
         method: method.into(),
         true_uv: r.true_uv.iter().flatten().flatten().copied().collect(),
@@ -187,6 +199,7 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             edges: r.diagnostics.edges as u64,
             fallbacks: r.diagnostics.fallbacks as u64,
             postprocess_fallbacks: r.diagnostics.postprocess_fallbacks as u64,
+            holes: r.diagnostics.holes as u64,
         }),
         timings_ms: Some(v1::Timings {
             graph: r.timings_ms.graph,
@@ -196,6 +209,13 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             fit: r.timings_ms.fit,
             correction: r.timings_ms.correction,
             total: r.timings_ms.total,
+        }),
+        boundary: r.boundary.as_ref().map(|b| v1::BoundaryUsed {
+            indices: b.indices.iter().map(|&i| i as u64).collect(),
+            uv: b.uv.iter().flatten().copied().collect(),
+            corners: b.corners.iter().flatten().map(|&i| i as u64).collect(),
+            detected: b.detected,
+            holes: b.holes as u64,
         }),
     }
 }
