@@ -8,7 +8,8 @@ use super::state::AppState;
 use crate::pipeline::request::JsonError;
 use crate::pipeline::{Bounds, Request, Response as PipelineResponse, parameterize_bounded};
 use axum::body::{Body, Bytes};
-use axum::extract::{Path, State};
+use crate::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
+use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use prost::Message;
@@ -21,10 +22,20 @@ pub const OPENAPI: &str = include_str!("../../openapi.yaml");
 
 const PROTOBUF: &str = "application/protobuf";
 
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Clone, PartialEq, Eq)]
 enum Encoding {
     Json,
     Protobuf,
+    /// `multipart/form-data` with this boundary: a `cloud` file part and an `options` part.
+    Multipart(String),
+}
+
+/// What the answer is: the response message, or a file made from it.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Answer {
+    Json,
+    Protobuf,
+    File(AnswerFormat),
 }
 
 fn is_protobuf(media: &str) -> bool {
@@ -55,21 +66,92 @@ fn request_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
         Ok(Encoding::Json)
     } else if is_protobuf(&media) {
         Ok(Encoding::Protobuf)
+    } else if media == "multipart/form-data" {
+        let boundary = multer::parse_boundary(value.to_str().unwrap_or("")).map_err(|e| {
+            Problem::malformed(format!("Content-Type multipart/form-data without a usable boundary: {e}"))
+                .with_field("Content-Type")
+        })?;
+        Ok(Encoding::Multipart(boundary))
     } else {
         Err(Problem::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
             "unsupported-media-type",
             "Unsupported media type",
-            format!("Content-Type {media} is not application/json or {PROTOBUF}"),
+            format!(
+                "Content-Type {} is not application/json, {PROTOBUF} or multipart/form-data",
+                crate::error::truncated(&media)
+            ),
         )
         .with_field("Content-Type"))
     }
 }
 
-/// The answer's encoding from Accept: protobuf if it is named before JSON, JSON otherwise.
-fn response_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
+/// The request of a `multipart/form-data` body: the `cloud` part (a point file, its format
+/// from the part's file name or content type, or a request JSON) and the optional `options`
+/// part (a JSON object of the other request fields).
+async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Problem> {
+    let stream = futures_util::stream::once(async move { Ok::<Bytes, std::convert::Infallible>(bytes) });
+    let mut form = multer::Multipart::new(stream, boundary);
+    let mut cloud: Option<(Option<PointFormat>, Bytes)> = None;
+    let mut options: Option<Bytes> = None;
+    let bad = |m: String| Problem::malformed(m).with_field("body");
+    while let Some(field) = form
+        .next_field()
+        .await
+        .map_err(|e| bad(format!("invalid multipart/form-data body: {e}")))?
+    {
+        let name = field.name().unwrap_or("").to_string();
+        match name.as_str() {
+            "cloud" => {
+                let file_name = field.file_name().unwrap_or("").to_string();
+                let content_type = field.content_type().map(|m| m.essence_str().to_string());
+                let format = if file_name.to_ascii_lowercase().ends_with(".json")
+                    || content_type.as_deref() == Some("application/json")
+                {
+                    None
+                } else {
+                    let format = PointFormat::from_name(&file_name)
+                        .or_else(|| content_type.as_deref().and_then(PointFormat::from_content_type));
+                    match format {
+                        Some(f) => Some(f),
+                        None => {
+                            let named = if file_name.is_empty() {
+                                format!("content type {}", content_type.as_deref().unwrap_or("(none)"))
+                            } else {
+                                format!("file name {file_name:?}")
+                            };
+                            return Err(Problem::from(crate::Error::UnknownFormat { name: named }));
+                        }
+                    }
+                };
+                let data = field.bytes().await.map_err(|e| bad(format!("the cloud part cannot be read: {e}")))?;
+                cloud = Some((format, data));
+            }
+            "options" => {
+                options = Some(field.bytes().await.map_err(|e| bad(format!("the options part cannot be read: {e}")))?);
+            }
+            other => {
+                return Err(bad(format!(
+                    "unknown form part {:?}; send `cloud` (a point file) and optionally `options` (JSON)",
+                    crate::error::truncated(other)
+                )));
+            }
+        }
+    }
+    let Some((format, data)) = cloud else {
+        return Err(bad("the form has no `cloud` part; send the point file as `cloud`".into()));
+    };
+    request_from_file(&data, format, options.as_deref().unwrap_or(b"")).map_err(|e| match e {
+        JsonError::Malformed(e) => Problem::malformed(format!("invalid options: {e}")).with_field("options"),
+        JsonError::Invalid(e) => Problem::from(e),
+    })
+}
+
+/// The answer from Accept: the first media type it names that this endpoint can give
+/// (JSON, protobuf, or a file: STEP, IGES, OBJ, STL, CSV); none named, JSON.
+fn response_encoding(headers: &HeaderMap) -> Result<Answer, Problem> {
     let Some(value) = headers.get(header::ACCEPT) else {
-        return Ok(Encoding::Json);
+        return Ok(Answer::Json);
     };
     let value = value.to_str().unwrap_or("");
     for part in value.split(',') {
@@ -82,21 +164,28 @@ fn response_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
             continue;
         }
         if is_protobuf(&media) {
-            return Ok(Encoding::Protobuf);
+            return Ok(Answer::Protobuf);
+        }
+        if let Some(format) = AnswerFormat::from_media_type(&media) {
+            return Ok(Answer::File(format));
         }
         if media == "application/json"
             || media == "application/*"
             || media == "*/*"
             || media.ends_with("+json")
         {
-            return Ok(Encoding::Json);
+            return Ok(Answer::Json);
         }
     }
     Err(Problem::new(
         StatusCode::NOT_ACCEPTABLE,
         "not-acceptable",
         "Not acceptable",
-        format!("Accept {value} names neither application/json nor {PROTOBUF}"),
+        format!(
+            "Accept {} names none of application/json, {PROTOBUF}, {}",
+            crate::error::truncated(value),
+            AnswerFormat::ALL.map(|f| f.media_type()).join(", ")
+        ),
     )
     .with_field("Accept"))
 }
@@ -153,12 +242,14 @@ fn too_large(limit: usize) -> Problem {
 /// `POST /v1/parameterize`.
 pub async fn parameterize(
     State(state): State<Arc<AppState>>,
+    RawQuery(query): RawQuery,
     headers: HeaderMap,
     body: Body,
 ) -> Result<Response, Problem> {
     let limits = state.limits.clone();
     let input = request_encoding(&headers)?;
     let output = response_encoding(&headers)?;
+    let resolution = resolution(query.as_deref())?;
     if let Some(len) = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
@@ -209,6 +300,7 @@ pub async fn parameterize(
                 .map_err(|e| Problem::malformed(format!("invalid protobuf request: {e}")))?;
             request_from_proto(message).map_err(Problem::malformed)?
         }
+        Encoding::Multipart(boundary) => multipart_request(bytes, boundary).await?,
     };
     if request.points.len() > limits.max_points {
         return Err(Problem::new(
@@ -234,13 +326,82 @@ pub async fn parameterize(
                     cancel,
                     memory: Some(memory),
                 };
-                parameterize_bounded(&request, &models, bounds)
+                let response = parameterize_bounded(&request, &models, bounds)?;
+                let file = match output {
+                    Answer::File(format) => Some(write_answer(format, &response, &request.points, resolution)?),
+                    _ => None,
+                };
+                Ok::<_, crate::Error>((response, file))
             })
             .await
     };
-    let response = result?.map_err(Problem::from)?;
+    let (response, file) = result?.map_err(Problem::from)?;
     observe_stages(&state, &response);
-    Ok(encode(&response, output))
+    Ok(match (output, file) {
+        (Answer::File(format), Some(file)) => file_answer(&response, format, file),
+        (Answer::Protobuf, _) => encode(&response, Encoding::Protobuf),
+        _ => encode(&response, Encoding::Json),
+    })
+}
+
+/// `resolution` from the query string (the only parameter this endpoint takes): the mesh
+/// grid of OBJ and STL answers.
+fn resolution(query: Option<&str>) -> Result<Option<usize>, Problem> {
+    let mut resolution = None;
+    for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
+        let (key, value) = pair.split_once('=').unwrap_or((pair, ""));
+        if key != "resolution" {
+            return Err(Problem::malformed(format!(
+                "unknown query parameter {:?}; the only one is `resolution`",
+                crate::error::truncated(key)
+            ))
+            .with_field(key));
+        }
+        let n: usize = value
+            .parse()
+            .ok()
+            .filter(|n| (1..=crate::formats::mesh::MAX_RESOLUTION).contains(n))
+            .ok_or_else(|| {
+                Problem::malformed(format!(
+                    "resolution must be an integer in 1..={}, got {:?}",
+                    crate::formats::mesh::MAX_RESOLUTION,
+                    crate::error::truncated(value)
+                ))
+                .with_field("resolution")
+            })?;
+        resolution = Some(n);
+    }
+    Ok(resolution)
+}
+
+/// A file answer, with the fit's figures in headers for clients that cannot read them from
+/// the file: `Pargcn-Closest-Mse` (unit cube), `Pargcn-Distance-Rms` and `-Max` (caller's
+/// units), `Pargcn-Radius`.
+fn file_answer(r: &PipelineResponse, format: AnswerFormat, file: Vec<u8>) -> Response {
+    let mut response = (
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static(format.media_type())),
+        ],
+        file,
+    )
+        .into_response();
+    let headers = response.headers_mut();
+    let disposition = format!("attachment; filename=\"surface.{}\"", format.extension());
+    if let Ok(v) = HeaderValue::from_str(&disposition) {
+        headers.insert(header::CONTENT_DISPOSITION, v);
+    }
+    let figures = [
+        ("pargcn-closest-mse", r.closest_mse),
+        ("pargcn-distance-rms", r.distance.map(|d| d.rms)),
+        ("pargcn-distance-max", r.distance.map(|d| d.max)),
+        ("pargcn-radius", Some(r.radius)),
+    ];
+    for (name, value) in figures {
+        if let Some(v) = value.and_then(|v| HeaderValue::from_str(&format!("{v:e}")).ok()) {
+            headers.insert(name, v);
+        }
+    }
+    response
 }
 
 /// One parameterization in flight for the gauge, left on drop: a request whose client went
@@ -294,7 +455,7 @@ fn encode(r: &PipelineResponse, encoding: Encoding) -> Response {
             )
             .into_response(),
         },
-        Encoding::Protobuf => (
+        _ => (
             [(header::CONTENT_TYPE, HeaderValue::from_static(PROTOBUF))],
             response_to_proto(r).encode_to_vec(),
         )

@@ -185,3 +185,68 @@ fn parse(raw: &[u8]) -> Option<Reply> {
         body,
     })
 }
+
+/// A `multipart/form-data` body of `(name, file name, content type, data)` parts, and its
+/// Content-Type.
+pub fn multipart(parts: &[(&str, Option<&str>, &str, &[u8])]) -> (String, Vec<u8>) {
+    let boundary = "pargcn-test-boundary-7f3a";
+    let mut body = Vec::new();
+    for (name, file, content_type, data) in parts {
+        body.extend_from_slice(format!("--{boundary}\r\n").as_bytes());
+        match file {
+            Some(f) => body.extend_from_slice(
+                format!("Content-Disposition: form-data; name=\"{name}\"; filename=\"{f}\"\r\n")
+                    .as_bytes(),
+            ),
+            None => body.extend_from_slice(
+                format!("Content-Disposition: form-data; name=\"{name}\"\r\n").as_bytes(),
+            ),
+        }
+        body.extend_from_slice(format!("Content-Type: {content_type}\r\n\r\n").as_bytes());
+        body.extend_from_slice(data);
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+/// A case file's points as a binary big-endian PLY with extra vertex properties around the
+/// coordinates and an empty face element: what a scanner's export looks like.
+pub fn scan_ply(points: &[[f64; 3]]) -> Vec<u8> {
+    let mut out = format!(
+        "ply\nformat binary_big_endian 1.0\ncomment a scan\nelement vertex {}\nproperty float intensity\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty list uchar int extra\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n",
+        points.len()
+    )
+    .into_bytes();
+    for p in points {
+        out.extend_from_slice(&0.5f32.to_be_bytes());
+        for c in p {
+            out.extend_from_slice(&c.to_be_bytes());
+        }
+        out.push(200);
+        out.push(1);
+        out.extend_from_slice(&7i32.to_be_bytes());
+    }
+    out
+}
+
+/// The points of a case file under `../shared/cases/real/`.
+pub fn case_points(name: &str) -> Vec<[f64; 3]> {
+    let text =
+        std::fs::read_to_string(root().join(format!("../shared/cases/real/{name}.json"))).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    serde_json::from_value(v["points"].clone()).unwrap()
+}
+
+/// Runs a project setup script under `tests/cad/` and returns what it printed (a path).
+pub fn setup(script: &str) -> String {
+    let out = Command::new(root().join("tests/cad").join(script))
+        .output()
+        .unwrap_or_else(|e| panic!("tests/cad/{script}: {e}"));
+    assert!(
+        out.status.success(),
+        "tests/cad/{script} failed (it installs what this test needs; network access is required the first time):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
