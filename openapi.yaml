@@ -4,7 +4,8 @@ info:
   version: 1.0.0
   summary: Meshless parameterization of scattered point clouds and tensor-product surface fitting.
   description: |
-    POST a point cloud whose boundary points carry known parameters; get back a planar
+    POST a point cloud (JSON, protobuf, or a scan file: PLY, XYZ/PTS/CSV, OBJ, PCD, LAS/LAZ, E57 as
+    multipart/form-data), with or without boundary parameters; get back a planar
     parameterization (one (u, v) per point, in input order), the least-squares surface fitted at
     those parameters (control points in the caller's coordinates) and its error. Errors (`mse`,
     `max_error`, `closest_*`) are measured in the unit-cube frame (subtract the per-axis minimum,
@@ -31,7 +32,10 @@ info:
     key closest to it (`did you mean correction?`); `source` and `description` (the case files'
     metadata) are accepted and ignored. The boundary points must be listed in their order
     along the boundary (either way round): their uv, joined in that order, must form a simple
-    closed polygon, else 422 `boundary-not-simple`. Every number of an answer is finite; an
+    closed polygon, else 422 `boundary-not-simple`. Without `boundary` (or with indices but no
+    uv), the boundary is found: its outer loop, four corners, chord-length uv (the response's
+    `boundary`, `detected: true`); a closed, folded or multi-piece cloud is 422 `not-a-disk` or
+    `several-pieces`. Without `radius`, r = 0.2·√(264/m). Every number of an answer is finite; an
     input whose answer would overflow gets 422 `non-finite-output` instead. Values echoed in
     an error's `detail` are cut to about 1 KiB.
 servers:
@@ -52,6 +56,35 @@ paths:
               type: string
               format: binary
               description: A pargcn.v1.ParameterizeRequest message.
+          multipart/form-data:
+            schema:
+              type: object
+              required: [cloud]
+              properties:
+                cloud:
+                  type: string
+                  format: binary
+                  description: |
+                    A point file; its format from the part's file name (.ply, .xyz, .pts, .txt,
+                    .csv, .obj, .pcd, .las, .laz, .e57) or content type. A `.json` part is a
+                    whole request. A malformed file is a 422 `point-file` naming the line or
+                    byte offset; an unknown format a 400 `unknown-format`.
+                options:
+                  type: string
+                  description: A JSON object of the request's fields other than `points`.
+            encoding:
+              options:
+                contentType: application/json
+      parameters:
+        - name: resolution
+          in: query
+          required: false
+          description: The mesh grid of OBJ and STL answers (resolution² cells, two triangles each).
+          schema:
+            type: integer
+            minimum: 1
+            maximum: 1024
+            default: 64
       responses:
         '200':
           description: The parameters, the fitted surface and its errors.
@@ -64,6 +97,27 @@ paths:
                 type: string
                 format: binary
                 description: A pargcn.v1.ParameterizeResponse message.
+            model/step:
+              schema:
+                type: string
+                description: ISO 10303-21 (AP214), one ADVANCED_FACE on the B_SPLINE_SURFACE_WITH_KNOTS.
+            model/iges:
+              schema:
+                type: string
+                description: IGES 5.3, one entity 128.
+            model/obj:
+              schema:
+                type: string
+                description: A triangulation of the surface with the parameters as vt.
+            model/stl:
+              schema:
+                type: string
+                format: binary
+                description: A binary STL triangulation of the surface.
+            text/csv:
+              schema:
+                type: string
+                description: index,x,y,z,u,v per point, after a comment line naming pargcn.
         '400':
           $ref: '#/components/responses/Problem'
         '406':
@@ -212,7 +266,7 @@ components:
               description: Weight of the thin-plate energy, default 1e-6.
     ParameterizeRequest:
       type: object
-      required: [points, boundary]
+      required: [points]
       additionalProperties: false
       properties:
         source:
@@ -228,8 +282,11 @@ components:
           description: The cloud, caller's coordinates.
         boundary:
           type: object
-          required: [indices, uv]
           additionalProperties: false
+          description: |
+            Absent, or without indices and uv: detected. `indices` without `uv`: those points
+            ordered into a loop and parameterized as a detected boundary is. With `uv`: used as
+            given.
           properties:
             indices:
               type: array
@@ -237,14 +294,24 @@ components:
                 type: integer
                 minimum: 0
               description: |
-                Indices into points of the points with known parameters (at least 3), in
-                their order along the boundary: their uv, joined in this order, must form a
-                simple closed polygon.
+                Indices into points of the boundary points (at least 3 with uv, 4 without), in
+                their order along the boundary when uv are given: their uv, joined in this
+                order, must form a simple closed polygon.
             uv:
               type: array
               items:
                 $ref: '#/components/schemas/Point2'
               description: Their parameters in [0, 1]², one per index.
+            corners:
+              type: array
+              items:
+                type: integer
+                minimum: 0
+              minItems: 4
+              maxItems: 4
+              description: |
+                Without uv: the corner points at uv (0,0), (1,0), (1,1), (0,1), which must lie on
+                the boundary loop in its order (either way round); absent, the sharpest turns.
         method:
           type: string
           enum: [pargcn, lpsp, recd, uniform]
@@ -254,8 +321,7 @@ components:
           description: '`name` or `name@version` (default: the highest version of pargcn-d2).'
         radius:
           type: number
-          default: 0.2
-          description: Radius of the neighbourhood graph, unit-cube frame.
+          description: Radius of the neighbourhood graph, unit-cube frame; absent, 0.2·√(264/m).
         postprocess:
           type: boolean
           default: true
@@ -279,7 +345,7 @@ components:
             boundary:
               type: string
               enum: [fixed, slide]
-              default: fixed
+              description: Default fixed for a given boundary, slide for one whose uv are ours.
         true_uv:
           type: array
           items:
@@ -336,6 +402,42 @@ components:
           description: The same at each point's closest point on the surface.
         closest_max_error:
           type: [number, 'null']
+        distance:
+          type: object
+          required: [rms, max, p95]
+          description: Closest-point distances between the points and the surface, caller's units.
+          properties:
+            rms:
+              type: number
+            max:
+              type: number
+            p95:
+              type: number
+        boundary:
+          type: object
+          required: [indices, uv, detected, holes]
+          description: The boundary the run used.
+          properties:
+            indices:
+              type: array
+              items:
+                type: integer
+            uv:
+              type: array
+              items:
+                $ref: '#/components/schemas/Point2'
+            corners:
+              type: array
+              items:
+                type: integer
+              minItems: 4
+              maxItems: 4
+            detected:
+              type: boolean
+              description: Whether the uv are ours (detected, or the caller's points ordered).
+            holes:
+              type: integer
+              description: Inner holes of a detected boundary (their points stay interior).
         correction:
           type: object
           required: [iterations, closest_mse]
@@ -401,6 +503,8 @@ components:
               description: LPSP rows whose projected ring was open (see the README).
             postprocess_fallbacks:
               type: integer
+            holes:
+              type: integer
         timings_ms:
           type: object
           required: [graph, weights, solve, postprocess, fit, correction, total]
@@ -426,7 +530,7 @@ components:
         type:
           type: string
           description: |
-            urn:pargcn:problem:<kind>. Kinds: malformed-body and unknown-key (400),
+            urn:pargcn:problem:<kind>. Kinds: malformed-body, unknown-key and unknown-format (400),
             not-acceptable (406), body-timeout (408), body-too-large, too-many-points and
             memory-limit (413),
             unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
@@ -434,7 +538,7 @@ components:
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,
             uv-out-of-range, boundary-not-simple, extent-overflow, cut-off-points,
             invalid-option, underdetermined-fit, singular-fit, solve-failed, unknown-model,
-            non-finite-output; 404: not-found, unknown-model; 405: method-not-allowed;
+            non-finite-output, not-a-disk, several-pieces, boundary-corner, point-file; 404: not-found, unknown-model; 405: method-not-allowed;
             500: internal; 503: overloaded, not-ready, method-unavailable, shutting-down;
             504: timeout.
         title:

@@ -219,7 +219,7 @@ fn ascii(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Resu
                 return Err(ReadError::whole(
                     FORMAT,
                     format!(
-                        "the file ends after {instance} of the {} `{}` entries its header declares",
+                        "the file ends after {instance} of the {} `{}` entries its header declares (are the element counts right?)",
                         element.count, element.name
                     ),
                 ));

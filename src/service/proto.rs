@@ -210,6 +210,11 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             correction: r.timings_ms.correction,
             total: r.timings_ms.total,
         }),
+        distance: r.distance.map(|d| v1::Distance {
+            rms: d.rms,
+            max: d.max,
+            p95: d.p95,
+        }),
         boundary: r.boundary.as_ref().map(|b| v1::BoundaryUsed {
             indices: b.indices.iter().map(|&i| i as u64).collect(),
             uv: b.uv.iter().flatten().copied().collect(),
