@@ -52,6 +52,18 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
             let answer: Response = serde_json::from_slice(&reply.body).unwrap();
             let boundary = answer.boundary.as_ref().unwrap();
             assert!(boundary.detected && boundary.corners.is_some());
+            // The targets: half of FreeCAD 0.20 approxSurface's closest-point MSE after
+            // 20 corrections, which also needs no boundary.
+            let target = match (case, *fit_name) {
+                ("shiphull-264", "bezier") => Some(3.45e-6 / 2.0),
+                ("car-1132", "bezier") => Some(1.00e-5 / 2.0),
+                ("car-1132", "bspline") => Some(1.86e-8 / 2.0),
+                _ => None,
+            };
+            if let Some(target) = target {
+                let got = answer.closest_mse.unwrap();
+                assert!(got <= target, "{case} {fit_name}: closest MSE {got:e} above {target:e}");
+            }
             let surface = answer.surface.as_ref().unwrap().to_surface();
             let grid: Vec<[f64; 2]> = (0..=10)
                 .flat_map(|j| (0..=10).map(move |i| [i as f64 / 10.0, j as f64 / 10.0]))
@@ -103,4 +115,24 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(report.lines().filter(|l| l.starts_with("ok ")).count(), 16);
+}
+
+#[test]
+fn the_freecad_plugin_imports_the_answer_as_one_valid_face() {
+    let lib = setup("setup-freecad.sh");
+    let server = Server::start(&[]);
+    let out = std::process::Command::new("python3")
+        .arg(root().join("tests/cad/freecad_check.py"))
+        .arg(&lib)
+        .arg(format!("http://{}", server.addr))
+        .arg(root().join("../shared/cases/real/shiphull-264.json"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    assert!(
+        out.status.success() && stdout.contains("ok: one valid face"),
+        "the FreeCAD plugin check failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -111,6 +111,7 @@ fn protobuf_and_gzip() {
                 .map(|&i| i as u64)
                 .collect(),
             uv: request_json.boundary.uv.iter().flatten().copied().collect(),
+            corners: vec![],
         }),
         method: "lpsp".into(),
         ..Default::default()
@@ -238,6 +239,7 @@ fn bad_inputs_get_their_status_and_type() {
         boundary: Some(pargcn::service::proto::v1::Boundary {
             indices: vec![0, 1, 2],
             uv: vec![0., 0., 1., 0., 1., 1.],
+            corners: vec![],
         }),
         method: "lpsp".into(),
         ..Default::default()

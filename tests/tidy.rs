@@ -54,6 +54,9 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
         "crate::pipeline",
         "crate::eval",
         "crate::bench",
+        "crate::formats",
+        "las::",
+        "e57::",
     ];
     for stage in ["src/geometry", "src/fit", "src/synth"] {
         let mut files = Vec::new();
@@ -127,8 +130,8 @@ fn the_service_knows_nothing_of_how_a_weight_is_computed() {
         ],
     );
     assert!(hits.is_empty(), "{hits:#?}");
-    // The model and the trainer know no HTTP.
-    for stage in ["src/model", "src/train"] {
+    // The model, the trainer and the file formats know no HTTP.
+    for stage in ["src/model", "src/train", "src/formats"] {
         let hits = mentions(
             stage,
             &["axum", "tokio", "hyper", "tower", "crate::service"],

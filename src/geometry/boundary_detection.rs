@@ -5,7 +5,7 @@
 //! characterizing the shape of a set of points in the plane"): the cloud is projected onto its
 //! least-squares plane and Delaunay-triangulated, and boundary triangles are peeled off,
 //! longest boundary edge first (by its 3D length), while that edge is longer than 1.6 times
-//! the local spacing at both its ends (the mean length of the triangulation's edges there)
+//! the local spacing at both its ends (the median length of the triangulation's edges there)
 //! and the triangle's third vertex is not yet on the boundary. The second condition keeps
 //! the region a simple polygon, so the result is always one closed loop without repeated
 //! vertices; the first makes a boundary edge that skips a sample a gap to peel, and one
@@ -15,10 +15,15 @@
 //! The projection must be one-to-one for this to mean anything: the method is for open,
 //! disk-like patches that are height fields over their best-fit plane, which is what a
 //! tensor-product patch fitted to the cloud can represent anyway. A closed or folded cloud
-//! shows itself as triangles that join distant layers (3D edges beyond the radius) across
-//! much of the triangulation, and is refused with the share it found; a cloud in several
+//! shows itself as triangles that join distant layers (3D circumradius beyond the radius)
+//! across much of the triangulation, and is refused with the share it found; a cloud in several
 //! pieces (its radius graph is not connected) is refused with the number of pieces. Inner holes are components of such long triangles away from the loop;
 //! they stay interior and are counted.
+//!
+//! The χ-shape's loop is then refined ([`refine`]) to the points near it whose neighbours, seen
+//! in their tangent plane, leave an angular gap of more than 162°, ordered by their closest
+//! points along the loop: the χ-shape decides the topology (one loop, which way round), the
+//! angular gap which points are on the boundary.
 //!
 //! Corners are the loop's four sharpest turns, measured between chords that reach 1/32 of
 //! the perimeter either way, no two closer than 1/8 of the perimeter along the loop. The loop
@@ -30,7 +35,9 @@
 use super::delaunay::Triangulation;
 use super::least_squares_plane::Plane;
 use crate::error::{Error, Result};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::collections::{BinaryHeap, HashMap};
+use std::num::NonZero;
 
 /// A boundary found for a cloud: the loop from corner 0, counter-clockwise, with its uv.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,6 +53,16 @@ pub struct DetectedBoundary {
 /// The share of the triangulation that may join distant layers before the cloud counts as
 /// closed or folded.
 const MAX_LAYER_SHARE: f64 = 0.25;
+/// The angular gap beyond which a point near the χ-shape's loop is a boundary point (162°: at
+/// most about 0.16 of its neighbourhood's reach inside the boundary). Measured on both case
+/// clouds: the closest-point MSE after correction is flat for 150°–162° and 24–32 neighbours,
+/// and degrades below 20 neighbours. Keeping χ-shape vertices with smaller gaps (down to 90°)
+/// puts interior points near the hull's corners on the loop. The price: a notch narrower than
+/// about two neighbourhood reaches has its inner corners cut (their points, which see the
+/// other wall, stay interior).
+const BOUNDARY_GAP: f64 = 0.9 * std::f64::consts::PI;
+/// The neighbours whose directions give a point's angular gap.
+const GAP_NEIGHBOURS: usize = 24;
 /// The most boundary points [`detect`] orders when the caller gives them without uv.
 pub const MAX_ORDERED: usize = 5000;
 
@@ -114,7 +131,11 @@ impl Ord for Length {
 
 /// The χ-shape's loop (counter-clockwise in the plane), and the number of inner holes.
 fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Vec<usize>, usize)> {
-    pieces(points, radius)?;
+    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(points).map_err(|e| Error::InvalidOption {
+        field: "points",
+        reason: e.to_string(),
+    })?;
+    pieces(points, &tree, radius)?;
     let tri = Triangulation::new(flat.iter().copied()).map_err(|e| Error::NotADisk {
         reason: format!("point {} cannot be triangulated in the best-fit plane", e.vertex),
     })?;
@@ -194,14 +215,14 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
     let open: Vec<bool> = triangles
         .iter()
         .enumerate()
-        .map(|(t, v)| alive[t] && (0..3).any(|k| len(v[k], v[(k + 1) % 3]) > radius))
+        .map(|(t, v)| alive[t] && circumradius(v.map(|i| points[i as usize])) > radius)
         .collect();
     let kept = alive.iter().filter(|&&a| a).count();
     let open_count = open.iter().filter(|&&o| o).count();
     if open_count as f64 > MAX_LAYER_SHARE * kept as f64 {
         return Err(Error::NotADisk {
             reason: format!(
-                "{open_count} of its {kept} triangles join points farther apart than the radius {radius:.3}: \
+                "{open_count} of its {kept} triangles span gaps wider than the radius {radius:.3}: \
                  the cloud is closed, or folds over its best-fit plane, so it has no single outer boundary"
             ),
         });
@@ -233,38 +254,144 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
         }
         holes += (!touches_loop) as usize;
     }
-    Ok((lp, holes))
+    Ok((refine(points, &tree, lp), holes))
+}
+
+/// The radius of a triangle's circumcircle (in 3D): a Delaunay triangle's circumcircle is
+/// empty, so one wider than the radius graph's neighbourhood is a gap in the sampling.
+fn circumradius(p: [[f64; 3]; 3]) -> f64 {
+    let (a, b, c) = (dist(p[1], p[2]), dist(p[0], p[2]), dist(p[0], p[1]));
+    let s = (a + b + c) / 2.0;
+    let area = (s * (s - a) * (s - b) * (s - c)).max(0.0).sqrt();
+    if area > 0.0 { a * b * c / (4.0 * area) } else { f64::INFINITY }
+}
+
+/// A point's largest angular gap between its nearest neighbours, seen in their tangent plane:
+/// about π on a boundary, 3π/2 at a corner, small inside.
+fn angular_gap(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, i: usize) -> f64 {
+    let near: Vec<usize> = tree
+        .query(&points[i])
+        .nearest_n::<SquaredEuclidean<f64>>(NonZero::new(GAP_NEIGHBOURS + 1).unwrap())
+        .execute()
+        .iter()
+        .map(|r| r.item as usize)
+        .filter(|&j| j != i)
+        .collect();
+    if near.len() < 3 {
+        return std::f64::consts::TAU;
+    }
+    let plane = Plane::fit(near.iter().map(|&j| points[j]).chain(std::iter::once(points[i])));
+    let p = points[i];
+    let mut angles: Vec<f64> = near
+        .iter()
+        .map(|&j| {
+            let d = [points[j][0] - p[0], points[j][1] - p[1], points[j][2] - p[2]];
+            let x = d[0] * plane.e1[0] + d[1] * plane.e1[1] + d[2] * plane.e1[2];
+            let y = d[0] * plane.e2[0] + d[1] * plane.e2[1] + d[2] * plane.e2[2];
+            y.atan2(x)
+        })
+        .collect();
+    angles.sort_unstable_by(f64::total_cmp);
+    let wrap = angles[0] + std::f64::consts::TAU - angles[angles.len() - 1];
+    angles.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max)
+}
+
+/// The χ-shape's loop made to run through the cloud's true boundary points: of the loop and
+/// its vertices' nearest neighbours, those whose angular gap exceeds [`BOUNDARY_GAP`], in the
+/// order of their closest points along the loop.
+///
+/// The χ-shape alone goes wrong where the boundary is sampled more coarsely than the interior
+/// next to it (every scan whose edge was traced separately, both case clouds): an interior
+/// point just inside a concave stretch of the projected boundary is on the loop, and a
+/// boundary point behind it is not. The angular gap tells them apart in 3D. The χ-shape loop
+/// is kept when fewer than half its vertices would survive.
+fn refine(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, lp: Vec<usize>) -> Vec<usize> {
+    let n = lp.len();
+    let mut arc = vec![0.0; n + 1];
+    for k in 0..n {
+        arc[k + 1] = arc[k] + dist(points[lp[k]], points[lp[(k + 1) % n]]);
+    }
+    let mut position: HashMap<usize, f64> = HashMap::new();
+    let place = |q: usize, k: usize| {
+        // q's closest point on the loop's two edges at vertex k, as an arc length.
+        let p = points[q];
+        let mut best = (dist(p, points[lp[k]]), arc[k]);
+        for (a, b, start) in [((k + n - 1) % n, k, if k == 0 { arc[n - 1] } else { arc[k - 1] }), (k, (k + 1) % n, arc[k])] {
+            let (pa, pb) = (points[lp[a]], points[lp[b]]);
+            let e = [pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]];
+            let l2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+            if l2 == 0.0 {
+                continue;
+            }
+            let t = (((p[0] - pa[0]) * e[0] + (p[1] - pa[1]) * e[1] + (p[2] - pa[2]) * e[2]) / l2).clamp(0.0, 1.0);
+            let c = [pa[0] + t * e[0], pa[1] + t * e[1], pa[2] + t * e[2]];
+            let d = dist(p, c);
+            if d < best.0 {
+                best = (d, start + t * l2.sqrt());
+            }
+        }
+        best
+    };
+    let mut nearest: HashMap<usize, (f64, f64)> = HashMap::new();
+    for (k, &v) in lp.iter().enumerate() {
+        nearest.insert(v, (0.0, arc[k]));
+        let near = tree
+            .query(&points[v])
+            .nearest_n::<SquaredEuclidean<f64>>(NonZero::new(GAP_NEIGHBOURS + 1).unwrap())
+            .execute();
+        for r in near {
+            let q = r.item as usize;
+            let (d, s) = place(q, k);
+            let entry = nearest.entry(q).or_insert((f64::INFINITY, 0.0));
+            if d < entry.0 {
+                *entry = (d, s);
+            }
+        }
+    }
+    for (q, (_, s)) in nearest {
+        if angular_gap(points, tree, q) > BOUNDARY_GAP {
+            position.insert(q, s);
+        }
+    }
+    if position.len() * 2 < n || position.len() < 4 {
+        return lp;
+    }
+    let mut refined: Vec<(f64, usize)> = position.into_iter().map(|(q, s)| (s, q)).collect();
+    refined.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    refined.into_iter().map(|(_, q)| q).collect()
 }
 
 /// How much longer than the edges around its ends a boundary edge must be to be peeled.
 const PEEL_RATIO: f64 = 1.6;
 
-/// The mean 3D length of the triangulation's edges at each vertex: the local sampling
-/// spacing, against which a boundary edge counts as a gap or as a side.
+/// The median 3D length of the triangulation's edges at each vertex: the local sampling
+/// spacing, against which a boundary edge counts as a gap or as a side. (The median, since the
+/// few long edges a vertex has across a notch or the hull must not count as its spacing.)
 fn local_spacing(m: usize, triangles: &[[u32; 3]], len: &dyn Fn(u32, u32) -> f64) -> Vec<f64> {
-    let mut sum = vec![0.0; m];
-    let mut count = vec![0u32; m];
+    let mut incident: Vec<Vec<f64>> = vec![Vec::new(); m];
     for v in triangles {
         for k in 0..3 {
             let (a, b) = (v[k], v[(k + 1) % 3]);
             let l = len(a, b);
-            for x in [a, b] {
-                sum[x as usize] += l;
-                count[x as usize] += 1;
-            }
+            incident[a as usize].push(l);
+            incident[b as usize].push(l);
         }
     }
-    sum.iter().zip(&count).map(|(s, &c)| if c > 0 { s / c as f64 } else { 0.0 }).collect()
+    incident
+        .into_iter()
+        .map(|mut e| {
+            if e.is_empty() {
+                return 0.0;
+            }
+            let mid = e.len() / 2;
+            *e.select_nth_unstable_by(mid, f64::total_cmp).1
+        })
+        .collect()
 }
 
 /// Refuses a cloud that the radius does not connect (union-find over its radius graph).
-fn pieces(points: &[[f64; 3]], radius: f64) -> Result<()> {
-    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+fn pieces(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, radius: f64) -> Result<()> {
     let m = points.len();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(points).map_err(|e| Error::InvalidOption {
-        field: "points",
-        reason: e.to_string(),
-    })?;
     fn root(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
             parent[x as usize] = parent[parent[x as usize] as usize];
@@ -578,15 +705,16 @@ mod tests {
         let pts: Vec<[f64; 3]> = grid(n, |_, _| 0.0)
             .into_iter()
             .filter(|p| {
-                let notch = p[0] > 0.4 - 1e-9 && p[0] < 0.6 + 1e-9 && p[1] > 0.7 - 1e-9;
-                let hole = (p[0] - 0.5).powi(2) + (p[1] - 0.3).powi(2) < 0.12f64.powi(2);
+                let notch = p[0] > 0.3 - 1e-9 && p[0] < 0.7 + 1e-9 && p[1] > 0.6 - 1e-9;
+                let hole = (p[0] - 0.5).powi(2) + (p[1] - 0.25).powi(2) < 0.15f64.powi(2);
                 !notch && !hole
             })
             .collect();
-        let d = detect(&pts, 4.0 * h, None, None).unwrap();
+        let d = detect(&pts, 3.0 * h, None, None).unwrap();
         assert_eq!(d.holes, 1);
-        // The notch's floor (y just below 0.7, x in (0.4, 0.6)) is on the loop.
-        assert!(d.indices.iter().any(|&i| (pts[i][0] - 0.5).abs() < 1e-9 && (pts[i][1] - 0.65).abs() < 1e-9));
+        // The notch's floor (y just below 0.6) and its walls are on the loop.
+        let on = |x: f64, y: f64| d.indices.iter().any(|&i| (pts[i][0] - x).abs() < 1e-9 && (pts[i][1] - y).abs() < 1e-9);
+        assert!(on(0.5, 0.55) && on(0.25, 0.8) && on(0.75, 0.8), "{:?}", d.indices);
     }
 
     #[test]
