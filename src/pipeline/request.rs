@@ -386,6 +386,20 @@ impl Request {
             };
             (cloud, used)
         };
+        if let Some(t) = &self.true_uv {
+            if t.len() != self.points.len() {
+                return Err(Error::InvalidOption {
+                    field: "true_uv",
+                    reason: format!("has {} entries for {} points", t.len(), self.points.len()),
+                });
+            }
+            if let Some(i) = t.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+                return Err(Error::InvalidOption {
+                    field: "true_uv",
+                    reason: format!("true_uv[{i}] is not a finite pair"),
+                });
+            }
+        }
         let options = Options {
             method: self.method.method(),
             radius,
