@@ -16,6 +16,7 @@ fn main() {
     };
     let seed = args[2].parse().expect("SEED is an integer");
     let cloud = pargcn::synth::bezier_cloud(&spec, seed);
-    std::fs::write(&args[3], pargcn::formats::ply::write_binary(&cloud.points)).expect("writing the PLY");
+    std::fs::write(&args[3], pargcn::formats::ply::write_binary(&cloud.points))
+        .expect("writing the PLY");
     println!("{} points written to {}", cloud.points.len(), args[3]);
 }

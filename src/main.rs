@@ -3,9 +3,9 @@
 //! computes.
 
 use clap::{Parser, Subcommand};
+use pargcn::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use pargcn::model::checkpoint::{ModelInfo, load, save};
 use pargcn::model::{Models, PargcnConfig};
-use pargcn::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use pargcn::pipeline::{MethodName, parameterize_with};
 use std::io::Read;
 use std::path::PathBuf;
@@ -193,7 +193,10 @@ fn run_parameterize(
         None
     } else {
         Some(PointFormat::from_name(file).ok_or_else(|| {
-            pargcn::Error::UnknownFormat { name: file.to_string() }.to_string()
+            pargcn::Error::UnknownFormat {
+                name: file.to_string(),
+            }
+            .to_string()
         })?)
     };
     let answer = match &output {

@@ -31,7 +31,10 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
     std::fs::create_dir_all(&out_dir).unwrap();
     let fits = [
         ("bezier", json!({"kind": "bezier", "degree": [3, 3]})),
-        ("bspline", json!({"kind": "bspline", "degree": [3, 3], "levels": 4})),
+        (
+            "bspline",
+            json!({"kind": "bspline", "degree": [3, 3], "levels": 4}),
+        ),
     ];
     let mut files = Vec::new();
     for case in ["shiphull-264", "car-1132"] {
@@ -62,7 +65,10 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
             };
             if let Some(target) = target {
                 let got = answer.closest_mse.unwrap();
-                assert!(got <= target, "{case} {fit_name}: closest MSE {got:e} above {target:e}");
+                assert!(
+                    got <= target,
+                    "{case} {fit_name}: closest MSE {got:e} above {target:e}"
+                );
             }
             let surface = answer.surface.as_ref().unwrap().to_surface();
             let grid: Vec<[f64; 2]> = (0..=10)
@@ -80,10 +86,18 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
                 assert_eq!(reply.header("content-type"), Some(accept));
                 // The same run as the JSON answer (the pipeline is deterministic).
                 let mse: f64 = reply.header("pargcn-closest-mse").unwrap().parse().unwrap();
-                assert_eq!(mse, answer.closest_mse.unwrap(), "{case} {fit_name} {accept}");
+                assert_eq!(
+                    mse,
+                    answer.closest_mse.unwrap(),
+                    "{case} {fit_name} {accept}"
+                );
                 if kind == "step" || kind == "iges" {
-                    let head = String::from_utf8_lossy(&reply.body[..reply.body.len().min(2000)]).into_owned();
-                    assert!(head.contains(&format!("pargcn {}", env!("CARGO_PKG_VERSION"))), "{kind} header names pargcn");
+                    let head = String::from_utf8_lossy(&reply.body[..reply.body.len().min(2000)])
+                        .into_owned();
+                    assert!(
+                        head.contains(&format!("pargcn {}", env!("CARGO_PKG_VERSION"))),
+                        "{kind} header names pargcn"
+                    );
                 }
                 let path = out_dir.join(format!("{case}-{fit_name}.{ext}"));
                 std::fs::write(&path, &reply.body).unwrap();

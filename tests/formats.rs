@@ -25,7 +25,11 @@ fn ply_header(format: &str, count: usize, coordinate: &str) -> String {
 
 fn binary_ply(big: bool, double: bool, points: &[[f64; 3]]) -> Vec<u8> {
     let mut out = ply_header(
-        if big { "binary_big_endian" } else { "binary_little_endian" },
+        if big {
+            "binary_big_endian"
+        } else {
+            "binary_little_endian"
+        },
         points.len(),
         if double { "double" } else { "float" },
     )
@@ -67,7 +71,10 @@ fn ply_in_every_encoding_reads_its_vertices_and_skips_the_rest() {
     ascii.push_str("3 0 1 2\n");
     assert_eq!(read(ascii.as_bytes(), PointFormat::Ply).unwrap(), POINTS);
     for big in [false, true] {
-        assert_eq!(read(&binary_ply(big, true, &POINTS), PointFormat::Ply).unwrap(), POINTS);
+        assert_eq!(
+            read(&binary_ply(big, true, &POINTS), PointFormat::Ply).unwrap(),
+            POINTS
+        );
         let single = read(&binary_ply(big, false, &POINTS), PointFormat::Ply).unwrap();
         for (a, b) in single.iter().zip(&POINTS) {
             for k in 0..3 {
@@ -140,7 +147,10 @@ fn text_files_with_headers_comments_separators_and_extra_columns() {
     let pts = "4\n0 0 0 -3 1 2 3\n1.5 -2.25 3.125 -3 1 2 3\n0.001 2000 -7.5 -3 1 2 3\n10 20 30 -3 1 2 3\n";
     assert_eq!(read(pts.as_bytes(), PointFormat::Text).unwrap(), POINTS);
     let semicolons = "0;0;0\n1.5;-2.25;3.125\n0.001;2000;-7.5\n10;20;30\n";
-    assert_eq!(read(semicolons.as_bytes(), PointFormat::Text).unwrap(), POINTS);
+    assert_eq!(
+        read(semicolons.as_bytes(), PointFormat::Text).unwrap(),
+        POINTS
+    );
 
     let e = read(b"1 2 3\n4 5\n", PointFormat::Text).unwrap_err();
     assert_eq!(location(&e), Some(Location::Line(2)), "{e}");
@@ -151,7 +161,12 @@ fn text_files_with_headers_comments_separators_and_extra_columns() {
     assert_eq!(location(&e), Some(Location::Line(2)), "{e}");
     let e = read(b"5\n1 2 3\n", PointFormat::Text).unwrap_err();
     assert!(e.message.contains("says 5"), "{e}");
-    assert!(read(b"", PointFormat::Text).unwrap_err().message.contains("no points"));
+    assert!(
+        read(b"", PointFormat::Text)
+            .unwrap_err()
+            .message
+            .contains("no points")
+    );
     assert!(read(&[0xff, 0xfe, 0, 1], PointFormat::Text).is_err());
 }
 
@@ -161,7 +176,12 @@ fn obj_reads_its_v_lines_only() {
     assert_eq!(read(obj.as_bytes(), PointFormat::Obj).unwrap(), POINTS);
     let e = read(b"v 1 2 3\nv 1 2\n", PointFormat::Obj).unwrap_err();
     assert_eq!(location(&e), Some(Location::Line(2)), "{e}");
-    assert!(read(b"f 1 2 3\n", PointFormat::Obj).unwrap_err().message.contains("no points"));
+    assert!(
+        read(b"f 1 2 3\n", PointFormat::Obj)
+            .unwrap_err()
+            .message
+            .contains("no points")
+    );
 }
 
 fn pcd_header(data: &str, n: usize) -> String {
@@ -186,8 +206,15 @@ fn pcd_ascii_and_binary() {
     }
     assert_eq!(read(&binary, PointFormat::Pcd).unwrap(), POINTS);
     let e = read(&binary[..binary.len() - 5], PointFormat::Pcd).unwrap_err();
-    assert!(matches!(location(&e), Some(Location::Byte(_))) && e.message.contains("truncated"), "{e}");
-    let e = read(pcd_header("binary_compressed", 4).as_bytes(), PointFormat::Pcd).unwrap_err();
+    assert!(
+        matches!(location(&e), Some(Location::Byte(_))) && e.message.contains("truncated"),
+        "{e}"
+    );
+    let e = read(
+        pcd_header("binary_compressed", 4).as_bytes(),
+        PointFormat::Pcd,
+    )
+    .unwrap_err();
     assert_eq!(location(&e), Some(Location::Line(11)), "{e}");
     let mut short = pcd_header("ascii", 2);
     short.push_str("1 2 3 4\n1 2 3\n");
@@ -201,22 +228,39 @@ fn las_and_laz_apply_scale_and_offset() {
         let mut builder = las::Builder::from((1, 4));
         builder.point_format.is_compressed = compressed;
         builder.transforms = las::Vector {
-            x: las::Transform { scale: 0.001, offset: 100.0 },
-            y: las::Transform { scale: 0.001, offset: -50.0 },
-            z: las::Transform { scale: 0.0005, offset: 0.0 },
+            x: las::Transform {
+                scale: 0.001,
+                offset: 100.0,
+            },
+            y: las::Transform {
+                scale: 0.001,
+                offset: -50.0,
+            },
+            z: las::Transform {
+                scale: 0.0005,
+                offset: 0.0,
+            },
         };
         let header = builder.into_header().unwrap();
         let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header).unwrap();
         for p in POINTS {
             writer
-                .write_point(las::Point { x: p[0], y: p[1], z: p[2], ..Default::default() })
+                .write_point(las::Point {
+                    x: p[0],
+                    y: p[1],
+                    z: p[2],
+                    ..Default::default()
+                })
                 .unwrap();
         }
         let bytes = writer.into_inner().unwrap().into_inner();
         let got = read(&bytes, PointFormat::Las).unwrap();
         for (a, b) in got.iter().zip(&POINTS) {
             for k in 0..3 {
-                assert!((a[k] - b[k]).abs() < 1e-3, "{a:?} {b:?} (compressed {compressed})");
+                assert!(
+                    (a[k] - b[k]).abs() < 1e-3,
+                    "{a:?} {b:?} (compressed {compressed})"
+                );
             }
         }
         // A file cut inside its point records.
@@ -232,10 +276,15 @@ fn e57_reads_the_first_scan() {
     let mut bytes = std::io::Cursor::new(Vec::new());
     {
         let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
-        let prototype = vec![Record::CARTESIAN_X_F64, Record::CARTESIAN_Y_F64, Record::CARTESIAN_Z_F64];
+        let prototype = vec![
+            Record::CARTESIAN_X_F64,
+            Record::CARTESIAN_Y_F64,
+            Record::CARTESIAN_Z_F64,
+        ];
         let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
         for p in POINTS {
-            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect()).unwrap();
+            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
+                .unwrap();
         }
         scan.finalize().unwrap();
         writer.finalize().unwrap();
@@ -263,38 +312,92 @@ fn formats_are_known_by_extension_and_content_type() {
     }
     assert_eq!(PointFormat::from_name("scan.stl"), None);
     assert_eq!(PointFormat::from_name("scan"), None);
-    assert_eq!(PointFormat::from_content_type("text/csv; charset=utf-8"), Some(PointFormat::Text));
+    assert_eq!(
+        PointFormat::from_content_type("text/csv; charset=utf-8"),
+        Some(PointFormat::Text)
+    );
 }
 
 #[test]
 fn malformed_files_over_http_are_4xx_naming_the_place_and_the_server_stays_up() {
     let server = common::Server::start(&[]);
     let post = |file: &str, data: &[u8]| {
-        let (content_type, body) = common::multipart(&[("cloud", Some(file), "application/octet-stream", data)]);
-        common::request(&server.addr, "POST", "/v1/parameterize", &[("Content-Type", &content_type)], &body)
+        let (content_type, body) =
+            common::multipart(&[("cloud", Some(file), "application/octet-stream", data)]);
+        common::request(
+            &server.addr,
+            "POST",
+            "/v1/parameterize",
+            &[("Content-Type", &content_type)],
+            &body,
+        )
     };
     let good = binary_ply(false, true, &POINTS);
     let cases: Vec<(&str, Vec<u8>, u16, &str, &str)> = vec![
-        ("scan.ply", good[..good.len() - 30].to_vec(), 422, "point-file", "byte"),
-        ("scan.xyz", b"1 2 3\n4 5\n".to_vec(), 422, "point-file", "line 2"),
-        ("scan.xyz", b"1 2 3\n4 nan 5\n".to_vec(), 422, "point-file", "line 2"),
+        (
+            "scan.ply",
+            good[..good.len() - 30].to_vec(),
+            422,
+            "point-file",
+            "byte",
+        ),
+        (
+            "scan.xyz",
+            b"1 2 3\n4 5\n".to_vec(),
+            422,
+            "point-file",
+            "line 2",
+        ),
+        (
+            "scan.xyz",
+            b"1 2 3\n4 nan 5\n".to_vec(),
+            422,
+            "point-file",
+            "line 2",
+        ),
         ("scan.ply", Vec::new(), 422, "point-file", "line 1"),
         ("scan.xyz", Vec::new(), 422, "point-file", "no points"),
-        ("scan.stl", b"solid".to_vec(), 400, "unknown-format", "scan.stl"),
+        (
+            "scan.stl",
+            b"solid".to_vec(),
+            400,
+            "unknown-format",
+            "scan.stl",
+        ),
     ];
     for (file, data, status, kind, place) in cases {
         let reply = post(file, &data);
         assert_eq!(reply.status, status, "{file}: {}", reply.text());
         let problem = reply.json();
-        assert_eq!(problem["type"], format!("urn:pargcn:problem:{kind}"), "{problem}");
-        assert!(problem["detail"].as_str().unwrap().contains(place), "{problem}");
+        assert_eq!(
+            problem["type"],
+            format!("urn:pargcn:problem:{kind}"),
+            "{problem}"
+        );
+        assert!(
+            problem["detail"].as_str().unwrap().contains(place),
+            "{problem}"
+        );
     }
     // A form without its cloud, and with an unknown part.
     let (content_type, body) = common::multipart(&[("options", None, "application/json", b"{}")]);
-    let reply = common::request(&server.addr, "POST", "/v1/parameterize", &[("Content-Type", &content_type)], &body);
+    let reply = common::request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[("Content-Type", &content_type)],
+        &body,
+    );
     assert_eq!(reply.status, 400, "{}", reply.text());
-    let (content_type, body) = common::multipart(&[("clouds", Some("a.xyz"), "text/plain", b"1 2 3")]);
-    let reply = common::request(&server.addr, "POST", "/v1/parameterize", &[("Content-Type", &content_type)], &body);
+    let (content_type, body) =
+        common::multipart(&[("clouds", Some("a.xyz"), "text/plain", b"1 2 3")]);
+    let reply = common::request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[("Content-Type", &content_type)],
+        &body,
+    );
     assert_eq!(reply.status, 400, "{}", reply.text());
     assert!(reply.text().contains("clouds"));
     assert_eq!(server.get("/healthz").status, 200);

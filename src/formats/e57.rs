@@ -21,7 +21,8 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         .map_err(|e| ReadError::whole(FORMAT, format!("scan 0 cannot be read: {e}")))?;
     let mut points = Vec::with_capacity((first.records as usize).min(1 << 24));
     for (k, point) in scan.enumerate() {
-        let point = point.map_err(|e| ReadError::whole(FORMAT, format!("scan 0, point {k}: {e}")))?;
+        let point =
+            point.map_err(|e| ReadError::whole(FORMAT, format!("scan 0, point {k}: {e}")))?;
         if let CartesianCoordinate::Valid { x, y, z } = point.cartesian {
             let p = [x, y, z];
             if let Some(m) = non_finite(p) {

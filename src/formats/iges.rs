@@ -70,12 +70,25 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let (v0, v1) = (surface.v.knots[0], *surface.v.knots.last().unwrap());
     parameters.extend([real(u0), real(u1), real(v0), real(v1)]);
 
-    let start = vec![format!("Tensor-product B-spline surface fitted by {}.", super::GENERATOR)];
+    let start = vec![format!(
+        "Tensor-product B-spline surface fitted by {}.",
+        super::GENERATOR
+    )];
     let global_lines = pack(&global, 72);
     let parameter_lines = pack(&parameters, 64);
     let directory = [
         field_line(&["128", "1", "0", "0", "0", "0", "0", "0", "00000000"]),
-        field_line(&["128", "0", "0", &parameter_lines.len().to_string(), "0", "", "", "PARGCN", "0"]),
+        field_line(&[
+            "128",
+            "0",
+            "0",
+            &parameter_lines.len().to_string(),
+            "0",
+            "",
+            "",
+            "PARGCN",
+            "0",
+        ]),
     ];
 
     let mut out = String::new();
@@ -104,7 +117,10 @@ pub fn write(surface: &Surface, name: &str) -> String {
 
 /// `s` as an IGES Hollerith string (`5Hhello`), printable ASCII only.
 fn hollerith(s: &str) -> String {
-    let s: String = s.chars().filter(|c| c.is_ascii() && !c.is_ascii_control()).collect();
+    let s: String = s
+        .chars()
+        .filter(|c| c.is_ascii() && !c.is_ascii_control())
+        .collect();
     format!("{}H{s}", s.len())
 }
 

@@ -15,25 +15,36 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
     let declared = reader.header().number_of_points();
     let mut points = Vec::new();
-    let mut chunk = las::PointDataBuilder::new().for_header(reader.header()).build();
+    let mut chunk = las::PointDataBuilder::new()
+        .for_header(reader.header())
+        .build();
     while (points.len() as u64) < declared {
         let want = CHUNK.min(declared - points.len() as u64);
         let got = reader.fill_points(want, &mut chunk).map_err(|e| {
             ReadError::whole(
                 FORMAT,
-                format!("the header declares {declared} points; reading point {} failed: {e}", points.len()),
+                format!(
+                    "the header declares {declared} points; reading point {} failed: {e}",
+                    points.len()
+                ),
             )
         })?;
         if got == 0 {
             return Err(ReadError::whole(
                 FORMAT,
-                format!("the header declares {declared} points, the file holds {}", points.len()),
+                format!(
+                    "the header declares {declared} points, the file holds {}",
+                    points.len()
+                ),
             ));
         }
         for (x, (y, z)) in chunk.x().zip(chunk.y().zip(chunk.z())) {
             let p = [x, y, z];
             if let Some(m) = non_finite(p) {
-                return Err(ReadError::whole(FORMAT, format!("point {}: {m}", points.len())));
+                return Err(ReadError::whole(
+                    FORMAT,
+                    format!("point {}: {m}", points.len()),
+                ));
             }
             points.push(p);
         }

@@ -54,7 +54,13 @@ pub fn write_obj(surface: &Surface, resolution: usize) -> String {
         let _ = writeln!(out, "vt {:?} {:?}", uv[0], uv[1]);
     }
     for t in triangles(resolution) {
-        let _ = writeln!(out, "f {0}/{0} {1}/{1} {2}/{2}", t[0] + 1, t[1] + 1, t[2] + 1);
+        let _ = writeln!(
+            out,
+            "f {0}/{0} {1}/{1} {2}/{2}",
+            t[0] + 1,
+            t[1] + 1,
+            t[2] + 1
+        );
     }
     out
 }
@@ -79,7 +85,11 @@ pub fn write_stl(surface: &Surface, resolution: usize) -> Vec<u8> {
             e1[0] * e2[1] - e1[1] * e2[0],
         ];
         let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let n = if len > 0.0 { n.map(|x| x / len) } else { [0.0; 3] };
+        let n = if len > 0.0 {
+            n.map(|x| x / len)
+        } else {
+            [0.0; 3]
+        };
         for v in [n, a, b, c] {
             for x in v {
                 out.extend_from_slice(&(x as f32).to_le_bytes());

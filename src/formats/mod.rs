@@ -125,7 +125,9 @@ impl ReadError {
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         match self.location {
-            Some(Location::Line(l)) => write!(f, "{} file, line {l}: {}", self.format, self.message),
+            Some(Location::Line(l)) => {
+                write!(f, "{} file, line {l}: {}", self.format, self.message)
+            }
             Some(Location::Byte(b)) => {
                 write!(f, "{} file, byte {b}: {}", self.format, self.message)
             }
@@ -138,7 +140,9 @@ impl std::error::Error for ReadError {}
 
 impl From<ReadError> for crate::Error {
     fn from(e: ReadError) -> crate::Error {
-        crate::Error::PointFile { message: e.to_string() }
+        crate::Error::PointFile {
+            message: e.to_string(),
+        }
     }
 }
 
@@ -170,7 +174,8 @@ pub(crate) fn fields(line: &str) -> impl Iterator<Item = &str> {
 /// A coordinate of a text format: a finite number, or a message saying what was found.
 pub(crate) fn coordinate(field: Option<&str>, axis: usize) -> Result<f64, String> {
     let name = ["x", "y", "z"][axis];
-    let field = field.ok_or_else(|| format!("expected 3 coordinates, found {axis} ({name} missing)"))?;
+    let field =
+        field.ok_or_else(|| format!("expected 3 coordinates, found {axis} ({name} missing)"))?;
     let value: f64 = field
         .parse()
         .map_err(|_| format!("expected a number for {name}, found {:?}", truncate(field)))?;
@@ -191,7 +196,11 @@ pub(crate) fn truncate(s: &str) -> String {
 /// The non-finite axis of a point, as a message, if any.
 pub(crate) fn non_finite(p: [f64; 3]) -> Option<String> {
     let axis = p.iter().position(|c| !c.is_finite())?;
-    Some(format!("{} is {}, not a finite number", ["x", "y", "z"][axis], p[axis]))
+    Some(format!(
+        "{} is {}, not a finite number",
+        ["x", "y", "z"][axis],
+        p[axis]
+    ))
 }
 
 /// What the written files name as their generator.
@@ -236,8 +245,13 @@ pub enum AnswerFormat {
 pub const ANSWER_EXTENSIONS: &str = ".step, .stp, .igs, .iges, .obj, .stl, .csv";
 
 impl AnswerFormat {
-    pub const ALL: [AnswerFormat; 5] =
-        [AnswerFormat::Step, AnswerFormat::Iges, AnswerFormat::Obj, AnswerFormat::Stl, AnswerFormat::Csv];
+    pub const ALL: [AnswerFormat; 5] = [
+        AnswerFormat::Step,
+        AnswerFormat::Iges,
+        AnswerFormat::Obj,
+        AnswerFormat::Stl,
+        AnswerFormat::Csv,
+    ];
 
     /// The format an output file name's extension names.
     pub fn from_name(name: &str) -> Option<AnswerFormat> {
@@ -337,8 +351,16 @@ pub fn request_from_file(
     } else {
         match serde_json::from_slice::<serde_json::Value>(options) {
             Ok(serde_json::Value::Object(map)) => map,
-            Ok(_) => return Err(JsonError::Malformed("the options are not a JSON object".into())),
-            Err(e) => return Err(JsonError::Malformed(format!("the options are not JSON: {e}"))),
+            Ok(_) => {
+                return Err(JsonError::Malformed(
+                    "the options are not a JSON object".into(),
+                ));
+            }
+            Err(e) => {
+                return Err(JsonError::Malformed(format!(
+                    "the options are not JSON: {e}"
+                )));
+            }
         }
     };
     let mut request = match format {
@@ -346,12 +368,17 @@ pub fn request_from_file(
             if options.contains_key("points") {
                 return Err(JsonError::Invalid(crate::Error::InvalidOption {
                     field: "points",
-                    reason: "the points come from the cloud file; leave `points` out of the options".into(),
+                    reason:
+                        "the points come from the cloud file; leave `points` out of the options"
+                            .into(),
                 }));
             }
             let points = read_points(bytes, format).map_err(|e| JsonError::Invalid(e.into()))?;
             let mut map = options;
-            map.insert("points".into(), serde_json::to_value(points).expect("finite points serialize"));
+            map.insert(
+                "points".into(),
+                serde_json::to_value(points).expect("finite points serialize"),
+            );
             map
         }
         None => match serde_json::from_slice::<serde_json::Value>(bytes) {
@@ -359,7 +386,11 @@ pub fn request_from_file(
                 map.extend(options);
                 map
             }
-            Ok(_) => return Err(JsonError::Malformed("the request is not a JSON object".into())),
+            Ok(_) => {
+                return Err(JsonError::Malformed(
+                    "the request is not a JSON object".into(),
+                ));
+            }
             Err(e) => return Err(JsonError::Malformed(e.to_string())),
         },
     };

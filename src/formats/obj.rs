@@ -6,9 +6,8 @@ use super::{PointFormat, ReadError, coordinate, fields};
 const FORMAT: PointFormat = PointFormat::Obj;
 
 pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        ReadError::at_byte(FORMAT, e.valid_up_to() as u64, "not UTF-8 text")
-    })?;
+    let text = std::str::from_utf8(bytes)
+        .map_err(|e| ReadError::at_byte(FORMAT, e.valid_up_to() as u64, "not UTF-8 text"))?;
     let mut points = Vec::new();
     for (k, line) in text.lines().enumerate() {
         let mut f = fields(line);

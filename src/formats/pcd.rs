@@ -29,7 +29,11 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     let data;
     loop {
         let Some(end) = bytes[offset..].iter().position(|&b| b == b'\n') else {
-            return Err(ReadError::at_line(FORMAT, line_no + 1, "the header ends without a `DATA` line"));
+            return Err(ReadError::at_line(
+                FORMAT,
+                line_no + 1,
+                "the header ends without a `DATA` line",
+            ));
         };
         let raw = &bytes[offset..offset + end];
         offset += end + 1;
@@ -46,7 +50,14 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         let rest: Vec<&str> = words.collect();
         let numbers = |rest: &[&str]| -> Result<Vec<usize>, ReadError> {
             rest.iter()
-                .map(|w| w.parse().map_err(|_| at(format!("{key}: expected an integer, found {:?}", truncate(w)))))
+                .map(|w| {
+                    w.parse().map_err(|_| {
+                        at(format!(
+                            "{key}: expected an integer, found {:?}",
+                            truncate(w)
+                        ))
+                    })
+                })
                 .collect()
         };
         match key.as_str() {
@@ -54,9 +65,15 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             "FIELDS" => names = rest.iter().map(|s| s.to_string()).collect(),
             "SIZE" => sizes = numbers(&rest)?,
             "TYPE" => {
-                kinds = rest.iter().map(|s| s.bytes().next().unwrap_or(b'?').to_ascii_uppercase()).collect();
+                kinds = rest
+                    .iter()
+                    .map(|s| s.bytes().next().unwrap_or(b'?').to_ascii_uppercase())
+                    .collect();
                 if let Some(k) = kinds.iter().find(|k| !matches!(k, b'I' | b'U' | b'F')) {
-                    return Err(at(format!("TYPE: expected I, U or F, found {:?}", *k as char)));
+                    return Err(at(format!(
+                        "TYPE: expected I, U or F, found {:?}",
+                        *k as char
+                    )));
                 }
             }
             "COUNT" => counts = numbers(&rest)?,
@@ -70,7 +87,12 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
                     Some("binary_compressed") => {
                         return Err(at("DATA binary_compressed is not supported; convert the file to ascii or binary (pcl_convert_pcd_ascii_binary)".into()));
                     }
-                    other => return Err(at(format!("DATA: expected ascii or binary, found {:?}", other.unwrap_or("")))),
+                    other => {
+                        return Err(at(format!(
+                            "DATA: expected ascii or binary, found {:?}",
+                            other.unwrap_or("")
+                        )));
+                    }
                 };
                 break;
             }
@@ -83,19 +105,46 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     if sizes.len() != names.len() || kinds.len() != names.len() || counts.len() != names.len() {
         return Err(ReadError::whole(
             FORMAT,
-            format!("FIELDS names {} fields, SIZE {}, TYPE {}, COUNT {}: they must agree", names.len(), sizes.len(), kinds.len(), counts.len()),
+            format!(
+                "FIELDS names {} fields, SIZE {}, TYPE {}, COUNT {}: they must agree",
+                names.len(),
+                sizes.len(),
+                kinds.len(),
+                counts.len()
+            ),
         ));
     }
     let fields: Vec<Field> = (0..names.len())
-        .map(|k| Field { name: names[k].clone(), size: sizes[k], kind: kinds[k], count: counts[k] })
+        .map(|k| Field {
+            name: names[k].clone(),
+            size: sizes[k],
+            kind: kinds[k],
+            count: counts[k],
+        })
         .collect();
-    if let Some(f) = fields.iter().find(|f| !matches!((f.kind, f.size), (b'F', 4 | 8) | (b'I' | b'U', 1 | 2 | 4 | 8))) {
-        return Err(ReadError::whole(FORMAT, format!("field `{}`: TYPE {} with SIZE {} is not a PCD type", f.name, f.kind as char, f.size)));
+    if let Some(f) = fields.iter().find(|f| {
+        !matches!(
+            (f.kind, f.size),
+            (b'F', 4 | 8) | (b'I' | b'U', 1 | 2 | 4 | 8)
+        )
+    }) {
+        return Err(ReadError::whole(
+            FORMAT,
+            format!(
+                "field `{}`: TYPE {} with SIZE {} is not a PCD type",
+                f.name, f.kind as char, f.size
+            ),
+        ));
     }
     let n = match (points_n, wh) {
         (Some(n), _) => n,
         (None, (Some(w), Some(h))) => w * h,
-        _ => return Err(ReadError::whole(FORMAT, "the header gives neither POINTS nor WIDTH and HEIGHT")),
+        _ => {
+            return Err(ReadError::whole(
+                FORMAT,
+                "the header gives neither POINTS nor WIDTH and HEIGHT",
+            ));
+        }
     };
     // Value position (in values per point) and byte position of x, y, z.
     let mut axes = [(0usize, 0usize); 3];
@@ -108,7 +157,12 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             fields[..k].iter().map(|f| f.count * f.size).sum(),
         );
     }
-    let kind_of = |a: usize| &fields[fields.iter().position(|f| f.name == ["x", "y", "z"][a]).unwrap()];
+    let kind_of = |a: usize| {
+        &fields[fields
+            .iter()
+            .position(|f| f.name == ["x", "y", "z"][a])
+            .unwrap()]
+    };
     let mut points = Vec::with_capacity(n.min(1 << 24));
     if data {
         let stride: usize = fields.iter().map(|f| f.count * f.size).sum();
@@ -118,37 +172,79 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
                 return Err(ReadError::at_byte(
                     FORMAT,
                     start as u64,
-                    format!("truncated: point {i} of {n} needs {stride} bytes, the file has {}", bytes.len().saturating_sub(start)),
+                    format!(
+                        "truncated: point {i} of {n} needs {stride} bytes, the file has {}",
+                        bytes.len().saturating_sub(start)
+                    ),
                 ));
             }
-            let p: [f64; 3] = std::array::from_fn(|a| decode(kind_of(a), &bytes[start + axes[a].1..]));
+            let p: [f64; 3] =
+                std::array::from_fn(|a| decode(kind_of(a), &bytes[start + axes[a].1..]));
             if let Some(m) = non_finite(p) {
-                return Err(ReadError::at_byte(FORMAT, start as u64, format!("point {i}: {m}")));
+                return Err(ReadError::at_byte(
+                    FORMAT,
+                    start as u64,
+                    format!("point {i}: {m}"),
+                ));
             }
             points.push(p);
         }
         let end = offset + n * stride;
         if end != bytes.len() {
-            return Err(ReadError::at_byte(FORMAT, end as u64, format!("{} bytes after the {n} points POINTS declares", bytes.len() - end)));
+            return Err(ReadError::at_byte(
+                FORMAT,
+                end as u64,
+                format!(
+                    "{} bytes after the {n} points POINTS declares",
+                    bytes.len() - end
+                ),
+            ));
         }
     } else {
-        let text = std::str::from_utf8(&bytes[offset..])
-            .map_err(|e| ReadError::at_byte(FORMAT, (offset + e.valid_up_to()) as u64, "not ASCII text after DATA ascii"))?;
+        let text = std::str::from_utf8(&bytes[offset..]).map_err(|e| {
+            ReadError::at_byte(
+                FORMAT,
+                (offset + e.valid_up_to()) as u64,
+                "not ASCII text after DATA ascii",
+            )
+        })?;
         let per_point: usize = fields.iter().map(|f| f.count).sum();
-        let mut lines = text.lines().enumerate().map(|(k, l)| (line_no + 1 + k, l.trim())).filter(|(_, l)| !l.is_empty());
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(k, l)| (line_no + 1 + k, l.trim()))
+            .filter(|(_, l)| !l.is_empty());
         for i in 0..n {
             let Some((line, t)) = lines.next() else {
-                return Err(ReadError::whole(FORMAT, format!("the file ends after {i} of the {n} points POINTS declares")));
+                return Err(ReadError::whole(
+                    FORMAT,
+                    format!("the file ends after {i} of the {n} points POINTS declares"),
+                ));
             };
             let values: Vec<&str> = t.split_ascii_whitespace().collect();
             if values.len() != per_point {
-                return Err(ReadError::at_line(FORMAT, line, format!("point {i}: expected {per_point} values, found {}", values.len())));
+                return Err(ReadError::at_line(
+                    FORMAT,
+                    line,
+                    format!(
+                        "point {i}: expected {per_point} values, found {}",
+                        values.len()
+                    ),
+                ));
             }
             let mut p = [0.0; 3];
             for a in 0..3 {
                 let v = values[axes[a].0];
                 p[a] = v.parse().map_err(|_| {
-                    ReadError::at_line(FORMAT, line, format!("point {i}: expected a number for {}, found {:?}", ["x", "y", "z"][a], truncate(v)))
+                    ReadError::at_line(
+                        FORMAT,
+                        line,
+                        format!(
+                            "point {i}: expected a number for {}, found {:?}",
+                            ["x", "y", "z"][a],
+                            truncate(v)
+                        ),
+                    )
                 })?;
             }
             if let Some(m) = non_finite(p) {
@@ -157,7 +253,11 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             points.push(p);
         }
         if let Some((line, _)) = lines.next() {
-            return Err(ReadError::at_line(FORMAT, line, format!("data after the {n} points POINTS declares")));
+            return Err(ReadError::at_line(
+                FORMAT,
+                line,
+                format!("data after the {n} points POINTS declares"),
+            ));
         }
     }
     Ok(points)

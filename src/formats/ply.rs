@@ -57,7 +57,11 @@ impl Scalar {
         macro_rules! num {
             ($t:ty, $n:expr) => {{
                 let a: [u8; $n] = b[..$n].try_into().unwrap();
-                (if encoding == Encoding::Big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+                (if encoding == Encoding::Big {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }) as f64
             }};
         }
         match self {
@@ -97,12 +101,17 @@ struct Header {
 pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     let header = header(bytes)?;
     let Some(vertex) = header.elements.iter().position(|e| e.name == "vertex") else {
-        return Err(ReadError::whole(FORMAT, "the header declares no `vertex` element"));
+        return Err(ReadError::whole(
+            FORMAT,
+            "the header declares no `vertex` element",
+        ));
     };
     let axes = {
         let props = &header.elements[vertex].properties;
         let find = |axis: &str| {
-            props.iter().position(|p| matches!(p, Property::Scalar { name, .. } if name == axis))
+            props
+                .iter()
+                .position(|p| matches!(p, Property::Scalar { name, .. } if name == axis))
         };
         let mut axes = [0; 3];
         for (a, name) in ["x", "y", "z"].iter().enumerate() {
@@ -131,7 +140,11 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
             return Err(ReadError::at_line(
                 FORMAT,
                 line_no + 1,
-                if line_no == 0 { "expected `ply` on the first line".to_string() } else { "the header ends without `end_header`".to_string() },
+                if line_no == 0 {
+                    "expected `ply` on the first line".to_string()
+                } else {
+                    "the header ends without `end_header`".to_string()
+                },
             ));
         };
         let raw = &bytes[offset..offset + end];
@@ -146,7 +159,10 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
         let keyword = words.next().unwrap_or("");
         if line_no == 1 {
             if line != "ply" {
-                return Err(at(format!("expected `ply`, found {:?}: not a PLY file", truncate(line))));
+                return Err(at(format!(
+                    "expected `ply`, found {:?}: not a PLY file",
+                    truncate(line)
+                )));
             }
             continue;
         }
@@ -169,10 +185,16 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
                 let (Some(name), Some(count)) = (words.next(), words.next()) else {
                     return Err(at("expected `element NAME COUNT`".into()));
                 };
-                let count = count
-                    .parse()
-                    .map_err(|_| at(format!("expected a count for element `{name}`, found {count:?}")))?;
-                elements.push(Element { name: name.into(), count, properties: Vec::new() });
+                let count = count.parse().map_err(|_| {
+                    at(format!(
+                        "expected a count for element `{name}`, found {count:?}"
+                    ))
+                })?;
+                elements.push(Element {
+                    name: name.into(),
+                    count,
+                    properties: Vec::new(),
+                });
             }
             "property" => {
                 let Some(element) = elements.last_mut() else {
@@ -192,7 +214,10 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
                     let Some(name) = words.next() else {
                         return Err(at("expected `property TYPE NAME`".into()));
                     };
-                    Property::Scalar { name: name.into(), kind }
+                    Property::Scalar {
+                        name: name.into(),
+                        kind,
+                    }
                 };
                 element.properties.push(property);
             }
@@ -200,13 +225,29 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
             other => return Err(at(format!("unknown header keyword {:?}", truncate(other)))),
         }
     }
-    let encoding = encoding.ok_or_else(|| ReadError::whole(FORMAT, "the header has no `format` line"))?;
-    Ok(Header { encoding, elements, data: offset, data_line: line_no + 1 })
+    let encoding =
+        encoding.ok_or_else(|| ReadError::whole(FORMAT, "the header has no `format` line"))?;
+    Ok(Header {
+        encoding,
+        elements,
+        data: offset,
+        data_line: line_no + 1,
+    })
 }
 
-fn ascii(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Result<Vec<[f64; 3]>, ReadError> {
-    let text = std::str::from_utf8(&bytes[header.data..])
-        .map_err(|e| ReadError::at_byte(FORMAT, (header.data + e.valid_up_to()) as u64, "not ASCII text in an ascii PLY"))?;
+fn ascii(
+    bytes: &[u8],
+    header: &Header,
+    vertex: usize,
+    axes: [usize; 3],
+) -> Result<Vec<[f64; 3]>, ReadError> {
+    let text = std::str::from_utf8(&bytes[header.data..]).map_err(|e| {
+        ReadError::at_byte(
+            FORMAT,
+            (header.data + e.valid_up_to()) as u64,
+            "not ASCII text in an ascii PLY",
+        )
+    })?;
     let mut lines = text
         .lines()
         .enumerate()
@@ -235,11 +276,22 @@ fn ascii(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Resu
                     ReadError::at_line(FORMAT, line, format!("vertex {instance}: expected {name} in column {}, the line has {} values", column + 1, values.len()))
                 })?;
                 p[a] = field.parse().map_err(|_| {
-                    ReadError::at_line(FORMAT, line, format!("vertex {instance}: expected a number for {name}, found {:?}", truncate(field)))
+                    ReadError::at_line(
+                        FORMAT,
+                        line,
+                        format!(
+                            "vertex {instance}: expected a number for {name}, found {:?}",
+                            truncate(field)
+                        ),
+                    )
                 })?;
             }
             if let Some(m) = non_finite(p) {
-                return Err(ReadError::at_line(FORMAT, line, format!("vertex {instance}: {m}")));
+                return Err(ReadError::at_line(
+                    FORMAT,
+                    line,
+                    format!("vertex {instance}: {m}"),
+                ));
             }
             points.push(p);
         }
@@ -254,7 +306,12 @@ fn ascii(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Resu
     Ok(points)
 }
 
-fn binary(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Result<Vec<[f64; 3]>, ReadError> {
+fn binary(
+    bytes: &[u8],
+    header: &Header,
+    vertex: usize,
+    axes: [usize; 3],
+) -> Result<Vec<[f64; 3]>, ReadError> {
     let mut offset = header.data;
     let mut points = Vec::with_capacity(header.elements[vertex].count.min(1 << 24));
     let need = |offset: usize, size: usize, what: &dyn Fn() -> String| {
@@ -262,7 +319,11 @@ fn binary(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Res
             Err(ReadError::at_byte(
                 FORMAT,
                 offset as u64,
-                format!("truncated: {} needs {size} more bytes, the file has {}", what(), bytes.len() - offset.min(bytes.len())),
+                format!(
+                    "truncated: {} needs {size} more bytes, the file has {}",
+                    what(),
+                    bytes.len() - offset.min(bytes.len())
+                ),
             ))
         } else {
             Ok(())
@@ -277,10 +338,10 @@ fn binary(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Res
                 match property {
                     Property::Scalar { kind, .. } => {
                         need(offset, kind.size(), &what)?;
-                        if e == vertex {
-                            if let Some(a) = axes.iter().position(|&c| c == k) {
-                                p[a] = kind.decode(&bytes[offset..], header.encoding);
-                            }
+                        if e == vertex
+                            && let Some(a) = axes.iter().position(|&c| c == k)
+                        {
+                            p[a] = kind.decode(&bytes[offset..], header.encoding);
                         }
                         offset += kind.size();
                     }
@@ -288,7 +349,11 @@ fn binary(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Res
                         need(offset, count.size(), &what)?;
                         let n = count.decode(&bytes[offset..], header.encoding);
                         if !(0.0..=u32::MAX as f64).contains(&n) {
-                            return Err(ReadError::at_byte(FORMAT, offset as u64, format!("{}: a list length of {n}", what())));
+                            return Err(ReadError::at_byte(
+                                FORMAT,
+                                offset as u64,
+                                format!("{}: a list length of {n}", what()),
+                            ));
                         }
                         offset += count.size();
                         let size = n as usize * item.size();
@@ -299,7 +364,11 @@ fn binary(bytes: &[u8], header: &Header, vertex: usize, axes: [usize; 3]) -> Res
             }
             if e == vertex {
                 if let Some(m) = non_finite(p) {
-                    return Err(ReadError::at_byte(FORMAT, start as u64, format!("vertex {instance}: {m}")));
+                    return Err(ReadError::at_byte(
+                        FORMAT,
+                        start as u64,
+                        format!("vertex {instance}: {m}"),
+                    ));
                 }
                 points.push(p);
             }

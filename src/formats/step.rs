@@ -13,7 +13,10 @@ use std::fmt::Write;
 
 /// The STEP file of `surface` (caller's coordinates), named `name` in its header.
 pub fn write(surface: &Surface, name: &str) -> String {
-    let mut w = Writer { out: String::new(), next: 1 };
+    let mut w = Writer {
+        out: String::new(),
+        next: 1,
+    };
     let nu = surface.u.len();
     let nv = surface.v.len();
     let pole = |a: usize, b: usize| surface.control[a + b * nu];
@@ -29,8 +32,9 @@ pub fn write(surface: &Surface, name: &str) -> String {
         super::GENERATOR
     ));
     let formation = w.entity(&format!("PRODUCT_DEFINITION_FORMATION('','',#{product})"));
-    let definition_context =
-        w.entity(&format!("PRODUCT_DEFINITION_CONTEXT('part definition',#{context},'design')"));
+    let definition_context = w.entity(&format!(
+        "PRODUCT_DEFINITION_CONTEXT('part definition',#{context},'design')"
+    ));
     let definition = w.entity(&format!(
         "PRODUCT_DEFINITION('design','',#{formation},#{definition_context})"
     ));
@@ -68,7 +72,9 @@ pub fn write(surface: &Surface, name: &str) -> String {
         reals(&kv)
     ));
 
-    let corner = |w: &mut Writer, a: usize, b: usize| w.entity(&format!("VERTEX_POINT('',#{})", ids[a + b * nu]));
+    let corner = |w: &mut Writer, a: usize, b: usize| {
+        w.entity(&format!("VERTEX_POINT('',#{})", ids[a + b * nu]))
+    };
     let v00 = corner(&mut w, 0, 0);
     let v10 = corner(&mut w, nu - 1, 0);
     let v11 = corner(&mut w, nu - 1, nv - 1);
@@ -84,8 +90,16 @@ pub fn write(surface: &Surface, name: &str) -> String {
         ))
     };
     let bottom = curve(&mut w, &surface.u, (0..nu).map(|a| ids[a]).collect());
-    let right = curve(&mut w, &surface.v, (0..nv).map(|b| ids[nu - 1 + b * nu]).collect());
-    let top = curve(&mut w, &surface.u, (0..nu).map(|a| ids[a + (nv - 1) * nu]).collect());
+    let right = curve(
+        &mut w,
+        &surface.v,
+        (0..nv).map(|b| ids[nu - 1 + b * nu]).collect(),
+    );
+    let top = curve(
+        &mut w,
+        &surface.u,
+        (0..nu).map(|a| ids[a + (nv - 1) * nu]).collect(),
+    );
     let left = curve(&mut w, &surface.v, (0..nv).map(|b| ids[b * nu]).collect());
     // Each edge runs with its curve; the loop walks (0,0) → (1,0) → (1,1) → (0,1), so the top
     // and left edges are used against their curves' direction.
@@ -98,7 +112,10 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let mut oriented = Vec::new();
     for (start, end, c, forward) in edges {
         let edge = w.entity(&format!("EDGE_CURVE('',#{start},#{end},#{c},.T.)"));
-        oriented.push(w.entity(&format!("ORIENTED_EDGE('',*,*,#{edge},{})", logical(forward))));
+        oriented.push(w.entity(&format!(
+            "ORIENTED_EDGE('',*,*,#{edge},{})",
+            logical(forward)
+        )));
     }
     let edge_loop = w.entity(&format!("EDGE_LOOP('',({}))", refs(oriented)));
     let bound = w.entity(&format!("FACE_OUTER_BOUND('',#{edge_loop},.T.)"));
@@ -113,11 +130,17 @@ pub fn write(surface: &Surface, name: &str) -> String {
         "MANIFOLD_SURFACE_SHAPE_REPRESENTATION('{}',(#{model},#{placement}),#{geometric_context})",
         step_string(name)
     ));
-    w.entity(&format!("SHAPE_DEFINITION_REPRESENTATION(#{shape},#{representation})"));
+    w.entity(&format!(
+        "SHAPE_DEFINITION_REPRESENTATION(#{shape},#{representation})"
+    ));
 
     let mut file = String::new();
     file.push_str("ISO-10303-21;\nHEADER;\n");
-    let _ = writeln!(file, "FILE_DESCRIPTION(('tensor-product B-spline surface fitted by {}'),'2;1');", super::GENERATOR);
+    let _ = writeln!(
+        file,
+        "FILE_DESCRIPTION(('tensor-product B-spline surface fitted by {}'),'2;1');",
+        super::GENERATOR
+    );
     let _ = writeln!(
         file,
         "FILE_NAME('{}','{}',(''),(''),'{g}','{g}','');",
@@ -125,7 +148,9 @@ pub fn write(surface: &Surface, name: &str) -> String {
         super::timestamp(),
         g = super::GENERATOR
     );
-    file.push_str("FILE_SCHEMA(('AUTOMOTIVE_DESIGN { 1 0 10303 214 1 1 1 1 }'));\nENDSEC;\nDATA;\n");
+    file.push_str(
+        "FILE_SCHEMA(('AUTOMOTIVE_DESIGN { 1 0 10303 214 1 1 1 1 }'));\nENDSEC;\nDATA;\n",
+    );
     file.push_str(&w.out);
     file.push_str("ENDSEC;\nEND-ISO-10303-21;\n");
     file
@@ -167,7 +192,11 @@ pub(crate) fn real(x: f64) -> String {
         Some((m, e)) => (m.to_string(), Some(e.to_string())),
         None => (s, None),
     };
-    let mantissa = if mantissa.contains('.') { mantissa } else { format!("{mantissa}.") };
+    let mantissa = if mantissa.contains('.') {
+        mantissa
+    } else {
+        format!("{mantissa}.")
+    };
     match exponent {
         Some(e) => format!("{mantissa}E{e}"),
         None => mantissa,
@@ -183,11 +212,17 @@ fn reals(v: &[f64]) -> String {
 }
 
 fn join(v: Vec<usize>) -> String {
-    v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 fn refs(ids: impl IntoIterator<Item = usize>) -> String {
-    ids.into_iter().map(|i| format!("#{i}")).collect::<Vec<_>>().join(",")
+    ids.into_iter()
+        .map(|i| format!("#{i}"))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 fn logical(b: bool) -> &'static str {

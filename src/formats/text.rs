@@ -12,7 +12,11 @@ const FORMAT: PointFormat = PointFormat::Text;
 
 pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
-        ReadError::at_byte(FORMAT, e.valid_up_to() as u64, "not UTF-8 text (a binary file with a text extension?)")
+        ReadError::at_byte(
+            FORMAT,
+            e.valid_up_to() as u64,
+            "not UTF-8 text (a binary file with a text extension?)",
+        )
     })?;
     let mut points = Vec::new();
     let mut count: Option<(usize, usize)> = None;
@@ -25,11 +29,13 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         }
         if points.is_empty() {
             let f: Vec<&str> = fields(line).collect();
-            if f.len() == 1 && count.is_none() && header_lines == 0 {
-                if let Ok(n) = f[0].parse::<usize>() {
-                    count = Some((n, number));
-                    continue;
-                }
+            if f.len() == 1
+                && count.is_none()
+                && header_lines == 0
+                && let Ok(n) = f[0].parse::<usize>()
+            {
+                count = Some((n, number));
+                continue;
             }
             if f.len() < 3 || f[..3].iter().any(|x| x.parse::<f64>().is_err()) {
                 header_lines += 1;
@@ -53,14 +59,17 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         }
         points.push(p);
     }
-    if let Some((n, line)) = count {
-        if n != points.len() {
-            return Err(ReadError::at_line(
-                FORMAT,
-                line,
-                format!("the point count says {n}, the file holds {} points", points.len()),
-            ));
-        }
+    if let Some((n, line)) = count
+        && n != points.len()
+    {
+        return Err(ReadError::at_line(
+            FORMAT,
+            line,
+            format!(
+                "the point count says {n}, the file holds {} points",
+                points.len()
+            ),
+        ));
     }
     Ok(points)
 }
@@ -69,9 +78,17 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
 /// point in input order (the point in the caller's coordinates beside its parameters).
 pub fn write_params(points: &[[f64; 3]], params: &[[f64; 2]]) -> String {
     use std::fmt::Write;
-    let mut out = format!("# {}: parameters of {} points\nindex,x,y,z,u,v\n", super::GENERATOR, points.len());
+    let mut out = format!(
+        "# {}: parameters of {} points\nindex,x,y,z,u,v\n",
+        super::GENERATOR,
+        points.len()
+    );
     for (k, (p, uv)) in points.iter().zip(params).enumerate() {
-        let _ = writeln!(out, "{k},{:?},{:?},{:?},{:?},{:?}", p[0], p[1], p[2], uv[0], uv[1]);
+        let _ = writeln!(
+            out,
+            "{k},{:?},{:?},{:?},{:?},{:?}",
+            p[0], p[1], p[2], uv[0], uv[1]
+        );
     }
     out
 }

@@ -92,7 +92,10 @@ pub fn detect(
     };
     let n = lp.len();
     lp.rotate_left(corner_positions[0]);
-    let c: Vec<usize> = corner_positions.iter().map(|&p| (p + n - corner_positions[0]) % n).collect();
+    let c: Vec<usize> = corner_positions
+        .iter()
+        .map(|&p| (p + n - corner_positions[0]) % n)
+        .collect();
     let uv = chord_length_uv(points, &lp, [c[0], c[1], c[2], c[3]]);
     Ok(DetectedBoundary {
         corners: [lp[c[0]], lp[c[1]], lp[c[2]], lp[c[3]]],
@@ -111,7 +114,9 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn oriented_plane(points: &[[f64; 3]]) -> Plane {
     let mut plane = Plane::fit(points.iter().copied());
     let n = plane.normal;
-    let largest = (0..3).max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs())).unwrap_or(2);
+    let largest = (0..3)
+        .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+        .unwrap_or(2);
     if n[largest] < 0.0 {
         plane.normal = n.map(|x| -x);
         plane.e2 = plane.e2.map(|x| -x);
@@ -120,9 +125,14 @@ fn oriented_plane(points: &[[f64; 3]]) -> Plane {
 }
 
 /// f64 ordered for the heap (lengths are finite).
-#[derive(PartialEq, PartialOrd)]
+#[derive(PartialEq)]
 struct Length(f64);
 impl Eq for Length {}
+impl PartialOrd for Length {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
 impl Ord for Length {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
@@ -131,13 +141,17 @@ impl Ord for Length {
 
 /// The χ-shape's loop (counter-clockwise in the plane), and the number of inner holes.
 fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Vec<usize>, usize)> {
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(points).map_err(|e| Error::InvalidOption {
-        field: "points",
-        reason: e.to_string(),
-    })?;
+    let tree: ImmutableKdTree<f64, 3> =
+        ImmutableKdTree::new_from_slice(points).map_err(|e| Error::InvalidOption {
+            field: "points",
+            reason: e.to_string(),
+        })?;
     pieces(points, &tree, radius)?;
     let tri = Triangulation::new(flat.iter().copied()).map_err(|e| Error::NotADisk {
-        reason: format!("point {} cannot be triangulated in the best-fit plane", e.vertex),
+        reason: format!(
+            "point {} cannot be triangulated in the best-fit plane",
+            e.vertex
+        ),
     })?;
     let triangles = tri.triangles();
     if triangles.is_empty() {
@@ -179,10 +193,10 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
         alive[t] = false;
         on_loop[c as usize] = true;
         for (x, y) in [(c, b), (a, c)] {
-            if let Some(&u) = owner.get(&(x, y)) {
-                if alive[u as usize] {
-                    heap.push((Length(len(x, y)), x, y));
-                }
+            if let Some(&u) = owner.get(&(x, y))
+                && alive[u as usize]
+            {
+                heap.push((Length(len(x, y)), x, y));
             }
         }
     }
@@ -205,7 +219,9 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
     let mut at = next[&start];
     while at != start {
         if lp.len() > next.len() {
-            return Err(Error::NotADisk { reason: "the outer boundary does not close".into() });
+            return Err(Error::NotADisk {
+                reason: "the outer boundary does not close".into(),
+            });
         }
         lp.push(at as usize);
         at = next[&at];
@@ -263,7 +279,11 @@ fn circumradius(p: [[f64; 3]; 3]) -> f64 {
     let (a, b, c) = (dist(p[1], p[2]), dist(p[0], p[2]), dist(p[0], p[1]));
     let s = (a + b + c) / 2.0;
     let area = (s * (s - a) * (s - b) * (s - c)).max(0.0).sqrt();
-    if area > 0.0 { a * b * c / (4.0 * area) } else { f64::INFINITY }
+    if area > 0.0 {
+        a * b * c / (4.0 * area)
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// A point's largest angular gap between its nearest neighbours, seen in their tangent plane:
@@ -280,12 +300,20 @@ fn angular_gap(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, i: usize) ->
     if near.len() < 3 {
         return std::f64::consts::TAU;
     }
-    let plane = Plane::fit(near.iter().map(|&j| points[j]).chain(std::iter::once(points[i])));
+    let plane = Plane::fit(
+        near.iter()
+            .map(|&j| points[j])
+            .chain(std::iter::once(points[i])),
+    );
     let p = points[i];
     let mut angles: Vec<f64> = near
         .iter()
         .map(|&j| {
-            let d = [points[j][0] - p[0], points[j][1] - p[1], points[j][2] - p[2]];
+            let d = [
+                points[j][0] - p[0],
+                points[j][1] - p[1],
+                points[j][2] - p[2],
+            ];
             let x = d[0] * plane.e1[0] + d[1] * plane.e1[1] + d[2] * plane.e1[2];
             let y = d[0] * plane.e2[0] + d[1] * plane.e2[1] + d[2] * plane.e2[2];
             y.atan2(x)
@@ -316,14 +344,22 @@ fn refine(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, lp: Vec<usize>) -
         // q's closest point on the loop's two edges at vertex k, as an arc length.
         let p = points[q];
         let mut best = (dist(p, points[lp[k]]), arc[k]);
-        for (a, b, start) in [((k + n - 1) % n, k, if k == 0 { arc[n - 1] } else { arc[k - 1] }), (k, (k + 1) % n, arc[k])] {
+        for (a, b, start) in [
+            (
+                (k + n - 1) % n,
+                k,
+                if k == 0 { arc[n - 1] } else { arc[k - 1] },
+            ),
+            (k, (k + 1) % n, arc[k]),
+        ] {
             let (pa, pb) = (points[lp[a]], points[lp[b]]);
             let e = [pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]];
             let l2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
             if l2 == 0.0 {
                 continue;
             }
-            let t = (((p[0] - pa[0]) * e[0] + (p[1] - pa[1]) * e[1] + (p[2] - pa[2]) * e[2]) / l2).clamp(0.0, 1.0);
+            let t = (((p[0] - pa[0]) * e[0] + (p[1] - pa[1]) * e[1] + (p[2] - pa[2]) * e[2]) / l2)
+                .clamp(0.0, 1.0);
             let c = [pa[0] + t * e[0], pa[1] + t * e[1], pa[2] + t * e[2]];
             let d = dist(p, c);
             if d < best.0 {
@@ -407,7 +443,7 @@ fn pieces(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, radius: f64) -> R
             .within::<SquaredEuclidean<f64>>(radius * radius)
             .exclusive_boundaries()
             .unsorted()
-            .visit(|nb| near.push(nb.item as u32));
+            .visit(|nb| near.push(nb.item));
         for &j in &near {
             let (a, b) = (root(&mut parent, i as u32), root(&mut parent, j));
             parent[a as usize] = b;
@@ -420,7 +456,11 @@ fn pieces(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, radius: f64) -> R
     if sizes.len() > 1 {
         let mut sizes: Vec<usize> = sizes.into_values().collect();
         sizes.sort_unstable_by(|a, b| b.cmp(a));
-        return Err(Error::SeveralPieces { pieces: sizes.len(), sizes: sizes.into_iter().take(5).collect(), radius });
+        return Err(Error::SeveralPieces {
+            pieces: sizes.len(),
+            sizes: sizes.into_iter().take(5).collect(),
+            radius,
+        });
     }
     Ok(())
 }
@@ -432,17 +472,28 @@ fn order_loop(points: &[[f64; 3]], flat: &[[f64; 2]], indices: &[usize]) -> Resu
     let mut first = HashMap::new();
     for (position, &index) in indices.iter().enumerate() {
         if index >= m {
-            return Err(Error::BoundaryIndexOutOfRange { position, index, points: m });
+            return Err(Error::BoundaryIndexOutOfRange {
+                position,
+                index,
+                points: m,
+            });
         }
         if let Some(&first_position) = first.get(&index) {
-            return Err(Error::BoundaryIndexRepeated { position, index, first_position });
+            return Err(Error::BoundaryIndexRepeated {
+                position,
+                index,
+                first_position,
+            });
         }
         first.insert(index, position);
     }
     if indices.len() > MAX_ORDERED {
         return Err(Error::InvalidOption {
             field: "boundary.indices",
-            reason: format!("{} points to order; at most {MAX_ORDERED} without uv (give their uv, or leave the boundary out)", indices.len()),
+            reason: format!(
+                "{} points to order; at most {MAX_ORDERED} without uv (give their uv, or leave the boundary out)",
+                indices.len()
+            ),
         });
     }
     let n = indices.len();
@@ -524,7 +575,8 @@ fn sharpest_turns(points: &[[f64; 3]], lp: &[usize]) -> [usize; 4] {
         let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         let v = [c[0] - b[0], c[1] - b[1], c[2] - b[2]];
         let cos = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
-            / ((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+            / ((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
+                * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
         cos.clamp(-1.0, 1.0).acos()
     };
     let mut arc = vec![0.0; n];
@@ -555,7 +607,7 @@ fn sharpest_turns(points: &[[f64; 3]], lp: &[usize]) -> [usize; 4] {
 
 /// The positions of the caller's corners in the loop, reversing the loop if the corners run
 /// against it.
-fn named_corners(points: &[[f64; 3]], lp: &mut Vec<usize>, corners: [usize; 4]) -> Result<[usize; 4]> {
+fn named_corners(points: &[[f64; 3]], lp: &mut [usize], corners: [usize; 4]) -> Result<[usize; 4]> {
     for (k, &c) in corners.iter().enumerate() {
         if let Some(j) = corners[..k].iter().position(|&x| x == c) {
             return Err(Error::BoundaryCorner {
@@ -571,16 +623,20 @@ fn named_corners(points: &[[f64; 3]], lp: &mut Vec<usize>, corners: [usize; 4]) 
             out[k] = match lp.iter().position(|&x| x == c) {
                 Some(p) => p,
                 None => {
-                    let nearest = lp
-                        .iter()
-                        .copied()
-                        .filter(|_| c < points.len())
-                        .min_by(|&a, &b| dist(points[a], points[c]).total_cmp(&dist(points[b], points[c])));
+                    let nearest =
+                        lp.iter()
+                            .copied()
+                            .filter(|_| c < points.len())
+                            .min_by(|&a, &b| {
+                                dist(points[a], points[c]).total_cmp(&dist(points[b], points[c]))
+                            });
                     return Err(Error::BoundaryCorner {
                         position: k,
                         index: c,
                         reason: match nearest {
-                            Some(q) => format!("is not on the boundary loop; the nearest boundary point is {q}"),
+                            Some(q) => format!(
+                                "is not on the boundary loop; the nearest boundary point is {q}"
+                            ),
                             None => format!("names no point (the cloud has {})", points.len()),
                         },
                     });
@@ -624,7 +680,11 @@ fn chord_length_uv(points: &[[f64; 3]], lp: &[usize], c: [usize; 4]) -> Vec<[f64
         }
         let total = *arc.last().unwrap();
         for k in from..to {
-            let t = if total > 0.0 { arc[k - from] / total } else { 0.0 };
+            let t = if total > 0.0 {
+                arc[k - from] / total
+            } else {
+                0.0
+            };
             uv[k] = match side {
                 0 => [t, 0.0],
                 1 => [1.0, t],
@@ -664,7 +724,10 @@ mod tests {
         for (&i, uv) in d.indices.iter().zip(&d.uv) {
             let p = pts[i];
             // Corner 0 at the origin, counter-clockwise seen from +z: uv = xy on this grid.
-            assert!((uv[0] - p[0]).abs() < 0.02 && (uv[1] - p[1]).abs() < 0.02, "{i}: {uv:?} vs {p:?}");
+            assert!(
+                (uv[0] - p[0]).abs() < 0.02 && (uv[1] - p[1]).abs() < 0.02,
+                "{i}: {uv:?} vs {p:?}"
+            );
         }
         assert_eq!(d.holes, 0);
     }
@@ -693,7 +756,10 @@ mod tests {
         assert_eq!(d.indices[0], n - 1);
         let centre = n * 2 + 2;
         let err = detect(&pts, 0.5, None, Some([0, n - 1, n * n - 1, centre])).unwrap_err();
-        assert!(matches!(err, Error::BoundaryCorner { position: 3, .. }), "{err:?}");
+        assert!(
+            matches!(err, Error::BoundaryCorner { position: 3, .. }),
+            "{err:?}"
+        );
         let err = detect(&pts, 0.5, None, Some([0, n * n - 1, n - 1, n * (n - 1)])).unwrap_err();
         assert!(matches!(err, Error::BoundaryCorner { .. }), "{err:?}");
     }
@@ -713,16 +779,31 @@ mod tests {
         let d = detect(&pts, 3.0 * h, None, None).unwrap();
         assert_eq!(d.holes, 1);
         // The notch's floor (y just below 0.6) and its walls are on the loop.
-        let on = |x: f64, y: f64| d.indices.iter().any(|&i| (pts[i][0] - x).abs() < 1e-9 && (pts[i][1] - y).abs() < 1e-9);
-        assert!(on(0.5, 0.55) && on(0.25, 0.8) && on(0.75, 0.8), "{:?}", d.indices);
+        let on = |x: f64, y: f64| {
+            d.indices
+                .iter()
+                .any(|&i| (pts[i][0] - x).abs() < 1e-9 && (pts[i][1] - y).abs() < 1e-9)
+        };
+        assert!(
+            on(0.5, 0.55) && on(0.25, 0.8) && on(0.75, 0.8),
+            "{:?}",
+            d.indices
+        );
     }
 
     #[test]
     fn pieces_and_closed_clouds_are_refused() {
         let mut pts = grid(6, |_, _| 0.0);
-        pts.extend(grid(6, |_, _| 0.0).into_iter().map(|p| [p[0] + 3.0, p[1], 0.0]));
+        pts.extend(
+            grid(6, |_, _| 0.0)
+                .into_iter()
+                .map(|p| [p[0] + 3.0, p[1], 0.0]),
+        );
         let err = detect(&pts, 0.5, None, None).unwrap_err();
-        assert!(matches!(err, Error::SeveralPieces { pieces: 2, .. }), "{err:?}");
+        assert!(
+            matches!(err, Error::SeveralPieces { pieces: 2, .. }),
+            "{err:?}"
+        );
         let mut sphere = Vec::new();
         for i in 0..400 {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / 400.0;

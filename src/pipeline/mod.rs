@@ -7,8 +7,8 @@ pub mod response;
 pub mod run;
 
 pub use request::{
-    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared, Request,
-    default_radius,
+    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared,
+    Request, default_radius,
 };
 pub use response::Response;
 pub use run::{

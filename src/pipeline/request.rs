@@ -26,7 +26,11 @@ use serde::{Deserialize, Deserializer, Serialize};
 pub struct Request {
     pub points: Vec<[f64; 3]>,
     /// Absent (or without indices and uv): detected.
-    #[serde(default, deserialize_with = "object", skip_serializing_if = "Boundary::is_detected")]
+    #[serde(
+        default,
+        deserialize_with = "object",
+        skip_serializing_if = "Boundary::is_detected"
+    )]
     pub boundary: Boundary,
     #[serde(default)]
     pub method: MethodName,
@@ -74,7 +78,11 @@ pub struct Boundary {
 impl Boundary {
     /// The caller's boundary points with their parameters.
     pub fn fixed(indices: Vec<usize>, uv: Vec<[f64; 2]>) -> Boundary {
-        Boundary { indices, uv, corners: None }
+        Boundary {
+            indices,
+            uv,
+            corners: None,
+        }
     }
 
     /// Whether the boundary is to be detected (no points given).
@@ -353,7 +361,8 @@ impl Request {
             if b.corners.is_some() {
                 return Err(Error::InvalidOption {
                     field: "boundary.corners",
-                    reason: "given uv fix the corners already; leave out either corners or uv".into(),
+                    reason: "given uv fix the corners already; leave out either corners or uv"
+                        .into(),
                 });
             }
             let cloud = Cloud::new(&self.points, &b.indices, &b.uv)?;

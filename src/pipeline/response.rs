@@ -153,9 +153,19 @@ impl SurfaceOut {
     pub fn to_surface(&self) -> Surface {
         use crate::fit::KnotVector;
         Surface {
-            kind: if self.kind == "bezier" { SurfaceKind::Bezier } else { SurfaceKind::BSpline },
-            u: KnotVector { degree: self.degree[0], knots: self.knots_u.clone() },
-            v: KnotVector { degree: self.degree[1], knots: self.knots_v.clone() },
+            kind: if self.kind == "bezier" {
+                SurfaceKind::Bezier
+            } else {
+                SurfaceKind::BSpline
+            },
+            u: KnotVector {
+                degree: self.degree[0],
+                knots: self.knots_u.clone(),
+            },
+            v: KnotVector {
+                degree: self.degree[1],
+                knots: self.knots_v.clone(),
+            },
             control: self.control_points.clone(),
         }
     }

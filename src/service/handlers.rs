@@ -5,10 +5,10 @@ use super::metrics::Metrics;
 use super::problem::Problem;
 use super::proto::{request_from_proto, response_to_proto, v1};
 use super::state::AppState;
+use crate::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use crate::pipeline::request::JsonError;
 use crate::pipeline::{Bounds, Request, Response as PipelineResponse, parameterize_bounded};
 use axum::body::{Body, Bytes};
-use crate::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -68,8 +68,10 @@ fn request_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
         Ok(Encoding::Protobuf)
     } else if media == "multipart/form-data" {
         let boundary = multer::parse_boundary(value.to_str().unwrap_or("")).map_err(|e| {
-            Problem::malformed(format!("Content-Type multipart/form-data without a usable boundary: {e}"))
-                .with_field("Content-Type")
+            Problem::malformed(format!(
+                "Content-Type multipart/form-data without a usable boundary: {e}"
+            ))
+            .with_field("Content-Type")
         })?;
         Ok(Encoding::Multipart(boundary))
     } else {
@@ -90,7 +92,8 @@ fn request_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
 /// from the part's file name or content type, or a request JSON) and the optional `options`
 /// part (a JSON object of the other request fields).
 async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Problem> {
-    let stream = futures_util::stream::once(async move { Ok::<Bytes, std::convert::Infallible>(bytes) });
+    let stream =
+        futures_util::stream::once(async move { Ok::<Bytes, std::convert::Infallible>(bytes) });
     let mut form = multer::Multipart::new(stream, boundary);
     let mut cloud: Option<(Option<PointFormat>, Bytes)> = None;
     let mut options: Option<Bytes> = None;
@@ -110,13 +113,19 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
                 {
                     None
                 } else {
-                    let format = PointFormat::from_name(&file_name)
-                        .or_else(|| content_type.as_deref().and_then(PointFormat::from_content_type));
+                    let format = PointFormat::from_name(&file_name).or_else(|| {
+                        content_type
+                            .as_deref()
+                            .and_then(PointFormat::from_content_type)
+                    });
                     match format {
                         Some(f) => Some(f),
                         None => {
                             let named = if file_name.is_empty() {
-                                format!("content type {}", content_type.as_deref().unwrap_or("(none)"))
+                                format!(
+                                    "content type {}",
+                                    content_type.as_deref().unwrap_or("(none)")
+                                )
                             } else {
                                 format!("file name {file_name:?}")
                             };
@@ -124,11 +133,19 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
                         }
                     }
                 };
-                let data = field.bytes().await.map_err(|e| bad(format!("the cloud part cannot be read: {e}")))?;
+                let data = field
+                    .bytes()
+                    .await
+                    .map_err(|e| bad(format!("the cloud part cannot be read: {e}")))?;
                 cloud = Some((format, data));
             }
             "options" => {
-                options = Some(field.bytes().await.map_err(|e| bad(format!("the options part cannot be read: {e}")))?);
+                options = Some(
+                    field
+                        .bytes()
+                        .await
+                        .map_err(|e| bad(format!("the options part cannot be read: {e}")))?,
+                );
             }
             other => {
                 return Err(bad(format!(
@@ -139,10 +156,14 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
         }
     }
     let Some((format, data)) = cloud else {
-        return Err(bad("the form has no `cloud` part; send the point file as `cloud`".into()));
+        return Err(bad(
+            "the form has no `cloud` part; send the point file as `cloud`".into(),
+        ));
     };
     request_from_file(&data, format, options.as_deref().unwrap_or(b"")).map_err(|e| match e {
-        JsonError::Malformed(e) => Problem::malformed(format!("invalid options: {e}")).with_field("options"),
+        JsonError::Malformed(e) => {
+            Problem::malformed(format!("invalid options: {e}")).with_field("options")
+        }
         JsonError::Invalid(e) => Problem::from(e),
     })
 }
@@ -328,7 +349,12 @@ pub async fn parameterize(
                 };
                 let response = parameterize_bounded(&request, &models, bounds)?;
                 let file = match output {
-                    Answer::File(format) => Some(write_answer(format, &response, &request.points, resolution)?),
+                    Answer::File(format) => Some(write_answer(
+                        format,
+                        &response,
+                        &request.points,
+                        resolution,
+                    )?),
                     _ => None,
                 };
                 Ok::<_, crate::Error>((response, file))
@@ -379,9 +405,10 @@ fn resolution(query: Option<&str>) -> Result<Option<usize>, Problem> {
 /// units), `Pargcn-Radius`.
 fn file_answer(r: &PipelineResponse, format: AnswerFormat, file: Vec<u8>) -> Response {
     let mut response = (
-        [
-            (header::CONTENT_TYPE, HeaderValue::from_static(format.media_type())),
-        ],
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(format.media_type()),
+        )],
         file,
     )
         .into_response();

@@ -95,7 +95,10 @@ impl From<Error> for Problem {
             Error::InvalidOption { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Invalid option"),
             Error::UnknownKey { .. } => (StatusCode::BAD_REQUEST, "Unknown key"),
             Error::UnknownFormat { .. } => (StatusCode::BAD_REQUEST, "Unknown point format"),
-            Error::PointFile { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "Point file cannot be read"),
+            Error::PointFile { .. } => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "Point file cannot be read",
+            ),
             Error::MemoryLimit { .. } => (
                 StatusCode::PAYLOAD_TOO_LARGE,
                 "Too large for this server's memory",

@@ -148,7 +148,13 @@ pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
         boundary: Some(v1::Boundary {
             indices: r.boundary.indices.iter().map(|&i| i as u64).collect(),
             uv: r.boundary.uv.iter().flatten().copied().collect(),
-            corners: r.boundary.corners.iter().flatten().map(|&i| i as u64).collect(),
+            corners: r
+                .boundary
+                .corners
+                .iter()
+                .flatten()
+                .map(|&i| i as u64)
+                .collect(),
         }),
         method: method.into(),
         true_uv: r.true_uv.iter().flatten().flatten().copied().collect(),
