@@ -17,8 +17,10 @@
 //! tensor-product patch fitted to the cloud can represent anyway. A closed or folded cloud
 //! shows itself as triangles that join distant layers (3D circumradius beyond the radius)
 //! across much of the triangulation, and is refused with the share it found; a cloud in several
-//! pieces (its radius graph is not connected) is refused with the number of pieces. Inner holes are components of such long triangles away from the loop;
-//! they stay interior and are counted.
+//! pieces (its radius graph is not connected) is refused with the number of pieces. Inner holes
+//! are components of such wide triangles away from the loop, at least half a neighbourhood
+//! disc in area (a lone sparse spot is sampling, not a hole); they stay interior and are
+//! counted.
 //!
 //! The χ-shape's loop is then refined ([`refine`]) to the points near it whose neighbours, seen
 //! in their tangent plane, leave an angular gap of more than 162°, ordered by their closest
@@ -252,8 +254,10 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
         let mut stack = vec![t0];
         seen[t0] = true;
         let mut touches_loop = false;
+        let mut area = 0.0;
         while let Some(t) = stack.pop() {
             let v = triangles[t];
+            area += triangle_area(v.map(|i| points[i as usize]));
             for k in 0..3 {
                 let (a, b) = (v[k], v[(k + 1) % 3]);
                 match owner.get(&(b, a)) {
@@ -268,17 +272,26 @@ fn outer_loop(points: &[[f64; 3]], flat: &[[f64; 2]], radius: f64) -> Result<(Ve
                 }
             }
         }
-        holes += (!touches_loop) as usize;
+        // A lone sparse spot (one or two triangles just over the radius) is sampling, not a
+        // hole: a hole is at least half a neighbourhood disc across.
+        let disc = std::f64::consts::PI * radius * radius;
+        holes += (!touches_loop && area >= disc / 2.0) as usize;
     }
     Ok((refine(points, &tree, lp), holes))
+}
+
+/// A triangle's area (in 3D), by Heron's formula.
+fn triangle_area(p: [[f64; 3]; 3]) -> f64 {
+    let (a, b, c) = (dist(p[1], p[2]), dist(p[0], p[2]), dist(p[0], p[1]));
+    let s = (a + b + c) / 2.0;
+    (s * (s - a) * (s - b) * (s - c)).max(0.0).sqrt()
 }
 
 /// The radius of a triangle's circumcircle (in 3D): a Delaunay triangle's circumcircle is
 /// empty, so one wider than the radius graph's neighbourhood is a gap in the sampling.
 fn circumradius(p: [[f64; 3]; 3]) -> f64 {
     let (a, b, c) = (dist(p[1], p[2]), dist(p[0], p[2]), dist(p[0], p[1]));
-    let s = (a + b + c) / 2.0;
-    let area = (s * (s - a) * (s - b) * (s - c)).max(0.0).sqrt();
+    let area = triangle_area(p);
     if area > 0.0 {
         a * b * c / (4.0 * area)
     } else {
