@@ -162,7 +162,8 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
     };
     request_from_file(&data, format, options.as_deref().unwrap_or(b"")).map_err(|e| match e {
         JsonError::Malformed(e) => {
-            Problem::malformed(format!("invalid options: {e}")).with_field("options")
+            Problem::malformed(format!("invalid request from the form's parts: {e}"))
+                .with_field("body")
         }
         JsonError::Invalid(e) => Problem::from(e),
     })
