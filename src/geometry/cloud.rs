@@ -91,14 +91,7 @@ impl Cloud {
     /// fewer than 3 boundary points, uv range, a boundary polygon that crosses itself,
     /// duplicate points, an extent beyond f64.
     pub fn new(points: &[[f64; 3]], indices: &[usize], uv: &[[f64; 2]]) -> Result<Cloud> {
-        if points.is_empty() {
-            return Err(Error::EmptyCloud);
-        }
-        for (i, p) in points.iter().enumerate() {
-            if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
-                return Err(Error::NonFiniteCoordinate { point: i, axis });
-            }
-        }
+        check_finite(points)?;
         if indices.len() != uv.len() {
             return Err(Error::BoundaryLengthMismatch {
                 indices: indices.len(),
@@ -138,16 +131,7 @@ impl Cloud {
         if let Some((first, second)) = super::boundary_polygon::first_crossing(uv) {
             return Err(Error::BoundaryNotSimple { first, second });
         }
-        if let Some((first, second)) = first_duplicate(points) {
-            return Err(Error::DuplicatePoints { first, second });
-        }
-
-        let frame = Frame::of(points);
-        if !frame.scale.is_finite() {
-            let (lo, hi) = bounds(points);
-            let axis = (0..3).find(|&a| !(hi[a] - lo[a]).is_finite()).unwrap_or(0);
-            return Err(Error::ExtentOverflow { axis });
-        }
+        let frame = distinct_frame(points)?;
         let mut roles = Vec::with_capacity(m);
         let mut interior = Vec::with_capacity(m - indices.len());
         for (i, &fp) in first_position.iter().enumerate() {
@@ -172,24 +156,8 @@ impl Cloud {
     /// and with the errors of [`Cloud::new`], and returns their frame: what boundary
     /// detection needs before there is a boundary.
     pub fn validate_points(points: &[[f64; 3]]) -> Result<Frame> {
-        if points.is_empty() {
-            return Err(Error::EmptyCloud);
-        }
-        for (i, p) in points.iter().enumerate() {
-            if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
-                return Err(Error::NonFiniteCoordinate { point: i, axis });
-            }
-        }
-        if let Some((first, second)) = first_duplicate(points) {
-            return Err(Error::DuplicatePoints { first, second });
-        }
-        let frame = Frame::of(points);
-        if !frame.scale.is_finite() {
-            let (lo, hi) = bounds(points);
-            let axis = (0..3).find(|&a| !(hi[a] - lo[a]).is_finite()).unwrap_or(0);
-            return Err(Error::ExtentOverflow { axis });
-        }
-        Ok(frame)
+        check_finite(points)?;
+        distinct_frame(points)
     }
 
     /// The number of points m.
@@ -201,6 +169,34 @@ impl Cloud {
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
+}
+
+/// The first checks of [`Cloud::new`]: some points, every coordinate finite.
+fn check_finite(points: &[[f64; 3]]) -> Result<()> {
+    if points.is_empty() {
+        return Err(Error::EmptyCloud);
+    }
+    for (i, p) in points.iter().enumerate() {
+        if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
+            return Err(Error::NonFiniteCoordinate { point: i, axis });
+        }
+    }
+    Ok(())
+}
+
+/// The last checks of [`Cloud::new`]: no two points alike, an extent within f64; then the
+/// frame.
+fn distinct_frame(points: &[[f64; 3]]) -> Result<Frame> {
+    if let Some((first, second)) = first_duplicate(points) {
+        return Err(Error::DuplicatePoints { first, second });
+    }
+    let frame = Frame::of(points);
+    if !frame.scale.is_finite() {
+        let (lo, hi) = bounds(points);
+        let axis = (0..3).find(|&a| !(hi[a] - lo[a]).is_finite()).unwrap_or(0);
+        return Err(Error::ExtentOverflow { axis });
+    }
+    Ok(frame)
 }
 
 /// The first pair of points with bit-identical coordinates, as (smaller, larger) index,
