@@ -201,6 +201,59 @@ paths:
             text/plain:
               schema:
                 type: string
+  /:
+    get:
+      operationId: viewer
+      summary: The web viewer (HTML). `/?example=NAME` opens an example and fits it at once.
+      description: |
+        A single page, embedded in the binary with its script, style and the vendored three.js
+        (served under `/viewer/`); it loads nothing from another origin. It sends its clouds to
+        `POST /v1/parameterize` like any client.
+      parameters:
+        - name: example
+          in: query
+          required: false
+          schema:
+            type: string
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema:
+                type: string
+  /v1/examples:
+    get:
+      operationId: listExamples
+      summary: The embedded example clouds.
+      responses:
+        '200':
+          description: The examples.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExampleList'
+  /v1/examples/{name}:
+    get:
+      operationId: getExample
+      summary: A ready request for one example, to send to POST /v1/parameterize unchanged.
+      description: The case file (points, its true boundary, `true_uv`, `source`, `description`)
+        with parameter correction of 20 iterations.
+      parameters:
+        - name: name
+          in: path
+          required: true
+          schema:
+            type: string
+      responses:
+        '200':
+          description: The request.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ParameterizeRequest'
+        '404':
+          $ref: '#/components/responses/Problem'
   /openapi.yaml:
     get:
       operationId: openapi
@@ -351,6 +404,14 @@ components:
           items:
             $ref: '#/components/schemas/Point2'
           description: The true parameters of every point, when known; the response reports the error.
+        include:
+          type: array
+          items:
+            type: string
+            enum: [distances, radius_graph, surface_grid, points]
+          description: Extras of the response that grow with the cloud (what the viewer draws) -
+            `distances` every point's closest-point distance, `radius_graph` the radius graph's
+            edges, `surface_grid` the fitted surface sampled on a grid, `points` the cloud as read.
     Surface:
       type: object
       required: [kind, degree, knots_u, knots_v, control_points, size]
@@ -413,6 +474,41 @@ components:
               type: number
             p95:
               type: number
+        distances:
+          type: array
+          items:
+            type: number
+          description: With `include` distances - every point's closest-point distance to the
+            surface, caller's units, input order.
+        radius_graph:
+          type: array
+          items:
+            type: array
+            items:
+              type: integer
+              minimum: 0
+            minItems: 2
+            maxItems: 2
+          description: With `include` radius_graph - the radius graph's edges, each once, as
+            index pairs (interior point first; both interior - the smaller index first).
+        points:
+          type: array
+          items:
+            $ref: '#/components/schemas/Point3'
+          description: With `include` points - the cloud as the server read it (from a point
+            file, say), caller's coordinates, input order.
+        surface_grid:
+          type: object
+          required: [resolution, points]
+          description: With `include` surface_grid and a fit - the surface at the
+            (resolution + 1)² parameters (i/r, j/r), u fastest, caller's coordinates.
+          properties:
+            resolution:
+              type: integer
+            points:
+              type: array
+              items:
+                $ref: '#/components/schemas/Point3'
         boundary:
           type: object
           required: [indices, uv, detected, holes]
@@ -644,6 +740,30 @@ components:
                 type: string
               source:
                 type: string
+    ExampleList:
+      type: object
+      required: [examples]
+      properties:
+        examples:
+          type: array
+          items:
+            type: object
+            required: [name, description, points, source, request, viewer]
+            properties:
+              name:
+                type: string
+              description:
+                type: string
+              points:
+                type: integer
+              source:
+                type: string
+              request:
+                type: string
+                description: Where the ready request is (GET).
+              viewer:
+                type: string
+                description: The viewer's address that opens it.
     Health:
       type: object
       required: [status]

@@ -25,7 +25,7 @@ fn post(server: &Server, ply: &[u8], options: &str, accept: &str, query: &str) -
 
 #[test]
 fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
-    let python = setup("setup-occ.sh");
+    let python = setup("cad/setup-occ.sh");
     let server = Server::start(&[]);
     let out_dir = root().join("target/cad-check");
     std::fs::create_dir_all(&out_dir).unwrap();
@@ -40,14 +40,7 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
     for case in ["shiphull-264", "car-1132"] {
         let points = case_points(case);
         let ply = scan_ply(&points);
-        let extent = (0..3)
-            .map(|a| {
-                let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-                    (lo.min(p[a]), hi.max(p[a]))
-                });
-                hi - lo
-            })
-            .fold(0.0, f64::max);
+        let extent = common::extent(&points);
         for (fit_name, fit) in &fits {
             let options = json!({"fit": fit, "correction": {"iterations": 20}}).to_string();
             let reply = post(&server, &ply, &options, "application/json", "");
@@ -133,7 +126,7 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
 
 #[test]
 fn the_freecad_plugin_imports_the_answer_as_one_valid_face() {
-    let lib = setup("setup-freecad.sh");
+    let lib = setup("cad/setup-freecad.sh");
     let server = Server::start(&[]);
     let out = std::process::Command::new("python3")
         .arg(root().join("tests/cad/freecad_check.py"))

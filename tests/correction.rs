@@ -146,6 +146,7 @@ fn correction_never_increases_the_closest_point_error() {
         fit: None,
         correction: None,
         true_uv: None,
+        include: vec![],
     };
     for base in [case("shiphull-264.json"), synthetic] {
         for fit in [

@@ -182,6 +182,17 @@ fn real_answers_match_the_spec() {
     conforms(&spec, "/v1/models/{name}", "get", &get("/v1/models/none"));
     conforms(&spec, "/metrics", "get", &get("/metrics"));
     conforms(&spec, "/openapi.yaml", "get", &get("/openapi.yaml"));
+    conforms(&spec, "/", "get", &get("/"));
+    conforms(&spec, "/", "get", &get("/?example=car-1132"));
+    conforms(&spec, "/v1/examples", "get", &get("/v1/examples"));
+    let example = get("/v1/examples/shiphull-264");
+    conforms(&spec, "/v1/examples/{name}", "get", &example);
+    conforms(
+        &spec,
+        "/v1/examples/{name}",
+        "get",
+        &get("/v1/examples/none"),
+    );
 
     let mut bodies = vec![shiphull_with("lpsp"), shiphull_with("pargcn")];
     let mut with_everything: Value = serde_json::from_str(&shiphull_with("recd")).unwrap();
@@ -192,6 +203,9 @@ fn real_answers_match_the_spec() {
     let mut no_fit: Value = serde_json::from_str(&shiphull_with("uniform")).unwrap();
     no_fit["fit"] = Value::Null;
     bodies.push(no_fit.to_string());
+    let mut extras: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
+    extras["include"] = serde_json::json!(["distances", "radius_graph"]);
+    bodies.push(extras.to_string());
     bodies.push("{\"points\": 3}".into());
     bodies.push(r#"{"points": [[0,0,0]], "boundary": {"indices": [0], "uv": [[0,0]]}}"#.into());
     let mut many: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();

@@ -234,3 +234,21 @@ fn collect_strings(v: &serde_json::Value, out: &mut Vec<String>) {
         _ => {}
     }
 }
+
+#[test]
+fn the_embedded_examples_are_the_case_files_and_the_viewer_names_no_other_host() {
+    for name in ["shiphull-264", "car-1132"] {
+        let embedded = std::fs::read(root().join(format!("assets/examples/{name}.json"))).unwrap();
+        let case = std::fs::read(root().join(format!("../shared/cases/real/{name}.json"))).unwrap();
+        assert!(
+            embedded == case,
+            "assets/examples/{name}.json differs from the case file"
+        );
+    }
+    for file in ["index.html", "viewer.js", "viewer.css"] {
+        let text = std::fs::read_to_string(root().join("assets/viewer").join(file)).unwrap();
+        for other in ["http://", "https://", "//cdn", "@import"] {
+            assert!(!text.contains(other), "assets/viewer/{file} names {other}");
+        }
+    }
+}

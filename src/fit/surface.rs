@@ -31,6 +31,20 @@ pub struct SurfaceJet {
 }
 
 impl Surface {
+    /// The surface on the (resolution + 1)² grid of parameters (i/r, j/r), u fastest, each
+    /// point with its parameters: what meshes and viewers draw.
+    pub fn sample_grid(&self, resolution: usize) -> Vec<([f64; 2], [f64; 3])> {
+        let r = resolution.max(1);
+        let mut out = Vec::with_capacity((r + 1) * (r + 1));
+        for j in 0..=r {
+            for i in 0..=r {
+                let uv = [i as f64 / r as f64, j as f64 / r as f64];
+                out.push((uv, self.eval(uv)));
+            }
+        }
+        out
+    }
+
     /// S(u, v).
     pub fn eval(&self, uv: [f64; 2]) -> [f64; 3] {
         let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);

@@ -13,19 +13,6 @@ pub const DEFAULT_RESOLUTION: usize = 64;
 /// The largest resolution a request may ask for (2 million triangles).
 pub const MAX_RESOLUTION: usize = 1024;
 
-/// Vertices of the (resolution + 1)² parameter grid, u fastest, with their parameters.
-pub fn grid(surface: &Surface, resolution: usize) -> Vec<([f64; 2], [f64; 3])> {
-    let r = resolution.max(1);
-    let mut out = Vec::with_capacity((r + 1) * (r + 1));
-    for j in 0..=r {
-        for i in 0..=r {
-            let uv = [i as f64 / r as f64, j as f64 / r as f64];
-            out.push((uv, surface.eval(uv)));
-        }
-    }
-    out
-}
-
 /// The triangles of the grid, as vertex indices.
 pub fn triangles(resolution: usize) -> impl Iterator<Item = [usize; 3]> {
     let r = resolution.max(1);
@@ -40,7 +27,7 @@ pub fn triangles(resolution: usize) -> impl Iterator<Item = [usize; 3]> {
 
 /// Wavefront OBJ: `v`, `vt` (the parameters) and `f v/vt` lines.
 pub fn write_obj(surface: &Surface, resolution: usize) -> String {
-    let vertices = grid(surface, resolution);
+    let vertices = surface.sample_grid(resolution);
     let mut out = format!(
         "# {}: fitted surface, {} vertices, {} triangles\n",
         super::GENERATOR,
@@ -68,7 +55,7 @@ pub fn write_obj(surface: &Surface, resolution: usize) -> String {
 /// Binary STL: an 80-byte header naming pargcn, the triangle count, then per triangle its
 /// unit normal and three vertices as little-endian f32.
 pub fn write_stl(surface: &Surface, resolution: usize) -> Vec<u8> {
-    let vertices = grid(surface, resolution);
+    let vertices = surface.sample_grid(resolution);
     let count = 2 * resolution.max(1).pow(2);
     let mut out = Vec::with_capacity(84 + 50 * count);
     let mut header = format!("{} fitted surface", super::GENERATOR).into_bytes();

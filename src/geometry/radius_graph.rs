@@ -114,6 +114,22 @@ impl RadiusGraph {
         self.targets.len()
     }
 
+    /// Each edge once, as (i, j) in global indices: an edge between two interior points
+    /// appears in both their rows (the ball is symmetric) and is kept as i < j; an edge to a
+    /// boundary point appears once, with the interior point first.
+    pub fn undirected_pairs(&self, cloud: &Cloud) -> Vec<[u32; 2]> {
+        let mut pairs = Vec::new();
+        for (k, &i) in cloud.interior.iter().enumerate() {
+            for &j in self.neighbours(k) {
+                let j_interior = matches!(cloud.roles[j as usize], Role::Interior(_));
+                if !j_interior || i < j {
+                    pairs.push([i, j]);
+                }
+            }
+        }
+        pairs
+    }
+
     /// The neighbours of interior slot `k` (global indices).
     pub fn neighbours(&self, k: usize) -> &[u32] {
         &self.targets[self.offsets[k]..self.offsets[k + 1]]

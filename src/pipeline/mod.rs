@@ -7,8 +7,8 @@ pub mod response;
 pub mod run;
 
 pub use request::{
-    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared,
-    Request, default_radius,
+    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, Include, MethodName,
+    Prepared, Request, default_radius,
 };
 pub use response::Response;
 pub use run::{
@@ -60,7 +60,19 @@ pub fn parameterize_bounded(
         Method::Pargcn => Some(models.select(request.model.as_deref())?),
         Method::Closed(_) => None,
     };
-    let outcome = run_with(&cloud, &options, checkpoint)?;
+    let mut outcome = run_with(&cloud, &options, checkpoint)?;
+    let radius_graph = outcome.radius_graph.take();
+    let asked = |extra| request.include.contains(&extra);
+    let distances = match &outcome.closest_distances {
+        Some(d) if asked(Include::Distances) => {
+            Some(d.iter().map(|x| x * cloud.frame.scale).collect())
+        }
+        _ => None,
+    };
+    let surface_grid = match &outcome.surface {
+        Some(s) if asked(Include::SurfaceGrid) => Some(response::SurfaceGrid::new(s, &cloud.frame)),
+        _ => None,
+    };
     let mut response = Response::new(
         outcome,
         &cloud.frame,
@@ -74,6 +86,12 @@ pub fn parameterize_bounded(
         name: c.info.name.clone(),
         version: c.info.version.clone(),
     });
+    response.distances = distances;
+    response.radius_graph = radius_graph;
+    response.surface_grid = surface_grid;
+    if asked(Include::Points) {
+        response.points = Some(request.points.clone());
+    }
     response.diagnostics.holes = boundary.holes;
     response.boundary = Some(boundary);
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;

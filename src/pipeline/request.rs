@@ -53,6 +53,24 @@ pub struct Request {
     /// The true parameters of every point, when known (test clouds carry them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_uv: Option<Vec<[f64; 2]>>,
+    /// Per-point and per-edge extras the response leaves out unless asked for (they grow with
+    /// the cloud): what a viewer draws.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub include: Vec<Include>,
+}
+
+/// An extra of the response, asked for in `include`.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Include {
+    /// `distances`: every point's closest-point distance to the surface, caller's units.
+    Distances,
+    /// `radius_graph`: the radius graph's edges as undirected index pairs.
+    RadiusGraph,
+    /// `surface_grid`: the fitted surface sampled on a regular grid of its parameters.
+    SurfaceGrid,
+    /// `points`: the cloud as the server read it (from a point file, say), caller's frame.
+    Points,
 }
 
 /// The boundary points and their fixed parameters, or what is known of them.
@@ -236,6 +254,7 @@ const KNOWN_KEYS: &[(&str, &[&str])] = &[
             "fit",
             "correction",
             "true_uv",
+            "include",
         ],
     ),
     ("boundary", &["indices", "uv", "corners"]),
@@ -426,6 +445,7 @@ impl Request {
             },
             cancel: Default::default(),
             memory: None,
+            keep_graph: self.include.contains(&Include::RadiusGraph),
         };
         if let Some(c) = &options.correction {
             c.validate()?;

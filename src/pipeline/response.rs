@@ -35,6 +35,44 @@ pub struct Response {
     pub boundary: Option<super::BoundaryUsed>,
     pub diagnostics: DiagnosticsOut,
     pub timings_ms: TimingsOut,
+    /// With `include: ["distances"]`: every point's closest-point distance to the surface,
+    /// caller's units, input order.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub distances: Option<Vec<f64>>,
+    /// With `include: ["radius_graph"]`: the radius graph's edges, each once, as index pairs.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub radius_graph: Option<Vec<[u32; 2]>>,
+    /// With `include: ["surface_grid"]` and a fit: the surface on a grid, caller's frame.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub surface_grid: Option<SurfaceGrid>,
+    /// With `include: ["points"]`: the points as read, caller's frame, input order.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub points: Option<Vec<[f64; 3]>>,
+}
+
+/// The fitted surface at the (resolution + 1)² parameters (i/r, j/r), u fastest: enough to
+/// draw it without evaluating a B-spline.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SurfaceGrid {
+    pub resolution: usize,
+    pub points: Vec<[f64; 3]>,
+}
+
+impl SurfaceGrid {
+    /// The grid resolution of `include: ["surface_grid"]`: 48 × 48 cells, smooth to the eye
+    /// at a fraction of the mesh download's 64.
+    pub const RESOLUTION: usize = 48;
+
+    pub fn new(surface: &Surface, frame: &Frame) -> SurfaceGrid {
+        SurfaceGrid {
+            resolution: Self::RESOLUTION,
+            points: surface
+                .sample_grid(Self::RESOLUTION)
+                .into_iter()
+                .map(|(_, p)| frame.to_caller(p))
+                .collect(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -271,6 +309,10 @@ impl Response {
             boundary: None,
             diagnostics: outcome.diagnostics.into(),
             timings_ms: outcome.timings.into(),
+            distances: None,
+            radius_graph: None,
+            surface_grid: None,
+            points: None,
         }
     }
 }
@@ -319,6 +361,19 @@ impl Response {
             && let Some(i) = c.closest_mse.iter().position(|x| !x.is_finite())
         {
             return bad(format!("correction.closest_mse[{i}]"));
+        }
+        if let Some(d) = &self.distances
+            && let Some(i) = d.iter().position(|x| !x.is_finite())
+        {
+            return bad(format!("distances[{i}]"));
+        }
+        if let Some(g) = &self.surface_grid
+            && let Some(i) = g
+                .points
+                .iter()
+                .position(|p| !p.iter().all(|x| x.is_finite()))
+        {
+            return bad(format!("surface_grid.points[{i}]"));
         }
         Ok(())
     }

@@ -70,6 +70,8 @@ pub struct Options {
     /// [`super::memory::estimate`] is checked against the limit and reserved once the radius
     /// graph is built, before the weights (`None`: no limit).
     pub memory: Option<Arc<Budget>>,
+    /// Keep the radius graph's edges in the outcome ([`Outcome::radius_graph`]).
+    pub keep_graph: bool,
 }
 
 impl Default for Options {
@@ -85,6 +87,7 @@ impl Default for Options {
             slide_boundary: false,
             cancel: Cancel::default(),
             memory: None,
+            keep_graph: false,
         }
     }
 }
@@ -132,6 +135,9 @@ pub struct Outcome {
     pub closest_distances: Option<Vec<f64>>,
     /// Closest-point MSE after each kept correction iteration, if correction ran.
     pub correction: Option<Vec<f64>>,
+    /// The radius graph as undirected pairs (i, j) of input indices, i < j where both are
+    /// interior, if [`Options::keep_graph`].
+    pub radius_graph: Option<Vec<[u32; 2]>>,
     pub diagnostics: Diagnostics,
     pub timings: Timings,
 }
@@ -212,6 +218,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     let t = Instant::now();
     let graph = RadiusGraph::build(cloud, options.radius)?;
     graph.check_reachability(cloud)?;
+    let radius_graph = options.keep_graph.then(|| graph.undirected_pairs(cloud));
     timings.graph = ms(t);
     options.cancel.check()?;
     let _reserved = match &options.memory {
@@ -338,6 +345,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         closest_max_error,
         closest_distances,
         correction,
+        radius_graph,
         diagnostics,
         timings,
     })

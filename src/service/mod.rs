@@ -9,6 +9,8 @@
 //!   keep the set they started with, and a broken checkpoint keeps its old version serving.
 //! - [`problem`]: every error as application/problem+json.
 //! - [`metrics`]: Prometheus text at `/metrics`.
+//! - [`viewer`]: the web viewer at `/` and the example clouds of `/v1/examples`
+//!   ([`examples`]).
 //!
 //! Shutdown (SIGTERM or Ctrl-C): readiness turns 503, the listener stops accepting, requests
 //! in flight finish within `--drain-seconds`, then the process exits.
@@ -16,11 +18,13 @@
 //! The service knows the pipeline only through [`crate::pipeline`] and the models only through
 //! [`crate::model::Models`]: nothing here computes a weight.
 
+pub mod examples;
 pub mod handlers;
 pub mod metrics;
 pub mod problem;
 pub mod proto;
 pub mod state;
+pub mod viewer;
 
 use axum::Router;
 use axum::extract::{MatchedPath, Request, State};
@@ -104,6 +108,10 @@ pub fn app(state: Arc<AppState>) -> Router {
         .route("/readyz", get(handlers::readyz))
         .route("/metrics", get(handlers::metrics))
         .route("/openapi.yaml", get(handlers::openapi))
+        .route("/", get(viewer::index))
+        .route("/viewer/{*path}", get(viewer::asset))
+        .route("/v1/examples", get(viewer::example_list))
+        .route("/v1/examples/{name}", get(viewer::example))
         .fallback(handlers::not_found)
         .method_not_allowed_fallback(handlers::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))

@@ -2,7 +2,7 @@
 //! and its translation to and from the JSON-shaped [`Request`] and [`Response`], so that both
 //! encodings run the same pipeline call.
 
-use crate::pipeline::request::{BoundaryMode, CorrectionRequest, FitRequest, MethodName};
+use crate::pipeline::request::{BoundaryMode, CorrectionRequest, FitRequest, Include, MethodName};
 use crate::pipeline::{Boundary, Request, Response};
 
 #[allow(clippy::all, missing_docs)]
@@ -130,6 +130,20 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
         } else {
             Some(pairs(&r.true_uv, "true_uv")?)
         },
+        include: r
+            .include
+            .iter()
+            .enumerate()
+            .map(|(k, name)| match name.as_str() {
+                "distances" => Ok(Include::Distances),
+                "radius_graph" => Ok(Include::RadiusGraph),
+                "surface_grid" => Ok(Include::SurfaceGrid),
+                "points" => Ok(Include::Points),
+                other => Err(format!(
+                    "include[{k}] '{other}' is not distances, radius_graph, surface_grid or points"
+                )),
+            })
+            .collect::<Result<_, _>>()?,
     })
 }
 
@@ -158,6 +172,16 @@ pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
         }),
         method: method.into(),
         true_uv: r.true_uv.iter().flatten().flatten().copied().collect(),
+        include: r
+            .include
+            .iter()
+            .map(|i| match i {
+                Include::Distances => "distances".to_string(),
+                Include::RadiusGraph => "radius_graph".to_string(),
+                Include::SurfaceGrid => "surface_grid".to_string(),
+                Include::Points => "points".to_string(),
+            })
+            .collect(),
         ..Default::default()
     }
 }
@@ -228,5 +252,12 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             detected: b.detected,
             holes: b.holes as u64,
         }),
+        distances: r.distances.clone().unwrap_or_default(),
+        radius_graph: r.radius_graph.iter().flatten().flatten().copied().collect(),
+        surface_grid: r.surface_grid.as_ref().map(|g| v1::SurfaceGrid {
+            resolution: g.resolution as u32,
+            points: g.points.iter().flatten().copied().collect(),
+        }),
+        points: r.points.iter().flatten().flatten().copied().collect(),
     }
 }

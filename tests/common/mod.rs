@@ -238,14 +238,27 @@ pub fn case_points(name: &str) -> Vec<[f64; 3]> {
     serde_json::from_value(v["points"].clone()).unwrap()
 }
 
-/// Runs a project setup script under `tests/cad/` and returns what it printed (a path).
+/// The cloud's largest extent along an axis: the unit-cube frame's scale.
+pub fn extent(points: &[[f64; 3]]) -> f64 {
+    (0..3)
+        .map(|a| {
+            let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+                (lo.min(p[a]), hi.max(p[a]))
+            });
+            hi - lo
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Runs a project setup script under `tests/` (`cad/setup-occ.sh`) and returns what it
+/// printed (a path).
 pub fn setup(script: &str) -> String {
-    let out = Command::new(root().join("tests/cad").join(script))
+    let out = Command::new(root().join("tests").join(script))
         .output()
-        .unwrap_or_else(|e| panic!("tests/cad/{script}: {e}"));
+        .unwrap_or_else(|e| panic!("tests/{script}: {e}"));
     assert!(
         out.status.success(),
-        "tests/cad/{script} failed (it installs what this test needs; network access is required the first time):\n{}",
+        "tests/{script} failed (it installs what this test needs; network access is required the first time):\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout).trim().to_string()
