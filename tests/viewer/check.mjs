@@ -38,7 +38,7 @@ const WEBGL = ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--igno
 
 /// A page that records every request it makes and everything it logs.
 async function open(browser, options = {}) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ...options });
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, acceptDownloads: true, ...options });
   const page = await context.newPage();
   page.requests = [];
   page.on('request', (r) => page.requests.push(r.url()));
@@ -129,6 +129,15 @@ try {
   results.car = { page: car, api: { closest_mse: carExpected.closest_mse } };
   await page.evaluate(() => window.scrollTo(0, 0));
   await page.screenshot({ path: join(out, 'viewer-car.png') });
+
+  // Downloads: the JSON answer as shown, and a STEP file of the same surface.
+  const [json] = await Promise.all([page.waitForEvent('download'), page.click('#downloads [data-format=json]')]);
+  const saved = JSON.parse(readFileSync(await json.path(), 'utf8'));
+  check(saved.closest_mse === carExpected.closest_mse, `JSON download holds the answer (${json.suggestedFilename()})`);
+  const [step] = await Promise.all([page.waitForEvent('download'), page.click('#downloads [data-format="model/step"]')]);
+  const stepText = readFileSync(await step.path(), 'utf8');
+  check(stepText.startsWith('ISO-10303-21;') && stepText.includes('B_SPLINE_SURFACE_WITH_KNOTS'),
+    `STEP download is a STEP file with the surface (${step.suggestedFilename()}, ${stepText.length} bytes)`);
 
   // 3. A point file (XYZ), sent as multipart: the boundary detected by the server.
   const points = JSON.parse(readFileSync(carPath, 'utf8')).points;
