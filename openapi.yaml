@@ -404,14 +404,24 @@ components:
           items:
             $ref: '#/components/schemas/Point2'
           description: The true parameters of every point, when known; the response reports the error.
-        include:
-          type: array
-          items:
-            type: string
-            enum: [distances, radius_graph, surface_grid, points]
-          description: Extras of the response that grow with the cloud (what the viewer draws) -
-            `distances` every point's closest-point distance, `radius_graph` the radius graph's
-            edges, `surface_grid` the fitted surface sampled on a grid, `points` the cloud as read.
+        report:
+          type: object
+          additionalProperties: false
+          description: Extras of the response that grow with the cloud (deviation maps, what the
+            viewer draws), each off unless true.
+          properties:
+            distances:
+              type: boolean
+              description: Every point's signed closest-point distance (positive along Su × Sv).
+            radius_graph:
+              type: boolean
+              description: The radius graph's edges.
+            surface_grid:
+              type: boolean
+              description: The fitted surface sampled on a grid of its parameters.
+            points:
+              type: boolean
+              description: The cloud as read (for a point file).
     Surface:
       type: object
       required: [kind, degree, knots_u, knots_v, control_points, size]
@@ -478,8 +488,8 @@ components:
           type: array
           items:
             type: number
-          description: With `include` distances - every point's closest-point distance to the
-            surface, caller's units, input order.
+          description: With `report.distances` - every point's signed closest-point distance to
+            the surface (positive along Su × Sv), caller's units, input order.
         radius_graph:
           type: array
           items:
@@ -489,18 +499,18 @@ components:
               minimum: 0
             minItems: 2
             maxItems: 2
-          description: With `include` radius_graph - the radius graph's edges, each once, as
+          description: With `report.radius_graph` - the radius graph's edges, each once, as
             index pairs (interior point first; both interior - the smaller index first).
         points:
           type: array
           items:
             $ref: '#/components/schemas/Point3'
-          description: With `include` points - the cloud as the server read it (from a point
+          description: With `report.points` - the cloud as the server read it (from a point
             file, say), caller's coordinates, input order.
         surface_grid:
           type: object
           required: [resolution, points]
-          description: With `include` surface_grid and a fit - the surface at the
+          description: With `report.surface_grid` and a fit - the surface at the
             (resolution + 1)² parameters (i/r, j/r), u fastest, caller's coordinates.
           properties:
             resolution:

@@ -30,7 +30,7 @@
 //!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2] }),
 //!     correction: None,
 //!     true_uv: None,
-//!     include: vec![],
+//!     report: Default::default(),
 //! };
 //! let response = parameterize(&request).unwrap();
 //! assert_eq!(response.params.len(), 264);

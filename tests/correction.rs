@@ -146,7 +146,7 @@ fn correction_never_increases_the_closest_point_error() {
         fit: None,
         correction: None,
         true_uv: None,
-        include: vec![],
+        report: Default::default(),
     };
     for base in [case("shiphull-264.json"), synthetic] {
         for fit in [

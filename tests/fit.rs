@@ -169,3 +169,26 @@ fn invalid_fit_options_are_named() {
         Err(Error::SingularFit { .. })
     ));
 }
+
+#[test]
+fn signed_distance_is_positive_along_su_cross_sv() {
+    // The plane z = x + y fitted through points on it, parameters (u, v) = (x, y): its normal
+    // Su × Sv = (1, 0, 1) × (0, 1, 1) = (−1, −1, 1).
+    let mut points = Vec::new();
+    let mut params = Vec::new();
+    for i in 0..6 {
+        for j in 0..6 {
+            let (u, v) = (i as f64 / 5.0, j as f64 / 5.0);
+            points.push([u, v, u + v]);
+            params.push([u, v]);
+        }
+    }
+    let plane = fit(&points, &params, &FitSpec::Bezier { degree: [1, 1] }).unwrap();
+    let n = [-1.0, -1.0, 1.0].map(|x: f64| x / 3f64.sqrt());
+    for (uv, h) in [([0.3, 0.6], 0.25), ([0.5, 0.5], -0.125), ([0.9, 0.1], 0.0)] {
+        let on = [uv[0], uv[1], uv[0] + uv[1]];
+        let p = [on[0] + h * n[0], on[1] + h * n[1], on[2] + h * n[2]];
+        let d = plane.signed_distance(p, uv);
+        assert!((d - h).abs() < 1e-12, "at {uv:?}: {d} for {h}");
+    }
+}

@@ -204,7 +204,9 @@ fn real_answers_match_the_spec() {
     no_fit["fit"] = Value::Null;
     bodies.push(no_fit.to_string());
     let mut extras: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
-    extras["include"] = serde_json::json!(["distances", "radius_graph"]);
+    extras["report"] = serde_json::json!(
+        {"distances": true, "radius_graph": true, "surface_grid": true, "points": true}
+    );
     bodies.push(extras.to_string());
     bodies.push("{\"points\": 3}".into());
     bodies.push(r#"{"points": [[0,0,0]], "boundary": {"indices": [0], "uv": [[0,0]]}}"#.into());

@@ -25,7 +25,7 @@ fn synthetic_request(seed: u64) -> Request {
         fit: Some(FitRequest::Bezier { degree: [2, 2] }),
         correction: None,
         true_uv: Some(s.params),
-        include: vec![],
+        report: Default::default(),
     }
 }
 
@@ -330,7 +330,7 @@ fn a_radius_that_links_everything_is_refused_not_an_out_of_memory() {
         fit: None,
         correction: None,
         true_uv: None,
-        include: vec![],
+        report: Default::default(),
     };
     let Err(e) = parameterize(&request) else {
         panic!("a radius of 10 was accepted")

@@ -1,4 +1,4 @@
-//! The web viewer (issue 13): its files and the examples over real TCP, the `include` extras
+//! The web viewer (issue 13): its files and the examples over real TCP, the `report` extras
 //! it draws, and the page itself driven in Debian's headless chromium by
 //! `tests/viewer/check.mjs` (playwright-core; WebGL on SwiftShader).
 
@@ -79,11 +79,13 @@ fn viewer_files_and_examples_are_served_from_the_binary() {
 }
 
 #[test]
-fn include_returns_distances_and_the_radius_graph() {
+fn report_returns_distances_the_radius_graph_the_grid_and_the_points() {
     let server = Server::start(&[]);
     let mut request: serde_json::Value =
         serde_json::from_str(&server.get("/v1/examples/shiphull-264").text()).unwrap();
-    request["include"] = serde_json::json!(["distances", "radius_graph", "surface_grid", "points"]);
+    request["report"] = serde_json::json!(
+        {"distances": true, "radius_graph": true, "surface_grid": true, "points": true}
+    );
     request["method"] = "lpsp".into();
     let answer = server.post_json(&request.to_string()).json();
     let d: Vec<f64> = serde_json::from_value(answer["distances"].clone()).unwrap();
@@ -91,7 +93,9 @@ fn include_returns_distances_and_the_radius_graph() {
     assert_eq!(d.len(), points.len());
     // The per-point distances are what the summary was made of.
     let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
-    let max = d.iter().cloned().fold(0.0, f64::max);
+    let max = d.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    // Signed: a fitted surface has points on both sides.
+    assert!(d.iter().any(|&x| x > 0.0) && d.iter().any(|&x| x < 0.0));
     let summary = &answer["distance"];
     assert!((rms - summary["rms"].as_f64().unwrap()).abs() <= 1e-12 * rms.max(1.0));
     assert_eq!(max, summary["max"].as_f64().unwrap());
@@ -148,14 +152,20 @@ fn include_returns_distances_and_the_radius_graph() {
     }
     let echoed: Vec<[f64; 3]> = serde_json::from_value(answer["points"].clone()).unwrap();
     assert_eq!(echoed, points);
-    // Without `include`, none is sent.
-    request.as_object_mut().unwrap().remove("include");
+    // Without `report`, none is sent.
+    request.as_object_mut().unwrap().remove("report");
     let plain = server.post_json(&request.to_string()).json();
     for extra in ["distances", "radius_graph", "surface_grid", "points"] {
         assert!(plain.get(extra).is_none(), "{extra} sent unasked");
     }
-    request["include"] = serde_json::json!(["everything"]);
-    assert_eq!(server.post_json(&request.to_string()).status, 400);
+    request["report"] = serde_json::json!({"distance": true});
+    let refused = server.post_json(&request.to_string());
+    assert_eq!(refused.status, 400);
+    assert!(
+        refused.text().contains("did you mean `report.distances`"),
+        "{}",
+        refused.text()
+    );
 }
 
 /// The page in a real browser: the example fitted at once, a request file and a point file

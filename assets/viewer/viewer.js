@@ -4,7 +4,7 @@
 // the parameter domain, a histogram of the distances, and the numbers.
 //
 // The server computes everything, the surface on a grid for drawing included
-// (`include: ["surface_grid"]`); the page only draws.
+// (`report: {surface_grid: true}`); the page only draws.
 //
 // Test hooks (DESIGN §5.1): #status (ready, working, done, error), #method, #mse,
 // #closest-mse, #max-error, each number with six significant digits.
@@ -95,7 +95,7 @@ function formOptions() {
     o.correction = { iterations };
     if ($('boundary-mode').value) o.correction.boundary = $('boundary-mode').value;
   }
-  o.include = ['distances', 'radius_graph', 'surface_grid', 'points'];
+  o.report = { distances: true, radius_graph: true, surface_grid: true, points: true };
   return o;
 }
 
@@ -242,7 +242,8 @@ function drawColourBar(max) {
 
 function show(a) {
   const points = a.points;
-  const distances = a.distances ?? [];
+  // Signed distances (positive along the normal); colours and the histogram show their size.
+  const distances = (a.distances ?? []).map(Math.abs);
   const max = distances.reduce((m, d) => Math.max(m, d), 0);
   const t = distances.map((d) => (max > 0 ? d / max : 0));
   state.t = t;
@@ -531,7 +532,7 @@ async function main() {
   const redraw2d = () => {
     if (!state.answer) return;
     drawDomain(state.answer, state.t);
-    drawHistogram(state.answer.distances ?? [], state.answer.distance?.max ?? 0);
+    drawHistogram((state.answer.distances ?? []).map(Math.abs), state.answer.distance?.max ?? 0);
     drawCurve(state.answer.correction?.closest_mse ?? []);
   };
   for (const id of ['show-graph', 'show-loop']) $(id).addEventListener('change', redraw2d);

@@ -45,6 +45,24 @@ impl Surface {
         out
     }
 
+    /// The distance from `p` to S(uv), signed: positive when p lies on the side the normal
+    /// Su × Sv points to. Where the normal vanishes (a degenerate corner) the sign is +.
+    pub fn signed_distance(&self, p: [f64; 3], uv: [f64; 2]) -> f64 {
+        let j = self.jet(uv);
+        let d = [p[0] - j.s[0], p[1] - j.s[1], p[2] - j.s[2]];
+        let n = [
+            j.su[1] * j.sv[2] - j.su[2] * j.sv[1],
+            j.su[2] * j.sv[0] - j.su[0] * j.sv[2],
+            j.su[0] * j.sv[1] - j.su[1] * j.sv[0],
+        ];
+        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if d[0] * n[0] + d[1] * n[1] + d[2] * n[2] < 0.0 {
+            -length
+        } else {
+            length
+        }
+    }
+
     /// S(u, v).
     pub fn eval(&self, uv: [f64; 2]) -> [f64; 3] {
         let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);

@@ -7,8 +7,8 @@ pub mod response;
 pub mod run;
 
 pub use request::{
-    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, Include, MethodName,
-    Prepared, Request, default_radius,
+    Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared,
+    Report, Request, default_radius,
 };
 pub use response::Response;
 pub use run::{
@@ -62,15 +62,13 @@ pub fn parameterize_bounded(
     };
     let mut outcome = run_with(&cloud, &options, checkpoint)?;
     let radius_graph = outcome.radius_graph.take();
-    let asked = |extra| request.include.contains(&extra);
+    let asked = request.report;
     let distances = match &outcome.closest_distances {
-        Some(d) if asked(Include::Distances) => {
-            Some(d.iter().map(|x| x * cloud.frame.scale).collect())
-        }
+        Some(d) if asked.distances => Some(d.iter().map(|x| x * cloud.frame.scale).collect()),
         _ => None,
     };
     let surface_grid = match &outcome.surface {
-        Some(s) if asked(Include::SurfaceGrid) => Some(response::SurfaceGrid::new(s, &cloud.frame)),
+        Some(s) if asked.surface_grid => Some(response::SurfaceGrid::new(s, &cloud.frame)),
         _ => None,
     };
     let mut response = Response::new(
@@ -89,7 +87,7 @@ pub fn parameterize_bounded(
     response.distances = distances;
     response.radius_graph = radius_graph;
     response.surface_grid = surface_grid;
-    if asked(Include::Points) {
+    if asked.points {
         response.points = Some(request.points.clone());
     }
     response.diagnostics.holes = boundary.holes;

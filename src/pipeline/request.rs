@@ -54,23 +54,38 @@ pub struct Request {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_uv: Option<Vec<[f64; 2]>>,
     /// Per-point and per-edge extras the response leaves out unless asked for (they grow with
-    /// the cloud): what a viewer draws.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub include: Vec<Include>,
+    /// the cloud): deviation maps, and what a viewer draws.
+    #[serde(
+        default,
+        deserialize_with = "object",
+        skip_serializing_if = "Report::is_none"
+    )]
+    pub report: Report,
 }
 
-/// An extra of the response, asked for in `include`.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Include {
-    /// `distances`: every point's closest-point distance to the surface, caller's units.
-    Distances,
-    /// `radius_graph`: the radius graph's edges as undirected index pairs.
-    RadiusGraph,
-    /// `surface_grid`: the fitted surface sampled on a regular grid of its parameters.
-    SurfaceGrid,
-    /// `points`: the cloud as the server read it (from a point file, say), caller's frame.
-    Points,
+/// `report`: the extras of the response, each off unless asked for.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+pub struct Report {
+    /// Every point's signed closest-point distance to the surface, caller's units: positive on
+    /// the side the normal Su × Sv points to (a deviation colour map's input).
+    #[serde(default)]
+    pub distances: bool,
+    /// The radius graph's edges, each once, as index pairs.
+    #[serde(default)]
+    pub radius_graph: bool,
+    /// The fitted surface sampled on a regular grid of its parameters.
+    #[serde(default)]
+    pub surface_grid: bool,
+    /// The cloud as the server read it (from a point file, say), caller's frame.
+    #[serde(default)]
+    pub points: bool,
+}
+
+impl Report {
+    /// Whether nothing is asked for.
+    pub fn is_none(&self) -> bool {
+        *self == Report::default()
+    }
 }
 
 /// The boundary points and their fixed parameters, or what is known of them.
@@ -254,12 +269,16 @@ const KNOWN_KEYS: &[(&str, &[&str])] = &[
             "fit",
             "correction",
             "true_uv",
-            "include",
+            "report",
         ],
     ),
     ("boundary", &["indices", "uv", "corners"]),
     ("fit", &["kind", "degree", "levels", "smoothing"]),
     ("correction", &["iterations", "tolerance", "boundary"]),
+    (
+        "report",
+        &["distances", "radius_graph", "surface_grid", "points"],
+    ),
 ];
 
 /// Top-level keys accepted and ignored: the case files' metadata.
@@ -445,7 +464,7 @@ impl Request {
             },
             cancel: Default::default(),
             memory: None,
-            keep_graph: self.include.contains(&Include::RadiusGraph),
+            keep_graph: self.report.radius_graph,
         };
         if let Some(c) = &options.correction {
             c.validate()?;

@@ -35,17 +35,17 @@ pub struct Response {
     pub boundary: Option<super::BoundaryUsed>,
     pub diagnostics: DiagnosticsOut,
     pub timings_ms: TimingsOut,
-    /// With `include: ["distances"]`: every point's closest-point distance to the surface,
-    /// caller's units, input order.
+    /// With `report.distances`: every point's signed closest-point distance to the surface
+    /// (positive along Su × Sv), caller's units, input order.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub distances: Option<Vec<f64>>,
-    /// With `include: ["radius_graph"]`: the radius graph's edges, each once, as index pairs.
+    /// With `report.radius_graph`: the radius graph's edges, each once, as index pairs.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub radius_graph: Option<Vec<[u32; 2]>>,
-    /// With `include: ["surface_grid"]` and a fit: the surface on a grid, caller's frame.
+    /// With `report.surface_grid` and a fit: the surface on a grid, caller's frame.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub surface_grid: Option<SurfaceGrid>,
-    /// With `include: ["points"]`: the points as read, caller's frame, input order.
+    /// With `report.points`: the points as read, caller's frame, input order.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub points: Option<Vec<[f64; 3]>>,
 }
@@ -59,7 +59,7 @@ pub struct SurfaceGrid {
 }
 
 impl SurfaceGrid {
-    /// The grid resolution of `include: ["surface_grid"]`: 48 × 48 cells, smooth to the eye
+    /// The grid resolution of `report.surface_grid`: 48 × 48 cells, smooth to the eye
     /// at a fraction of the mesh download's 64.
     pub const RESOLUTION: usize = 48;
 
@@ -120,12 +120,12 @@ pub struct Distance {
 }
 
 impl Distance {
-    /// From unit-cube distances and the frame's scale.
+    /// From unit-cube distances (signed or not) and the frame's scale.
     pub fn new(unit: &[f64], scale: f64) -> Option<Distance> {
         if unit.is_empty() {
             return None;
         }
-        let mut sorted: Vec<f64> = unit.iter().map(|d| d * scale).collect();
+        let mut sorted: Vec<f64> = unit.iter().map(|d| d.abs() * scale).collect();
         sorted.sort_unstable_by(f64::total_cmp);
         let rms = (sorted.iter().map(|d| d * d).sum::<f64>() / sorted.len() as f64).sqrt();
         let rank = ((0.95 * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());

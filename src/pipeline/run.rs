@@ -131,7 +131,8 @@ pub struct Outcome {
     /// Closest-point MSE and largest distance (unit-cube frame), if measured.
     pub closest_mse: Option<f64>,
     pub closest_max_error: Option<f64>,
-    /// Every point's distance to its closest point on the surface (unit-cube frame).
+    /// Every point's signed distance to its closest point on the surface (unit-cube frame;
+    /// positive along Su × Sv).
     pub closest_distances: Option<Vec<f64>>,
     /// Closest-point MSE after each kept correction iteration, if correction ran.
     pub correction: Option<Vec<f64>>,
@@ -316,11 +317,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                     .closest_params
                     .iter()
                     .zip(&cloud.points)
-                    .map(|(&uv, p)| {
-                        let q = corrected.surface.eval(uv);
-                        ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2))
-                            .sqrt()
-                    })
+                    .map(|(&uv, &p)| corrected.surface.signed_distance(p, uv))
                     .collect(),
             );
             if options.correction.is_some() {

@@ -2,7 +2,7 @@
 //! and its translation to and from the JSON-shaped [`Request`] and [`Response`], so that both
 //! encodings run the same pipeline call.
 
-use crate::pipeline::request::{BoundaryMode, CorrectionRequest, FitRequest, Include, MethodName};
+use crate::pipeline::request::{BoundaryMode, CorrectionRequest, FitRequest, MethodName, Report};
 use crate::pipeline::{Boundary, Request, Response};
 
 #[allow(clippy::all, missing_docs)]
@@ -130,20 +130,12 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
         } else {
             Some(pairs(&r.true_uv, "true_uv")?)
         },
-        include: r
-            .include
-            .iter()
-            .enumerate()
-            .map(|(k, name)| match name.as_str() {
-                "distances" => Ok(Include::Distances),
-                "radius_graph" => Ok(Include::RadiusGraph),
-                "surface_grid" => Ok(Include::SurfaceGrid),
-                "points" => Ok(Include::Points),
-                other => Err(format!(
-                    "include[{k}] '{other}' is not distances, radius_graph, surface_grid or points"
-                )),
-            })
-            .collect::<Result<_, _>>()?,
+        report: r.report.map_or_else(Report::default, |p| Report {
+            distances: p.distances,
+            radius_graph: p.radius_graph,
+            surface_grid: p.surface_grid,
+            points: p.points,
+        }),
     })
 }
 
@@ -172,16 +164,12 @@ pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
         }),
         method: method.into(),
         true_uv: r.true_uv.iter().flatten().flatten().copied().collect(),
-        include: r
-            .include
-            .iter()
-            .map(|i| match i {
-                Include::Distances => "distances".to_string(),
-                Include::RadiusGraph => "radius_graph".to_string(),
-                Include::SurfaceGrid => "surface_grid".to_string(),
-                Include::Points => "points".to_string(),
-            })
-            .collect(),
+        report: (!r.report.is_none()).then_some(v1::Report {
+            distances: r.report.distances,
+            radius_graph: r.report.radius_graph,
+            surface_grid: r.report.surface_grid,
+            points: r.report.points,
+        }),
         ..Default::default()
     }
 }
