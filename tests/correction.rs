@@ -206,21 +206,28 @@ fn correction_never_increases_the_closest_point_error() {
     }
 }
 
-#[test]
-fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
-    let request = Request {
+/// A case file with LPSP, a bicubic B-spline of 2^levels spans a side (levels 4: 19 × 19
+/// poles) and `iterations` corrections (tolerance 0: all of them unless one fails to improve).
+fn bspline_request(name: &str, levels: u32, iterations: usize) -> Request {
+    Request {
         method: MethodName::Lpsp,
         fit: Some(FitRequest::Bspline {
             degree: [3, 3],
-            levels: Some(4),
+            levels: Some(levels),
             smoothing: None,
         }),
         correction: Some(CorrectionRequest {
-            iterations: Some(20),
+            iterations: Some(iterations),
+            tolerance: Some(0.0),
             ..Default::default()
         }),
-        ..case("shiphull-264.json")
-    };
+        ..case(name)
+    }
+}
+
+#[test]
+fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
+    let request = bspline_request("shiphull-264.json", 4, 20);
     let response = parameterize(&request).unwrap();
     assert_eq!(response.surface.as_ref().unwrap().size, [19, 19]);
     let patch = parameterize(&Request {
@@ -241,6 +248,28 @@ fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
     assert_eq!(
         parameterize(&unsmoothed).unwrap_err().kind(),
         "underdetermined-fit"
+    );
+}
+
+/// The Gauss–Newton step at every pole count (sparse normal equations): on car-1132 with 19 × 19
+/// bicubic poles, plain refits end at 2.6e-9 after 20 corrections; the step must beat 2.5e-9
+/// (it reaches about 4.3e-10), and never lose to the plain refit iteration by iteration.
+#[test]
+fn gauss_newton_correction_works_at_19_by_19_poles() {
+    let five = parameterize(&bspline_request("car-1132.json", 4, 5)).unwrap();
+    let twenty = parameterize(&bspline_request("car-1132.json", 4, 20)).unwrap();
+    assert_eq!(twenty.surface.as_ref().unwrap().size, [19, 19]);
+    let history = &twenty.correction.as_ref().unwrap().closest_mse;
+    assert!(history.windows(2).all(|w| w[1] <= w[0]), "{history:?}");
+    assert!(
+        twenty.closest_mse.unwrap() < 2.5e-9,
+        "19 × 19 after 20 corrections: {:e}",
+        twenty.closest_mse.unwrap()
+    );
+    assert!(
+        five.closest_mse.unwrap() < 1e-9,
+        "after 5: {:e}",
+        five.closest_mse.unwrap()
     );
 }
 

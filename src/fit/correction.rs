@@ -10,9 +10,12 @@
 //! 2. a **tangent-distance refit** (Wang, Pottmann & Liu 2006);
 //! 3. the plain **point-distance refit** (Hoschek's alternation).
 //!
-//! 1 and 2 solve systems coupled across coordinates and are used up to
-//! [`MAX_TANGENT_DISTANCE_UNKNOWNS`] control points; larger B-splines (19 × 19) use 3, whose
-//! cost per iteration is one K × K Cholesky.
+//! 1 solves a 3K × 3K system coupled across coordinates, sparse (control points couple only
+//! where their basis functions overlap: 3 × 3 blocks within (2p + 1) × (2q + 1) windows) and
+//! factored by faer's sparse Cholesky, so it runs at every pole count: on car-1132 with 19 × 19
+//! poles it ends 20 corrections at 4.3e-10 where plain refits end at 2.6e-9, and with 35 × 35
+//! at 2.2e-11 against 6.1e-11. 2 is a dense coupled fit, used up to
+//! [`MAX_TANGENT_DISTANCE_UNKNOWNS`] control points; 3 costs one K × K Cholesky.
 //!
 //! The error tracked is the closest-point MSE (every point projected freely, per coordinate,
 //! unit-cube frame). An iteration is kept only if it lowers that error, so the error never
@@ -26,9 +29,11 @@ use super::least_squares::{
 };
 use super::projection::{Freedom, closest_points};
 use super::surface::Surface;
+use super::thin_plate::thin_plate_matrix;
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Mat, Side};
 
 /// The largest number of correction iterations accepted.
@@ -88,6 +93,12 @@ pub fn correct(
     cancel: &Cancel,
 ) -> Result<Corrected> {
     correction.validate()?;
+    // λE, the fit's smoothing term, enters the Gauss–Newton matrix as it enters the fit.
+    let smoothing = (spec.smoothing() > 0.0 && correction.iterations > 0).then(|| {
+        let (ku, kv) = spec.knots();
+        let e = thin_plate_matrix(&ku, &kv);
+        Mat::from_fn(e.nrows(), e.ncols(), |i, j| spec.smoothing() * e[(i, j)])
+    });
     let (mut projections, mut error, mut max) = closest_points(&surface, points, params);
     let mut current = Corrected {
         surface,
@@ -120,9 +131,11 @@ pub fn correct(
         let mut step = None;
         let small = ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS;
         let plain = fit(points, &moved, spec)?;
-        if small {
+        {
             for mu in DAMPING {
-                let Some(stepped) = gauss_newton_params(points, &moved, freedom, &plain, mu) else {
+                let Some(stepped) =
+                    gauss_newton_params(points, &moved, freedom, &plain, smoothing.as_ref(), mu)
+                else {
                     continue;
                 };
                 if let Ok(surface) = fit(points, &stepped, spec) {
@@ -206,15 +219,83 @@ fn unit_normal(surface: &Surface, uv: [f64; 2]) -> [f64; 3] {
     if l > 0.0 { n.map(|x| x / l) } else { [0.0; 3] }
 }
 
+/// The pattern of the Gauss–Newton matrix W (3K × 3K, both triangles, CSC): control points
+/// i and j couple when some point lies in the support of both basis functions, which for a
+/// tensor-product B-spline of degree (p, q) means |i_u − j_u| ≤ p and |i_v − j_v| ≤ q; each
+/// coupling is a dense 3 × 3 block (the coordinates mix through the tangents). Knowing the
+/// pattern up front lets the values be summed in place, with no triplets to sort.
+struct BlockPattern {
+    nu: usize,
+    nv: usize,
+    degree: [usize; 2],
+    col_ptr: Vec<usize>,
+    rows: Vec<usize>,
+    symbolic: SymbolicSparseColMat<usize>,
+}
+
+impl BlockPattern {
+    fn new(nu: usize, nv: usize, p: usize, q: usize) -> BlockPattern {
+        let mut pattern = BlockPattern {
+            nu,
+            nv,
+            degree: [p, q],
+            col_ptr: vec![0],
+            rows: Vec::new(),
+            symbolic: SymbolicSparseColMat::new_checked(0, 0, vec![0], None, vec![]),
+        };
+        for j in 0..nu * nv {
+            let (u0, u1, v0, v1) = pattern.window(j);
+            for _ in 0..3 {
+                for iv in v0..=v1 {
+                    for iu in u0..=u1 {
+                        let i = iu + iv * nu;
+                        pattern.rows.extend([3 * i, 3 * i + 1, 3 * i + 2]);
+                    }
+                }
+                pattern.col_ptr.push(pattern.rows.len());
+            }
+        }
+        let n = 3 * nu * nv;
+        pattern.symbolic = SymbolicSparseColMat::new_checked(
+            n,
+            n,
+            pattern.col_ptr.clone(),
+            None,
+            pattern.rows.clone(),
+        );
+        pattern
+    }
+
+    /// The control points coupled with j: u in u0..=u1, v in v0..=v1.
+    fn window(&self, j: usize) -> (usize, usize, usize, usize) {
+        let (ju, jv) = (j % self.nu, j / self.nu);
+        let [p, q] = self.degree;
+        (
+            ju.saturating_sub(p),
+            (ju + p).min(self.nu - 1),
+            jv.saturating_sub(q),
+            (jv + q).min(self.nv - 1),
+        )
+    }
+
+    /// Where entry (3i + c, 3j + c2) lies in the values.
+    fn at(&self, i: usize, j: usize, c: usize, c2: usize) -> usize {
+        let (u0, u1, v0, _) = self.window(j);
+        let (iu, iv) = (i % self.nu, i / self.nu);
+        self.col_ptr[3 * j + c2] + ((iv - v0) * (u1 - u0 + 1) + (iu - u0)) * 3 + c
+    }
+}
+
 /// Levenberg–Marquardt damping factors μ tried in turn for the Gauss–Newton step.
 const DAMPING: [f64; 3] = [1e-8, 1e-3, 1e-1];
 
-/// One damped Gauss–Newton step for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖², at the
-/// least-squares surface `surface` = c*(u) for `params` = u (variable projection with
+/// One damped Gauss–Newton step for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖² (+ ½ λ cᵀEc
+/// with the fit's `smoothing` matrix λE), at the least-squares surface `surface` = c*(u) for
+/// `params` = u (variable projection with
 /// Kaufman's Jacobian J = (I − A A⁺) ∂(A c)/∂u).
 ///
 /// With T_k = [S_u, S_v] at u_k (3 × 2), D = blockdiag(T_kᵀ T_k) and Ĝ = Aᵀ ∂(A c)/∂u, the
-/// normal matrix is H = D − Ĝᵀ (AᵀA)⁻¹ Ĝ; with damping (1 + μ) D instead of D, Woodbury's
+/// normal matrix is H = D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ; with damping (1 + μ) D instead of D, Woodbury's
 /// identity reduces the 2n × 2n solve to a 3K × 3K one. Parameters that `freedom` holds do not
 /// move; a sliding one moves along its edge. Returns the stepped parameters, clamped to
 /// [0, 1]², or `None` if the damped system is not positive definite.
@@ -223,11 +304,29 @@ fn gauss_newton_params(
     params: &[[f64; 2]],
     freedom: &[Freedom],
     surface: &Surface,
+    smoothing: Option<&Mat<f64>>,
     mu: f64,
 ) -> Option<Vec<[f64; 2]>> {
     let (ku, kv) = (&surface.u, &surface.v);
     let k = ku.len() * kv.len();
     let n3 = 3 * k;
+    let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
+    // W = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ, index 3·i + c, and y = Ĝ D⁻¹ g.
+    let mut w = vec![0.0; pattern.rows.len()];
+    let mut y = Mat::<f64>::zeros(n3, 1);
+    if let Some(e) = smoothing {
+        for j in 0..k {
+            let (u0, u1, v0, v1) = pattern.window(j);
+            for iv in v0..=v1 {
+                for iu in u0..=u1 {
+                    let i = iu + iv * ku.len();
+                    for c in 0..3 {
+                        w[pattern.at(i, j, c, c)] += e[(i, j)];
+                    }
+                }
+            }
+        }
+    }
     // Per point: basis (column, value) pairs, tangents, D_k⁻¹ (damped) and gradient g_k.
     struct Row {
         cols: Vec<(usize, f64)>,
@@ -236,13 +335,14 @@ fn gauss_newton_params(
         g: [f64; 2],
     }
     let mut rows: Vec<Option<Row>> = Vec::with_capacity(points.len());
-    let mut normal = Mat::<f64>::zeros(k, k);
     for (idx, (p, &uv)) in points.iter().zip(params).enumerate() {
         let mut cols = Vec::with_capacity(36);
         for_each_basis(ku, kv, uv, |c, w| cols.push((c, w)));
         for &(i, wi) in &cols {
             for &(j, wj) in &cols {
-                normal[(i, j)] += wi * wj;
+                for c in 0..3 {
+                    w[pattern.at(i, j, c, c)] += wi * wj;
+                }
             }
         }
         let active: [bool; 2] = match freedom[idx] {
@@ -294,16 +394,6 @@ fn gauss_newton_params(
             g: [dot(t[0], r), dot(t[1], r)],
         }));
     }
-    // W = (AᵀA) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ and y = Ĝ D⁻¹ g, index 3·i + c.
-    let mut w = Mat::<f64>::zeros(n3, n3);
-    for i in 0..k {
-        for j in 0..k {
-            for c in 0..3 {
-                w[(3 * i + c, 3 * j + c)] = normal[(i, j)];
-            }
-        }
-    }
-    let mut y = Mat::<f64>::zeros(n3, 1);
     for row in rows.iter().flatten() {
         // u_a = Σ_b D⁻¹_ab t_b (a 3-vector per a), so that Ĝ D⁻¹ Ĝᵀ adds A_ki A_kj Σ_a t_a ⊗ u_a.
         let u: [[f64; 3]; 2] = std::array::from_fn(|a| {
@@ -326,7 +416,7 @@ fn gauss_newton_params(
                 let f = wi * wj;
                 for c in 0..3 {
                     for c2 in 0..3 {
-                        w[(3 * i + c, 3 * j + c2)] -= f * outer[c][c2];
+                        w[pattern.at(i, j, c, c2)] -= f * outer[c][c2];
                     }
                 }
             }
@@ -335,7 +425,8 @@ fn gauss_newton_params(
             }
         }
     }
-    let llt = w.llt(Side::Lower).ok()?;
+    let w = SparseColMat::new(pattern.symbolic, w);
+    let llt = w.sp_cholesky(Side::Lower).ok()?;
     let z = llt.solve(&y);
     // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z).
     let mut out = params.to_vec();
