@@ -204,7 +204,7 @@ paths:
   /:
     get:
       operationId: viewer
-      summary: The web viewer (HTML). `/?example=NAME` opens an example and fits it at once.
+      summary: The web viewer (HTML); it fits the first example at once, `/?example=NAME` another, `/?example=` none.
       description: |
         A single page, embedded in the binary with its script, style and the vendored three.js
         (served under `/viewer/`); it loads nothing from another origin. It sends its clouds to

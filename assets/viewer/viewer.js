@@ -57,7 +57,13 @@ function num(x) {
 
 function fillForm(request) {
   $('opt-method').value = request.method ?? 'pargcn';
-  $('opt-model').value = request.model ?? '';
+  // A model the list does not hold (a name without version, one not loaded) is still sent
+  // as the request says: the server resolves it, or names the problem.
+  const model = request.model ?? '';
+  if (model && ![...$('opt-model').options].some((o) => o.value === model)) {
+    $('opt-model').add(new Option(model, model));
+  }
+  $('opt-model').value = model;
   const fit = request.fit === undefined ? { kind: 'bezier' } : request.fit;
   $('fit-kind').value = fit === null ? 'none' : fit.kind;
   const degree = fit?.degree ?? [3, 3];
@@ -553,7 +559,10 @@ async function main() {
   drawColourBar(0);
   drawCurve([]);
   [state.view] = await Promise.all([startView(), fillSelects()]);
-  const example = new URLSearchParams(location.search).get('example');
+  // `/` opens the first example, so that the page shows a result at once; `/?example=NAME`
+  // another one, `/?example=` none.
+  const query = new URLSearchParams(location.search);
+  const example = query.has('example') ? query.get('example') : $('example').options[0]?.value;
   if (example) await openExample(example);
   else setStatus('ready');
 }

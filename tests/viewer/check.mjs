@@ -175,9 +175,11 @@ try {
     `Enter on Fit fits again (${keyed.status}, ${keyed['closest-mse']})`);
   sameOrigin(page, 'desktop page');
 
-  // 6. A phone-sized screen: the numbers show, nothing runs off to the side.
+  // 6. A phone-sized screen, opening plain `/` (the first example, at once): the numbers
+  // show, nothing runs off to the side.
   const phone = await open(browser, { viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
-  const small = await finished(phone, () => phone.goto(`${url}/?example=shiphull-264`));
+  const small = await finished(phone, () => phone.goto(`${url}/`));
+  check(small['cloud-name'].startsWith('shiphull-264'), `plain / opens shiphull-264 (${small['cloud-name']})`);
   same(small['closest-mse'], expected.closest_mse, 'phone #closest-mse');
   const layout = await phone.evaluate(() => ({
     scroll: document.documentElement.scrollWidth,
