@@ -33,6 +33,7 @@ use super::thin_plate::thin_plate_matrix;
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Mat, Side};
 
@@ -93,12 +94,9 @@ pub fn correct(
     cancel: &Cancel,
 ) -> Result<Corrected> {
     correction.validate()?;
-    // λE, the fit's smoothing term, enters the Gauss–Newton matrix as it enters the fit.
-    let smoothing = (spec.smoothing() > 0.0 && correction.iterations > 0).then(|| {
-        let (ku, kv) = spec.knots();
-        let e = thin_plate_matrix(&ku, &kv);
-        Mat::from_fn(e.nrows(), e.ncols(), |i, j| spec.smoothing() * e[(i, j)])
-    });
+    let gauss_newton = (correction.iterations > 0)
+        .then(|| GaussNewton::new(spec))
+        .flatten();
     let (mut projections, mut error, mut max) = closest_points(&surface, points, params);
     let mut current = Corrected {
         surface,
@@ -131,11 +129,9 @@ pub fn correct(
         let mut step = None;
         let small = ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS;
         let plain = fit(points, &moved, spec)?;
-        {
+        if let Some(gn) = &gauss_newton {
             for mu in DAMPING {
-                let Some(stepped) =
-                    gauss_newton_params(points, &moved, freedom, &plain, smoothing.as_ref(), mu)
-                else {
+                let Some(stepped) = gn.step(points, &moved, freedom, &plain, mu) else {
                     continue;
                 };
                 if let Ok(surface) = fit(points, &stepped, spec) {
@@ -286,6 +282,44 @@ impl BlockPattern {
     }
 }
 
+/// What every Gauss–Newton step of one correction shares: the matrix's pattern, its symbolic
+/// Cholesky (ordering and elimination tree, computed once), and the fit's smoothing term λE,
+/// which enters the matrix as it enters the fit.
+struct GaussNewton {
+    pattern: BlockPattern,
+    symbolic: SymbolicLlt<usize>,
+    smoothing: Option<Mat<f64>>,
+}
+
+impl GaussNewton {
+    /// `None` when the pattern cannot be analysed (then correction goes on without the step).
+    fn new(spec: &FitSpec) -> Option<GaussNewton> {
+        let (ku, kv) = spec.knots();
+        let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
+        let symbolic = SymbolicLlt::try_new(pattern.symbolic.as_ref(), Side::Lower).ok()?;
+        let smoothing = (spec.smoothing() > 0.0).then(|| {
+            let e = thin_plate_matrix(&ku, &kv);
+            Mat::from_fn(e.nrows(), e.ncols(), |i, j| spec.smoothing() * e[(i, j)])
+        });
+        Some(GaussNewton {
+            pattern,
+            symbolic,
+            smoothing,
+        })
+    }
+
+    fn step(
+        &self,
+        points: &[[f64; 3]],
+        params: &[[f64; 2]],
+        freedom: &[Freedom],
+        surface: &Surface,
+        mu: f64,
+    ) -> Option<Vec<[f64; 2]>> {
+        gauss_newton_params(points, params, freedom, surface, self, mu)
+    }
+}
+
 /// Levenberg–Marquardt damping factors μ tried in turn for the Gauss–Newton step.
 const DAMPING: [f64; 3] = [1e-8, 1e-3, 1e-1];
 
@@ -304,17 +338,17 @@ fn gauss_newton_params(
     params: &[[f64; 2]],
     freedom: &[Freedom],
     surface: &Surface,
-    smoothing: Option<&Mat<f64>>,
+    gn: &GaussNewton,
     mu: f64,
 ) -> Option<Vec<[f64; 2]>> {
     let (ku, kv) = (&surface.u, &surface.v);
     let k = ku.len() * kv.len();
     let n3 = 3 * k;
-    let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
+    let pattern = &gn.pattern;
     // W = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ, index 3·i + c, and y = Ĝ D⁻¹ g.
     let mut w = vec![0.0; pattern.rows.len()];
     let mut y = Mat::<f64>::zeros(n3, 1);
-    if let Some(e) = smoothing {
+    if let Some(e) = &gn.smoothing {
         for j in 0..k {
             let (u0, u1, v0, v1) = pattern.window(j);
             for iv in v0..=v1 {
@@ -425,8 +459,8 @@ fn gauss_newton_params(
             }
         }
     }
-    let w = SparseColMat::new(pattern.symbolic, w);
-    let llt = w.sp_cholesky(Side::Lower).ok()?;
+    let w = SparseColMat::new(pattern.symbolic.clone(), w);
+    let llt = Llt::try_new_with_symbolic(gn.symbolic.clone(), w.as_ref(), Side::Lower).ok()?;
     let z = llt.solve(&y);
     // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z).
     let mut out = params.to_vec();
