@@ -106,9 +106,8 @@ function formOptions() {
 }
 
 /// What to send for the current cloud: a JSON request (the loaded one's points, boundary and
-/// true parameters, with the form's options), or the point file with the options beside it.
-function buildRequest(accept) {
-  const options = formOptions();
+/// true parameters, with `options`), or the point file with the options beside it.
+function buildRequest(accept, options) {
   const headers = { Accept: accept };
   if (state.cloud.kind === 'request') {
     const r = { ...state.cloud.request };
@@ -141,9 +140,10 @@ async function fit() {
   if (!state.cloud) return;
   setStatus('working');
   try {
-    const options = buildRequest('application/json');
-    state.sent = buildRequest;
-    const response = await fetch('/v1/parameterize', options);
+    // The downloads ask for the answer shown, whatever the form says by then.
+    const options = formOptions();
+    state.sent = (accept) => buildRequest(accept, options);
+    const response = await fetch('/v1/parameterize', state.sent('application/json'));
     if (!response.ok) throw new Error(await problemText(response));
     state.answerText = await response.text();
     state.answer = JSON.parse(state.answerText);

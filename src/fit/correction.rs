@@ -12,7 +12,8 @@
 //!
 //! 1 solves a 3K × 3K system coupled across coordinates, sparse (control points couple only
 //! where their basis functions overlap: 3 × 3 blocks within (2p + 1) × (2q + 1) windows) and
-//! factored by faer's sparse Cholesky, so it runs at every pole count: on car-1132 with 19 × 19
+//! factored by faer's sparse Cholesky, so it runs at every usual pole count (up to
+//! [`MAX_GAUSS_NEWTON_ENTRIES`] stored entries: 67 × 67 bicubic poles): on car-1132 with 19 × 19
 //! poles it ends 20 corrections at 4.3e-10 where plain refits end at 2.6e-9, and with 35 × 35
 //! at 2.2e-11 against 6.1e-11. 2 is a dense coupled fit, used up to
 //! [`MAX_TANGENT_DISTANCE_UNKNOWNS`] control points; 3 costs one K × K Cholesky.
@@ -131,6 +132,7 @@ pub fn correct(
         let plain = fit(points, &moved, spec)?;
         if let Some(gn) = &gauss_newton {
             for mu in DAMPING {
+                cancel.check()?;
                 let Some(stepped) = gn.step(points, &moved, freedom, &plain, mu) else {
                     continue;
                 };
@@ -282,6 +284,12 @@ impl BlockPattern {
     }
 }
 
+/// The most stored entries of the Gauss–Newton matrix W (9·K·(2p+1)(2q+1) for K poles of
+/// degree (p, q)): 35 × 35 bicubic poles hold 0.54 M and factor in about a tenth of a second;
+/// degree 10 on 41 × 41 poles would hold 6.7 M, and one factorization (which cannot be
+/// cancelled midway) would take many seconds. Beyond it correction refits without the step.
+pub const MAX_GAUSS_NEWTON_ENTRIES: usize = 2_000_000;
+
 /// What every Gauss–Newton step of one correction shares: the matrix's pattern, its symbolic
 /// Cholesky (ordering and elimination tree, computed once), and the fit's smoothing term λE,
 /// which enters the matrix as it enters the fit.
@@ -292,9 +300,14 @@ struct GaussNewton {
 }
 
 impl GaussNewton {
-    /// `None` when the pattern cannot be analysed (then correction goes on without the step).
+    /// `None` when the matrix would be too large ([`MAX_GAUSS_NEWTON_ENTRIES`]) or its
+    /// pattern cannot be analysed: then correction goes on without the step.
     fn new(spec: &FitSpec) -> Option<GaussNewton> {
         let (ku, kv) = spec.knots();
+        let window = (2 * ku.degree + 1).min(ku.len()) * (2 * kv.degree + 1).min(kv.len());
+        if 9 * ku.len() * kv.len() * window > MAX_GAUSS_NEWTON_ENTRIES {
+            return None;
+        }
         let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
         let symbolic = SymbolicLlt::try_new(pattern.symbolic.as_ref(), Side::Lower).ok()?;
         let smoothing = (spec.smoothing() > 0.0).then(|| {
