@@ -30,7 +30,7 @@ use super::least_squares::{
 };
 use super::projection::{Freedom, closest_points};
 use super::surface::Surface;
-use super::thin_plate::thin_plate_matrix;
+use super::thin_plate::smoothing_matrix;
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
@@ -133,7 +133,8 @@ pub fn correct(
         if let Some(gn) = &gauss_newton {
             for mu in DAMPING {
                 cancel.check()?;
-                let Some(stepped) = gn.step(points, &moved, freedom, &plain, mu) else {
+                let Some(stepped) = gauss_newton_params(points, &moved, freedom, &plain, gn, mu)
+                else {
                     continue;
                 };
                 if let Ok(surface) = fit(points, &stepped, spec) {
@@ -226,61 +227,63 @@ struct BlockPattern {
     nu: usize,
     nv: usize,
     degree: [usize; 2],
-    col_ptr: Vec<usize>,
-    rows: Vec<usize>,
     symbolic: SymbolicSparseColMat<usize>,
 }
 
 impl BlockPattern {
     fn new(nu: usize, nv: usize, p: usize, q: usize) -> BlockPattern {
-        let mut pattern = BlockPattern {
-            nu,
-            nv,
-            degree: [p, q],
-            col_ptr: vec![0],
-            rows: Vec::new(),
-            symbolic: SymbolicSparseColMat::new_checked(0, 0, vec![0], None, vec![]),
-        };
+        let window = |j: usize| BlockPattern::window_of(j, [nu, nv], [p, q]);
+        let (mut col_ptr, mut rows) = (vec![0], Vec::new());
         for j in 0..nu * nv {
-            let (u0, u1, v0, v1) = pattern.window(j);
+            let (u0, u1, v0, v1) = window(j);
             for _ in 0..3 {
                 for iv in v0..=v1 {
                     for iu in u0..=u1 {
                         let i = iu + iv * nu;
-                        pattern.rows.extend([3 * i, 3 * i + 1, 3 * i + 2]);
+                        rows.extend([3 * i, 3 * i + 1, 3 * i + 2]);
                     }
                 }
-                pattern.col_ptr.push(pattern.rows.len());
+                col_ptr.push(rows.len());
             }
         }
         let n = 3 * nu * nv;
-        pattern.symbolic = SymbolicSparseColMat::new_checked(
-            n,
-            n,
-            pattern.col_ptr.clone(),
-            None,
-            pattern.rows.clone(),
-        );
-        pattern
+        BlockPattern {
+            nu,
+            nv,
+            degree: [p, q],
+            symbolic: SymbolicSparseColMat::new_checked(n, n, col_ptr, None, rows),
+        }
+    }
+
+    /// The number of stored entries.
+    fn len(&self) -> usize {
+        self.symbolic.row_idx().len()
+    }
+
+    fn window_of(
+        j: usize,
+        [nu, nv]: [usize; 2],
+        [p, q]: [usize; 2],
+    ) -> (usize, usize, usize, usize) {
+        let (ju, jv) = (j % nu, j / nu);
+        (
+            ju.saturating_sub(p),
+            (ju + p).min(nu - 1),
+            jv.saturating_sub(q),
+            (jv + q).min(nv - 1),
+        )
     }
 
     /// The control points coupled with j: u in u0..=u1, v in v0..=v1.
     fn window(&self, j: usize) -> (usize, usize, usize, usize) {
-        let (ju, jv) = (j % self.nu, j / self.nu);
-        let [p, q] = self.degree;
-        (
-            ju.saturating_sub(p),
-            (ju + p).min(self.nu - 1),
-            jv.saturating_sub(q),
-            (jv + q).min(self.nv - 1),
-        )
+        BlockPattern::window_of(j, [self.nu, self.nv], self.degree)
     }
 
     /// Where entry (3i + c, 3j + c2) lies in the values.
     fn at(&self, i: usize, j: usize, c: usize, c2: usize) -> usize {
         let (u0, u1, v0, _) = self.window(j);
         let (iu, iv) = (i % self.nu, i / self.nu);
-        self.col_ptr[3 * j + c2] + ((iv - v0) * (u1 - u0 + 1) + (iu - u0)) * 3 + c
+        self.symbolic.col_ptr()[3 * j + c2] + ((iv - v0) * (u1 - u0 + 1) + (iu - u0)) * 3 + c
     }
 }
 
@@ -310,26 +313,13 @@ impl GaussNewton {
         }
         let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
         let symbolic = SymbolicLlt::try_new(pattern.symbolic.as_ref(), Side::Lower).ok()?;
-        let smoothing = (spec.smoothing() > 0.0).then(|| {
-            let e = thin_plate_matrix(&ku, &kv);
-            Mat::from_fn(e.nrows(), e.ncols(), |i, j| spec.smoothing() * e[(i, j)])
-        });
+        let smoothing =
+            (spec.smoothing() > 0.0).then(|| smoothing_matrix(&ku, &kv, spec.smoothing()));
         Some(GaussNewton {
             pattern,
             symbolic,
             smoothing,
         })
-    }
-
-    fn step(
-        &self,
-        points: &[[f64; 3]],
-        params: &[[f64; 2]],
-        freedom: &[Freedom],
-        surface: &Surface,
-        mu: f64,
-    ) -> Option<Vec<[f64; 2]>> {
-        gauss_newton_params(points, params, freedom, surface, self, mu)
     }
 }
 
@@ -359,7 +349,7 @@ fn gauss_newton_params(
     let n3 = 3 * k;
     let pattern = &gn.pattern;
     // W = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ, index 3·i + c, and y = Ĝ D⁻¹ g.
-    let mut w = vec![0.0; pattern.rows.len()];
+    let mut w = vec![0.0; pattern.len()];
     let mut y = Mat::<f64>::zeros(n3, 1);
     if let Some(e) = &gn.smoothing {
         for j in 0..k {

@@ -20,7 +20,7 @@
 
 use super::basis::KnotVector;
 use super::surface::{Surface, SurfaceKind};
-use super::thin_plate::thin_plate_matrix;
+use super::thin_plate::{smoothing_matrix, thin_plate_matrix};
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
@@ -258,8 +258,7 @@ fn fit_normal_equations(
 ) -> Result<Vec<[f64; 3]>> {
     let k = ku.len() * kv.len();
     let mut normal = if smoothing > 0.0 {
-        let e = thin_plate_matrix(ku, kv);
-        Mat::from_fn(k, k, |i, j| smoothing * e[(i, j)])
+        smoothing_matrix(ku, kv, smoothing)
     } else {
         Mat::<f64>::zeros(k, k)
     };

@@ -40,6 +40,13 @@ fn gram_matrices(kv: &KnotVector) -> [Mat<f64>; 3] {
     g
 }
 
+/// λE: the fit's smoothing term, as the least-squares fit and the Gauss–Newton step of
+/// correction both add it to their normal matrices.
+pub fn smoothing_matrix(u: &KnotVector, v: &KnotVector, smoothing: f64) -> Mat<f64> {
+    let e = thin_plate_matrix(u, v);
+    Mat::from_fn(e.nrows(), e.ncols(), |i, j| smoothing * e[(i, j)])
+}
+
 /// The K × K matrix E (K = nu · nv, index a + b · nu).
 pub fn thin_plate_matrix(u: &KnotVector, v: &KnotVector) -> Mat<f64> {
     let [u0, u1, u2] = gram_matrices(u);
