@@ -208,12 +208,7 @@ const TANGENTIAL_WEIGHTS: [f64; 2] = [0.05, 0.2];
 /// The unit normal S_u × S_v at `uv`, or (0, 0, 0) where the surface is degenerate (then the
 /// tangent-distance weight reduces to the point distance scaled by w).
 fn unit_normal(surface: &Surface, uv: [f64; 2]) -> [f64; 3] {
-    let j = surface.jet(uv);
-    let n = [
-        j.su[1] * j.sv[2] - j.su[2] * j.sv[1],
-        j.su[2] * j.sv[0] - j.su[0] * j.sv[2],
-        j.su[0] * j.sv[1] - j.su[1] * j.sv[0],
-    ];
+    let n = surface.jet(uv).normal();
     let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if l > 0.0 { n.map(|x| x / l) } else { [0.0; 3] }
 }

@@ -30,6 +30,18 @@ pub struct SurfaceJet {
     pub svv: [f64; 3],
 }
 
+impl SurfaceJet {
+    /// The normal Su × Sv, not normalized (zero where the surface is degenerate).
+    pub fn normal(&self) -> [f64; 3] {
+        let (su, sv) = (self.su, self.sv);
+        [
+            su[1] * sv[2] - su[2] * sv[1],
+            su[2] * sv[0] - su[0] * sv[2],
+            su[0] * sv[1] - su[1] * sv[0],
+        ]
+    }
+}
+
 impl Surface {
     /// The surface on the (resolution + 1)² grid of parameters (i/r, j/r), u fastest, each
     /// point with its parameters: what meshes and viewers draw.
@@ -50,11 +62,7 @@ impl Surface {
     pub fn signed_distance(&self, p: [f64; 3], uv: [f64; 2]) -> f64 {
         let j = self.jet(uv);
         let d = [p[0] - j.s[0], p[1] - j.s[1], p[2] - j.s[2]];
-        let n = [
-            j.su[1] * j.sv[2] - j.su[2] * j.sv[1],
-            j.su[2] * j.sv[0] - j.su[0] * j.sv[2],
-            j.su[0] * j.sv[1] - j.su[1] * j.sv[0],
-        ];
+        let n = j.normal();
         let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if d[0] * n[0] + d[1] * n[1] + d[2] * n[2] < 0.0 {
             -length
