@@ -317,6 +317,20 @@ components:
             smoothing:
               type: number
               description: Weight of the thin-plate energy, default 1e-6.
+            tolerance:
+              type: number
+              exclusiveMinimum: 0
+              description: Fit to a tolerance - the largest closest-point distance allowed, in
+                the points' units. The knots are refined (non-uniform, per direction) from one
+                interval per direction until every point is within it or `max_poles` is
+                reached; each fit is corrected (the request's `correction`, or the default
+                one). Not with `levels`.
+            max_poles:
+              type: integer
+              minimum: 1
+              maximum: 2500
+              description: With `tolerance` - the most control points, default 2500 (at least
+                (d1 + 1)(d2 + 1)).
     ParameterizeRequest:
       type: object
       required: [points]
@@ -484,6 +498,11 @@ components:
               type: number
             p95:
               type: number
+            within_tolerance:
+              type: number
+              minimum: 0
+              maximum: 1
+              description: For a tolerance fit - the share of points within the tolerance.
         distances:
           type: array
           items:
@@ -585,6 +604,21 @@ components:
                   type: integer
                 smoothing:
                   type: number
+                tolerance:
+                  type: number
+                  description: For a tolerance fit - the tolerance as run, points' units.
+                max_poles:
+                  type: integer
+                tolerance_met:
+                  type: boolean
+                  description: For a tolerance fit - whether every point is within the
+                    tolerance (false when `max_poles` stopped the refinement).
+                refinements:
+                  type: integer
+                  description: For a tolerance fit - the knot insertions made.
+                poles:
+                  type: integer
+                  description: For a tolerance fit - the control points used.
             - type: 'null'
         param_error:
           type: object

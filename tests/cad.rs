@@ -29,18 +29,24 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
     let server = Server::start(&[]);
     let out_dir = root().join("target/cad-check");
     std::fs::create_dir_all(&out_dir).unwrap();
-    let fits = [
-        ("bezier", json!({"kind": "bezier", "degree": [3, 3]})),
-        (
-            "bspline",
-            json!({"kind": "bspline", "degree": [3, 3], "levels": 4}),
-        ),
-    ];
     let mut files = Vec::new();
     for case in ["shiphull-264", "car-1132"] {
         let points = case_points(case);
         let ply = scan_ply(&points);
         let extent = common::extent(&points);
+        let mut fits = vec![
+            ("bezier", json!({"kind": "bezier", "degree": [3, 3]})),
+            (
+                "bspline",
+                json!({"kind": "bspline", "degree": [3, 3], "levels": 4}),
+            ),
+        ];
+        // Non-uniform knots (a tolerance fit), and Open CASCADE's own projection of every
+        // point onto the surface read back from STEP and IGES must find it within T.
+        let within = 1e-3 * extent;
+        if case == "shiphull-264" {
+            fits.push(("tolerance", json!({"kind": "bspline", "tolerance": within})));
+        }
         for (fit_name, fit) in &fits {
             let options = json!({"fit": fit, "correction": {"iterations": 20}}).to_string();
             let reply = post(&server, &ply, &options, "application/json", "");
@@ -56,6 +62,9 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
                 ("car-1132", "bspline") => Some(1.86e-8 / 2.0),
                 _ => None,
             };
+            if *fit_name == "tolerance" {
+                assert_eq!(answer.fit.as_ref().unwrap().tolerance_met, Some(true));
+            }
             if let Some(target) = target {
                 let got = answer.closest_mse.unwrap();
                 assert!(
@@ -94,7 +103,14 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
                 }
                 let path = out_dir.join(format!("{case}-{fit_name}.{ext}"));
                 std::fs::write(&path, &reply.body).unwrap();
+                let cloud = (*fit_name == "tolerance").then(|| {
+                    json!({
+                        "points": points,
+                        "within": within,
+                    })
+                });
                 files.push(json!({
+                    "cloud": cloud,
                     "path": path.to_string_lossy(),
                     "kind": kind,
                     "degree": [surface.u.degree, surface.v.degree],
@@ -121,7 +137,7 @@ fn step_and_iges_answers_read_back_in_open_cascade_as_the_answered_surface() {
         "Open CASCADE refused some files:\n{report}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(report.lines().filter(|l| l.starts_with("ok ")).count(), 16);
+    assert_eq!(report.lines().filter(|l| l.starts_with("ok ")).count(), 20);
 }
 
 #[test]

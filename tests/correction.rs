@@ -155,6 +155,8 @@ fn correction_never_increases_the_closest_point_error() {
                 degree: [3, 3],
                 levels: Some(2),
                 smoothing: None,
+                tolerance: None,
+                max_poles: None,
             },
         ] {
             for boundary in [BoundaryMode::Fixed, BoundaryMode::Slide] {
@@ -215,6 +217,8 @@ fn bspline_request(name: &str, levels: u32, iterations: usize) -> Request {
             degree: [3, 3],
             levels: Some(levels),
             smoothing: None,
+            tolerance: None,
+            max_poles: None,
         }),
         correction: Some(CorrectionRequest {
             iterations: Some(iterations),
@@ -242,6 +246,8 @@ fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
             degree: [3, 3],
             levels: Some(4),
             smoothing: Some(0.0),
+            tolerance: None,
+            max_poles: None,
         }),
         ..request
     };

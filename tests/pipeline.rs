@@ -90,6 +90,8 @@ fn each_bad_input_has_its_own_error() {
         degree: [3, 3],
         levels: Some(4),
         smoothing: Some(0.0),
+        tolerance: None,
+        max_poles: None,
     });
     cases.push((r, "underdetermined-fit", "fit"));
 

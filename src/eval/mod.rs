@@ -104,7 +104,7 @@ fn correct_cloud(
                 method,
                 radius,
                 postprocess,
-                fit: Some(spec),
+                fit: Some(spec.clone()),
                 closest: true,
                 slide_boundary: slide,
                 ..Options::default()

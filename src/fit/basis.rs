@@ -29,6 +29,64 @@ impl KnotVector {
         KnotVector { degree, knots }
     }
 
+    /// Whether this is a clamped knot vector on [0, 1] of a degree the basis evaluates:
+    /// non-decreasing, finite, the ends repeated degree + 1 times and no inner knot repeated
+    /// more than degree times (so the surface stays continuous). The reason when not.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let p = self.degree;
+        if p == 0 || p >= 16 {
+            return Err(format!("degree {p} is not in 1..=15"));
+        }
+        let k = &self.knots;
+        if k.len() < 2 * (p + 1) {
+            return Err(format!("{} knots are fewer than 2·(degree + 1)", k.len()));
+        }
+        if let Some(i) = k.windows(2).position(|w| !(w[0] <= w[1])) {
+            return Err(format!(
+                "knot {} is below knot {i} (or not a number)",
+                i + 1
+            ));
+        }
+        let (first, last) = (k[0], k[k.len() - 1]);
+        if first != 0.0 || last != 1.0 || k[p] != 0.0 || k[k.len() - 1 - p] != 1.0 {
+            return Err(
+                "the knots must start with degree + 1 zeros and end with degree + 1 ones".into(),
+            );
+        }
+        let inner = &k[p + 1..k.len() - p - 1];
+        let mut run = 0;
+        for (i, w) in inner.iter().enumerate() {
+            run = if i > 0 && inner[i - 1] == *w {
+                run + 1
+            } else {
+                1
+            };
+            if run > p || *w == 0.0 || *w == 1.0 {
+                return Err(format!("inner knot {w} is repeated more than degree times"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The distinct knot values: the breakpoints 0 = t_0 < … < t_s = 1 of the intervals.
+    pub fn breakpoints(&self) -> Vec<f64> {
+        let mut b = self.knots[self.degree..self.knots.len() - self.degree].to_vec();
+        b.dedup();
+        b
+    }
+
+    /// The same knots with `inserted` added (each once, in order): knot insertion keeps the
+    /// space and adds one basis function per new knot.
+    pub fn with_knots(&self, inserted: &[f64]) -> KnotVector {
+        let mut knots = self.knots.clone();
+        knots.extend_from_slice(inserted);
+        knots.sort_unstable_by(f64::total_cmp);
+        KnotVector {
+            degree: self.degree,
+            knots,
+        }
+    }
+
     /// The number of basis functions (control points in this direction).
     pub fn len(&self) -> usize {
         self.knots.len() - self.degree - 1

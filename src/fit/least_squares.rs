@@ -38,14 +38,22 @@ pub const DEFAULT_SMOOTHING: f64 = 1e-6;
 pub const DEFAULT_LEVELS: u32 = 4;
 
 /// What to fit.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum FitSpec {
     Bezier {
         degree: [usize; 2],
     },
+    /// Clamped uniform knots, 2^levels intervals per direction.
     BSpline {
         degree: [usize; 2],
         levels: u32,
+        smoothing: f64,
+    },
+    /// Given clamped knot vectors (non-uniform ones, from [`super::adaptive`]), with the
+    /// thin-plate smoothing of [`FitSpec::BSpline`].
+    Knots {
+        u: KnotVector,
+        v: KnotVector,
         smoothing: f64,
     },
 }
@@ -55,6 +63,25 @@ impl FitSpec {
     pub fn validate(&self) -> Result<()> {
         let degree = match *self {
             FitSpec::Bezier { degree } => degree,
+            FitSpec::Knots {
+                ref u,
+                ref v,
+                smoothing,
+            } => {
+                for (name, kv) in [("fit.knots_u", u), ("fit.knots_v", v)] {
+                    kv.validate().map_err(|reason| Error::InvalidOption {
+                        field: name,
+                        reason,
+                    })?;
+                }
+                if !(smoothing.is_finite() && smoothing >= 0.0) {
+                    return Err(Error::InvalidOption {
+                        field: "fit.smoothing",
+                        reason: format!("must be a finite number >= 0, got {smoothing}"),
+                    });
+                }
+                [u.degree, v.degree]
+            }
             FitSpec::BSpline {
                 degree,
                 levels,
@@ -98,7 +125,7 @@ impl FitSpec {
     pub fn kind(&self) -> SurfaceKind {
         match self {
             FitSpec::Bezier { .. } => SurfaceKind::Bezier,
-            FitSpec::BSpline { .. } => SurfaceKind::BSpline,
+            FitSpec::BSpline { .. } | FitSpec::Knots { .. } => SurfaceKind::BSpline,
         }
     }
 
@@ -106,7 +133,7 @@ impl FitSpec {
     pub fn smoothing(&self) -> f64 {
         match *self {
             FitSpec::Bezier { .. } => 0.0,
-            FitSpec::BSpline { smoothing, .. } => smoothing,
+            FitSpec::BSpline { smoothing, .. } | FitSpec::Knots { smoothing, .. } => smoothing,
         }
     }
 
@@ -114,12 +141,14 @@ impl FitSpec {
     pub fn degree(&self) -> [usize; 2] {
         match *self {
             FitSpec::Bezier { degree } | FitSpec::BSpline { degree, .. } => degree,
+            FitSpec::Knots { ref u, ref v, .. } => [u.degree, v.degree],
         }
     }
 
     /// The knot vectors of the fitted surface.
     pub fn knots(&self) -> (KnotVector, KnotVector) {
         match *self {
+            FitSpec::Knots { ref u, ref v, .. } => (u.clone(), v.clone()),
             FitSpec::Bezier { degree } => {
                 (KnotVector::bezier(degree[0]), KnotVector::bezier(degree[1]))
             }
@@ -148,7 +177,9 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
     }
     let control = match spec {
         FitSpec::Bezier { .. } => fit_qr(points, params, &ku, &kv)?,
-        FitSpec::BSpline { .. } => fit_normal_equations(points, params, &ku, &kv, smoothing)?,
+        FitSpec::BSpline { .. } | FitSpec::Knots { .. } => {
+            fit_normal_equations(points, params, &ku, &kv, smoothing)?
+        }
     };
     let kind = spec.kind();
     Ok(Surface {

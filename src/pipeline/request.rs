@@ -16,8 +16,9 @@
 
 use super::run::{DEFAULT_RADIUS, Method, Options};
 use crate::error::{Error, Result};
-use crate::fit::least_squares::{DEFAULT_LEVELS, DEFAULT_SMOOTHING};
-use crate::fit::{Correction, FitSpec};
+use crate::fit::adaptive::DEFAULT_MAX_POLES;
+use crate::fit::least_squares::{DEFAULT_LEVELS, DEFAULT_SMOOTHING, MAX_CONTROL_POINTS};
+use crate::fit::{Correction, FitSpec, Tolerance};
 use crate::geometry::{Cloud, Solver, WeightMethod};
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -190,6 +191,14 @@ pub enum FitRequest {
         levels: Option<u32>,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         smoothing: Option<f64>,
+        /// Fit to this largest closest-point distance, caller's units: the knots are
+        /// refined from one interval per direction ([`crate::fit::adaptive`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tolerance: Option<f64>,
+        /// With `tolerance`: the most control points (default
+        /// [`crate::fit::adaptive::DEFAULT_MAX_POLES`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        max_poles: Option<usize>,
     },
 }
 
@@ -202,12 +211,68 @@ impl FitRequest {
                 degree,
                 levels,
                 smoothing,
+                ..
             } => FitSpec::BSpline {
                 degree,
                 levels: levels.unwrap_or(DEFAULT_LEVELS),
                 smoothing: smoothing.unwrap_or(DEFAULT_SMOOTHING),
             },
         }
+    }
+}
+
+impl FitRequest {
+    /// The tolerance fit asked for, in the unit-cube frame of `scale` (caller distance =
+    /// unit distance · scale), checked: a positive tolerance, no levels beside it (the fit
+    /// chooses its knots), `max_poles` only with a tolerance and within the fit's limits.
+    pub fn tolerance(&self, scale: f64) -> Result<Option<Tolerance>> {
+        let FitRequest::Bspline {
+            degree,
+            levels,
+            tolerance,
+            max_poles,
+            ..
+        } = *self
+        else {
+            return Ok(None);
+        };
+        let Some(t) = tolerance else {
+            if max_poles.is_some() {
+                return Err(Error::InvalidOption {
+                    field: "fit.max_poles",
+                    reason: "caps a tolerance fit; give fit.tolerance too".into(),
+                });
+            }
+            return Ok(None);
+        };
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::InvalidOption {
+                field: "fit.tolerance",
+                reason: format!("must be a finite distance > 0 in the points' units, got {t}"),
+            });
+        }
+        if levels.is_some() {
+            return Err(Error::InvalidOption {
+                field: "fit.levels",
+                reason:
+                    "a tolerance fit chooses its own knots; leave out either levels or tolerance"
+                        .into(),
+            });
+        }
+        let least = (degree[0] + 1) * (degree[1] + 1);
+        let max_poles = max_poles.unwrap_or(DEFAULT_MAX_POLES);
+        if !(least..=MAX_CONTROL_POINTS).contains(&max_poles) {
+            return Err(Error::InvalidOption {
+                field: "fit.max_poles",
+                reason: format!(
+                    "must be in {least}..={MAX_CONTROL_POINTS} for degree {degree:?}, got {max_poles}"
+                ),
+            });
+        }
+        Ok(Some(Tolerance {
+            distance: t / scale,
+            max_poles,
+        }))
     }
 }
 
@@ -273,7 +338,17 @@ const KNOWN_KEYS: &[(&str, &[&str])] = &[
         ],
     ),
     ("boundary", &["indices", "uv", "corners"]),
-    ("fit", &["kind", "degree", "levels", "smoothing"]),
+    (
+        "fit",
+        &[
+            "kind",
+            "degree",
+            "levels",
+            "smoothing",
+            "tolerance",
+            "max_poles",
+        ],
+    ),
     ("correction", &["iterations", "tolerance", "boundary"]),
     (
         "report",
@@ -447,14 +522,25 @@ impl Request {
                 });
             }
         }
+        let tolerance = match &self.fit {
+            Some(f) => f.tolerance(cloud.frame.scale)?,
+            None => None,
+        };
         let options = Options {
             method: self.method.method(),
             radius,
             postprocess: self.postprocess.unwrap_or(true),
             fit: self.fit.map(FitRequest::spec),
+            tolerance,
             solver: Solver::Auto,
             closest: true,
-            correction: self.correction.map(|c| Correction {
+            // A tolerance fit alternates fitting with correction: without a `correction` it
+            // takes the default one.
+            correction: match (self.correction, &tolerance) {
+                (None, Some(_)) => Some(CorrectionRequest::default()),
+                (c, _) => c,
+            }
+            .map(|c| Correction {
                 iterations: c.iterations.unwrap_or(DEFAULT_CORRECTION_ITERATIONS),
                 tolerance: c.tolerance.unwrap_or(DEFAULT_CORRECTION_TOLERANCE),
             }),

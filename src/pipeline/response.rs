@@ -107,6 +107,18 @@ pub struct FitOut {
     pub levels: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub smoothing: Option<f64>,
+    /// For a tolerance fit: the tolerance (caller's units) and cap as run, whether every point
+    /// is within it, the knot insertions made and the control points used.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub tolerance: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub max_poles: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub tolerance_met: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub refinements: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub poles: Option<usize>,
 }
 
 /// Closest-point distances between the points and the surface, in the caller's units: what a
@@ -117,6 +129,9 @@ pub struct Distance {
     pub max: f64,
     /// The 95th percentile (nearest rank).
     pub p95: f64,
+    /// For a tolerance fit: the share of points within the tolerance, in [0, 1].
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub within_tolerance: Option<f64>,
 }
 
 impl Distance {
@@ -133,6 +148,7 @@ impl Distance {
             rms,
             max: *sorted.last().unwrap(),
             p95: sorted[rank - 1],
+            within_tolerance: None,
         })
     }
 }
@@ -210,6 +226,21 @@ impl SurfaceOut {
 }
 
 impl FitOut {
+    /// The fields of a tolerance fit, absent.
+    fn uniform() -> FitOut {
+        FitOut {
+            kind: String::new(),
+            degree: [0, 0],
+            levels: None,
+            smoothing: None,
+            tolerance: None,
+            max_poles: None,
+            tolerance_met: None,
+            refinements: None,
+            poles: None,
+        }
+    }
+
     pub fn new(spec: &FitSpec) -> FitOut {
         match *spec {
             FitSpec::Bezier { degree } => FitOut {
@@ -217,6 +248,7 @@ impl FitOut {
                 degree,
                 levels: None,
                 smoothing: None,
+                ..FitOut::uniform()
             },
             FitSpec::BSpline {
                 degree,
@@ -227,6 +259,18 @@ impl FitOut {
                 degree,
                 levels: Some(levels),
                 smoothing: Some(smoothing),
+                ..FitOut::uniform()
+            },
+            FitSpec::Knots {
+                ref u,
+                ref v,
+                smoothing,
+            } => FitOut {
+                kind: "bspline".into(),
+                degree: [u.degree, v.degree],
+                levels: None,
+                smoothing: Some(smoothing),
+                ..FitOut::uniform()
             },
         }
     }
@@ -296,7 +340,11 @@ impl Response {
             distance: outcome
                 .closest_distances
                 .as_deref()
-                .and_then(|d| Distance::new(d, frame.scale)),
+                .and_then(|d| Distance::new(d, frame.scale))
+                .map(|d| Distance {
+                    within_tolerance: outcome.refinement.map(|r| r.within),
+                    ..d
+                }),
             correction: outcome.correction.map(|h| CorrectionOut {
                 iterations: h.len(),
                 closest_mse: h,
@@ -305,7 +353,18 @@ impl Response {
             model: None,
             radius,
             postprocess,
-            fit: fit.map(FitOut::new),
+            fit: fit.map(|spec| {
+                let mut out = FitOut::new(spec);
+                if let Some(r) = &outcome.refinement {
+                    out.levels = None;
+                    out.tolerance = Some(r.tolerance.distance * frame.scale);
+                    out.max_poles = Some(r.tolerance.max_poles);
+                    out.tolerance_met = Some(r.tolerance_met);
+                    out.refinements = Some(r.refinements);
+                    out.poles = outcome.surface.as_ref().map(|s| s.control.len());
+                }
+                out
+            }),
             boundary: None,
             diagnostics: outcome.diagnostics.into(),
             timings_ms: outcome.timings.into(),

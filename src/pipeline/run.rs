@@ -5,7 +5,9 @@
 use super::memory::{Budget, Reservation};
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
-use crate::fit::{Correction, FitSpec, Freedom, Surface, correct, edge_freedom, fit};
+use crate::fit::{
+    Correction, FitSpec, Freedom, Surface, Tolerance, correct, edge_freedom, fit, fit_to_tolerance,
+};
 use crate::geometry::Role;
 use crate::geometry::{
     Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, postprocess,
@@ -54,6 +56,10 @@ pub struct Options {
     pub postprocess: bool,
     /// `None`: parameters only.
     pub fit: Option<FitSpec>,
+    /// Fit to a tolerance ([`crate::fit::adaptive`]): the knots of the B-spline `fit` are
+    /// chosen by refinement from one interval per direction (its levels are not used), each
+    /// fit corrected by `correction`.
+    pub tolerance: Option<Tolerance>,
     pub solver: Solver,
     /// Measure the closest-point error of the fit (orthogonal projection of every point).
     pub closest: bool,
@@ -81,6 +87,7 @@ impl Default for Options {
             radius: DEFAULT_RADIUS,
             postprocess: true,
             fit: Some(FitSpec::Bezier { degree: [3, 3] }),
+            tolerance: None,
             solver: Solver::Auto,
             closest: true,
             correction: None,
@@ -134,13 +141,27 @@ pub struct Outcome {
     /// Every point's signed distance to its closest point on the surface (unit-cube frame;
     /// positive along Su × Sv).
     pub closest_distances: Option<Vec<f64>>,
-    /// Closest-point MSE after each kept correction iteration, if correction ran.
+    /// Closest-point MSE after each kept correction iteration, if correction ran (of the
+    /// last fit, for a tolerance fit).
     pub correction: Option<Vec<f64>>,
+    /// How a tolerance fit went, if one was asked for.
+    pub refinement: Option<Refinement>,
     /// The radius graph as undirected pairs (i, j) of input indices, i < j where both are
     /// interior, if [`Options::keep_graph`].
     pub radius_graph: Option<Vec<[u32; 2]>>,
     pub diagnostics: Diagnostics,
     pub timings: Timings,
+}
+
+/// How a tolerance fit went ([`Options::tolerance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refinement {
+    pub tolerance: Tolerance,
+    pub tolerance_met: bool,
+    /// Knot insertions made.
+    pub refinements: usize,
+    /// The share of points within the tolerance, in [0, 1].
+    pub within: f64,
 }
 
 /// The run's estimated peak reserved from `budget`, or [`Error::MemoryLimit`] when it exceeds
@@ -279,14 +300,10 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     let (mut surface, mut mse, mut max_error) = (None, None, None);
     let (mut closest_mse, mut closest_max_error, mut correction) = (None, None, None);
     let mut closest_distances = None;
+    let mut refinement = None;
     if let Some(spec) = &options.fit {
-        let t = Instant::now();
-        let mut s = fit(&cloud.points, &params, spec)?;
-        timings.fit = ms(t);
-        options.cancel.check()?;
-        if options.closest || options.correction.is_some() {
-            let t = Instant::now();
-            let freedom: Vec<Freedom> = cloud
+        let freedom = || -> Vec<Freedom> {
+            cloud
                 .roles
                 .iter()
                 .map(|role| match role {
@@ -296,20 +313,69 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                     }
                     Role::Boundary(_) => Freedom::Fixed,
                 })
-                .collect();
-            let c = options.correction.unwrap_or(Correction {
-                iterations: 0,
-                tolerance: 0.0,
-            });
-            let corrected = correct(
-                &cloud.points,
-                &params,
-                &freedom,
-                spec,
-                s,
-                &c,
-                &options.cancel,
-            )?;
+                .collect()
+        };
+        let c = options.correction.unwrap_or(Correction {
+            iterations: 0,
+            tolerance: 0.0,
+        });
+        let corrected = match &options.tolerance {
+            Some(tolerance) => {
+                // Fitting and correcting alternate with refining; the time is the fit's.
+                let t = Instant::now();
+                let adaptive = fit_to_tolerance(
+                    &cloud.points,
+                    &params,
+                    &freedom(),
+                    spec.degree(),
+                    spec.smoothing(),
+                    tolerance,
+                    &c,
+                    &options.cancel,
+                )?;
+                timings.fit = ms(t);
+                let within =
+                    crate::fit::adaptive::closest_distances(&cloud.points, &adaptive.corrected)
+                        .iter()
+                        .filter(|&&d| d <= tolerance.distance)
+                        .count() as f64
+                        / cloud.len().max(1) as f64;
+                refinement = Some(Refinement {
+                    tolerance: *tolerance,
+                    tolerance_met: adaptive.tolerance_met,
+                    refinements: adaptive.refinements,
+                    within,
+                });
+                Some(adaptive.corrected)
+            }
+            None => {
+                let t = Instant::now();
+                let s = fit(&cloud.points, &params, spec)?;
+                timings.fit = ms(t);
+                options.cancel.check()?;
+                if options.closest || options.correction.is_some() {
+                    let t = Instant::now();
+                    let corrected = correct(
+                        &cloud.points,
+                        &params,
+                        &freedom(),
+                        spec,
+                        s,
+                        &c,
+                        &options.cancel,
+                    )?;
+                    timings.correction = ms(t);
+                    Some(corrected)
+                } else {
+                    let (e, m) = s.errors(&cloud.points, &params);
+                    surface = Some(s);
+                    mse = Some(e);
+                    max_error = Some(m);
+                    None
+                }
+            }
+        };
+        if let Some(corrected) = corrected {
             closest_mse = Some(corrected.closest_mse);
             closest_max_error = Some(corrected.closest_max_error);
             closest_distances = Some(
@@ -324,13 +390,11 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
                 correction = Some(corrected.history);
             }
             params = corrected.params;
-            s = corrected.surface;
-            timings.correction = ms(t);
+            let (e, m) = corrected.surface.errors(&cloud.points, &params);
+            surface = Some(corrected.surface);
+            mse = Some(e);
+            max_error = Some(m);
         }
-        let (e, m) = s.errors(&cloud.points, &params);
-        surface = Some(s);
-        mse = Some(e);
-        max_error = Some(m);
     }
     timings.total = ms(start);
     Ok(Outcome {
@@ -342,6 +406,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         closest_max_error,
         closest_distances,
         correction,
+        refinement,
         radius_graph,
         diagnostics,
         timings,

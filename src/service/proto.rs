@@ -73,6 +73,11 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
                     degree: degree(&f.degree)?,
                     levels: f.levels.map(|l| in_range(l, "fit.levels")).transpose()?,
                     smoothing: f.smoothing,
+                    tolerance: f.tolerance,
+                    max_poles: f
+                        .max_poles
+                        .map(|l| in_range(l, "fit.max_poles"))
+                        .transpose()?,
                 },
                 other => return Err(format!("fit.kind '{other}' is not bezier or bspline")),
             }),
@@ -206,6 +211,11 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             degree: f.degree.iter().map(|&d| d as u64).collect(),
             levels: f.levels.map(u64::from),
             smoothing: f.smoothing,
+            tolerance: f.tolerance,
+            max_poles: f.max_poles.map(|p| p as u64),
+            tolerance_met: f.tolerance_met,
+            refinements: f.refinements.map(|r| r as u64),
+            poles: f.poles.map(|p| p as u64),
         }),
         param_error: r.param_error.map(|p| v1::ParamError {
             rms: p.rms,
@@ -232,6 +242,7 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             rms: d.rms,
             max: d.max,
             p95: d.p95,
+            within_tolerance: d.within_tolerance,
         }),
         boundary: r.boundary.as_ref().map(|b| v1::BoundaryUsed {
             indices: b.indices.iter().map(|&i| i as u64).collect(),

@@ -3,17 +3,23 @@ them against the JSON answers they came from.
 
 Usage: occ_check.py MANIFEST.json. The manifest lists files with what each must be:
   {"path", "kind": "step"|"iges"|"stl"|"obj", "degree": [du, dv], "poles": [nu, nv],
-   "grid": [[u, v], ...], "points": [[x, y, z], ...], "tolerance": t, "triangles": n}
+   "grid": [[u, v], ...], "points": [[x, y, z], ...], "tolerance": t, "triangles": n,
+   "cloud": null | {"points": [[x, y, z], ...], "within": T}}
 For STEP and IGES: the file holds exactly one face, BRepCheck_Analyzer finds it valid, its
 surface is a B-spline of the answer's degrees and pole counts, and at every grid parameter it
-equals the answer's surface (`points`, evaluated by pargcn) to `tolerance`. For STL and OBJ:
+equals the answer's surface (`points`, evaluated by pargcn) to `tolerance`; with a `cloud`,
+Open CASCADE's distance from every cloud point to the face (BRepExtrema_DistShapeShape, which
+finds closest points on the boundary too) is at most `within`. For STL and OBJ:
 the file parses and has `triangles` triangles. Prints one line per file; exits 1 on any failure.
 """
 import json
 import sys
 
 from OCP.BRep import BRep_Tool
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepCheck import BRepCheck_Analyzer
+from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+from OCP.gp import gp_Pnt
 from OCP.GeomAbs import GeomAbs_BSplineSurface
 from OCP.GeomAdaptor import GeomAdaptor_Surface
 from OCP.IFSelect import IFSelect_RetDone
@@ -59,7 +65,20 @@ def check_surface(entry):
         worst = max(worst, d)
     if worst > entry["tolerance"]:
         raise AssertionError(f"the surface differs by {worst:.3e} > {entry['tolerance']:.3e}")
-    return f"1 valid face, degrees {got[0]}, poles {got[1]}, largest deviation {worst:.2e}"
+    summary = f"1 valid face, degrees {got[0]}, poles {got[1]}, largest deviation {worst:.2e}"
+    cloud = entry.get("cloud")
+    if cloud:
+        farthest = 0.0
+        for k, (x, y, z) in enumerate(cloud["points"]):
+            vertex = BRepBuilderAPI_MakeVertex(gp_Pnt(x, y, z)).Vertex()
+            extrema = BRepExtrema_DistShapeShape(vertex, faces[0])
+            if not extrema.IsDone():
+                raise AssertionError(f"no distance found for point {k}")
+            farthest = max(farthest, extrema.Value())
+        if farthest > cloud["within"] * (1 + 1e-9):
+            raise AssertionError(f"a point lies {farthest:.4e} from the face, beyond {cloud['within']:.4e}")
+        summary += f"; every point within {farthest:.3e} <= {cloud['within']:.3e}"
+    return summary
 
 
 def check_mesh(entry):
