@@ -132,6 +132,33 @@ fn eval_prints_table_one_and_json() {
 }
 
 #[test]
+fn eval_tolerance_compares_the_adaptive_fit_with_uniform_levels() {
+    let out = run_ok(&[
+        "eval",
+        "--no-network",
+        "--cases",
+        &shiphull(),
+        "--tolerance",
+        "1e-3",
+        "--relative",
+        "--json",
+    ]);
+    let all: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = all["tolerance"].as_array().unwrap();
+    // Uniform levels up to the first that meets T (L3 on shiphull-264), then the adaptive fit.
+    let fits: Vec<&str> = rows.iter().map(|r| r["fit"].as_str().unwrap()).collect();
+    assert_eq!(fits, ["L1", "L2", "L3", "adaptive"], "{all}");
+    let t = rows[0]["tolerance"].as_f64().unwrap();
+    assert!((t / (1e-3 * 0.8167737522292526) - 1.0).abs() < 1e-9, "{t}");
+    for r in rows {
+        let met = r["met"].as_bool().unwrap();
+        assert_eq!(met, r["max_distance"].as_f64().unwrap() <= t, "{r}");
+    }
+    assert!(rows[3]["met"].as_bool().unwrap());
+    assert!(rows[3]["poles"].as_u64().unwrap() * 2 <= rows[2]["poles"].as_u64().unwrap());
+}
+
+#[test]
 fn bench_prints_its_table() {
     let out = run_ok(&["bench", "--sizes", "200", "--reps", "3"]);
     let text = String::from_utf8_lossy(&out.stdout);
