@@ -18,7 +18,9 @@
 //!    only the worst spans as a further candidate used fewer poles on one case and more on
 //!    three;
 //! 4. stop when every point is within T (`tolerance_met`), when no candidate fits within
-//!    `max_poles`, or when none is left.
+//!    `max_poles` or within as many poles as points (beyond, a fit interpolates), when none
+//!    is left, or after [`MAX_STALLED`] refinements in a row that did not lower the largest
+//!    distance.
 //!
 //! Each refinement starts from the parameters the previous fit's correction ended at, so
 //! correction is a warm start rather than a fresh alternation. When T is not met the fit with
@@ -100,9 +102,12 @@ pub fn fit_to_tolerance(
             ),
         });
     }
+    // More poles than points interpolate rather than fit: the refinement stops there.
+    let cap = tolerance.max_poles.min(points.len().max(poles(&spec)));
     let mut current = fit_and_correct(points, params, freedom, &spec, correction, cancel)?;
     let mut best: Option<(Corrected, FitSpec)> = None;
     let mut refinements = 0;
+    let mut stalled = 0;
     loop {
         if current.closest_max_error <= t {
             return Ok(Adaptive {
@@ -141,7 +146,7 @@ pub fn fit_to_tolerance(
             };
             let after = poles(&candidate);
             if after > before
-                && after <= tolerance.max_poles
+                && after <= cap
                 && candidate.validate().is_ok()
                 && !candidates.contains(&candidate)
             {
@@ -204,9 +209,18 @@ pub fn fit_to_tolerance(
         {
             best = Some((current, spec));
         }
+        let record = best.as_ref().map_or(f64::INFINITY, |(b, _)| b.closest_max_error);
+        stalled = if fitted.closest_max_error < record {
+            0
+        } else {
+            stalled + 1
+        };
         current = fitted;
         spec = candidate;
         refinements += 1;
+        if stalled == MAX_STALLED {
+            break;
+        }
     }
     let (corrected, spec) = match best {
         Some((b, s)) if b.closest_max_error < current.closest_max_error => (b, s),
@@ -249,6 +263,10 @@ pub fn closest_distances(points: &[[f64; 3]], c: &Corrected) -> Vec<f64> {
 fn excess(distances: &[f64], t: f64) -> f64 {
     distances.iter().map(|&d| (d - t).max(0.0).powi(2)).sum()
 }
+
+/// Refinement stops after this many in a row that do not lower the largest distance (noise
+/// the surface cannot follow, or points of another sheet).
+const MAX_STALLED: usize = 3;
 
 /// The correction iterations a candidate refinement is ranked after.
 const TRIAL_ITERATIONS: usize = 3;
