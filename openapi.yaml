@@ -302,6 +302,13 @@ components:
               const: bezier
             degree:
               $ref: '#/components/schemas/Degree'
+            outliers:
+              type: number
+              minimum: 0
+              exclusiveMaximum: 0.5
+              description: Fit robustly, ignoring at most this share of the points (stray
+                points of a scan); the ones ignored are in the response's `outliers` and are
+                left out of every error figure and of the tolerance.
         - type: object
           required: [kind]
           additionalProperties: false
@@ -331,6 +338,13 @@ components:
               maximum: 2500
               description: With `tolerance` - the most control points, default 2500 (at least
                 (d1 + 1)(d2 + 1)).
+            outliers:
+              type: number
+              minimum: 0
+              exclusiveMaximum: 0.5
+              description: Fit robustly, ignoring at most this share of the points (stray
+                points of a scan); the ones ignored are in the response's `outliers` and are
+                left out of every error figure and of the tolerance.
     ParameterizeRequest:
       type: object
       required: [points]
@@ -526,6 +540,21 @@ components:
             $ref: '#/components/schemas/Point3'
           description: With `report.points` - the cloud as the server read it (from a point
             file, say), caller's coordinates, input order.
+        outliers:
+          type: object
+          required: [share, indices]
+          description: With `fit.outliers` - the points the robust fit ignored (at most the
+            share asked for), left out of `mse`, `max_error`, `closest_*`, `distance`, the
+            correction history and the tolerance; `params` (their projections onto the surface)
+            and `distances` still have them.
+          properties:
+            share:
+              type: number
+            indices:
+              type: array
+              items:
+                type: integer
+                minimum: 0
         surface_grid:
           type: object
           required: [resolution, points]
@@ -619,6 +648,9 @@ components:
                 poles:
                   type: integer
                   description: For a tolerance fit - the control points used.
+                outliers:
+                  type: number
+                  description: The share of points a robust fit could ignore, as asked.
             - type: 'null'
         param_error:
           type: object

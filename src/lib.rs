@@ -27,7 +27,7 @@
 //!     model: None,
 //!     radius: None,
 //!     postprocess: None,
-//!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2] }),
+//!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2], outliers: None }),
 //!     correction: None,
 //!     true_uv: None,
 //!     report: Default::default(),

@@ -150,13 +150,17 @@ fn correction_never_increases_the_closest_point_error() {
     };
     for base in [case("shiphull-264.json"), synthetic] {
         for fit in [
-            FitRequest::Bezier { degree: [3, 3] },
+            FitRequest::Bezier {
+                degree: [3, 3],
+                outliers: None,
+            },
             FitRequest::Bspline {
                 degree: [3, 3],
                 levels: Some(2),
                 smoothing: None,
                 tolerance: None,
                 max_poles: None,
+                outliers: None,
             },
         ] {
             for boundary in [BoundaryMode::Fixed, BoundaryMode::Slide] {
@@ -219,6 +223,7 @@ fn bspline_request(name: &str, levels: u32, iterations: usize) -> Request {
             smoothing: None,
             tolerance: None,
             max_poles: None,
+            outliers: None,
         }),
         correction: Some(CorrectionRequest {
             iterations: Some(iterations),
@@ -235,7 +240,10 @@ fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
     let response = parameterize(&request).unwrap();
     assert_eq!(response.surface.as_ref().unwrap().size, [19, 19]);
     let patch = parameterize(&Request {
-        fit: Some(FitRequest::Bezier { degree: [3, 3] }),
+        fit: Some(FitRequest::Bezier {
+            degree: [3, 3],
+            outliers: None,
+        }),
         ..request.clone()
     })
     .unwrap();
@@ -248,6 +256,7 @@ fn a_19_by_19_spline_fits_the_264_point_hull_and_beats_the_bicubic_patch() {
             smoothing: Some(0.0),
             tolerance: None,
             max_poles: None,
+            outliers: None,
         }),
         ..request
     };

@@ -22,7 +22,10 @@ fn synthetic_request(seed: u64) -> Request {
         model: None,
         radius: None,
         postprocess: None,
-        fit: Some(FitRequest::Bezier { degree: [2, 2] }),
+        fit: Some(FitRequest::Bezier {
+            degree: [2, 2],
+            outliers: None,
+        }),
         correction: None,
         true_uv: Some(s.params),
         report: Default::default(),
@@ -92,11 +95,15 @@ fn each_bad_input_has_its_own_error() {
         smoothing: Some(0.0),
         tolerance: None,
         max_poles: None,
+        outliers: None,
     });
     cases.push((r, "underdetermined-fit", "fit"));
 
     let mut r = good.clone();
-    r.fit = Some(FitRequest::Bezier { degree: [0, 2] });
+    r.fit = Some(FitRequest::Bezier {
+        degree: [0, 2],
+        outliers: None,
+    });
     cases.push((r, "invalid-option", "fit.degree"));
 
     let mut r = good.clone();
@@ -132,7 +139,13 @@ fn malformed_json_is_refused_by_the_parser_not_the_pipeline() {
     let none: Request = serde_json::from_str(&format!("{{{base}, \"fit\": null}}")).unwrap();
     assert_eq!(none.fit, None);
     let default: Request = serde_json::from_str(&format!("{{{base}}}")).unwrap();
-    assert_eq!(default.fit, Some(FitRequest::Bezier { degree: [3, 3] }));
+    assert_eq!(
+        default.fit,
+        Some(FitRequest::Bezier {
+            degree: [3, 3],
+            outliers: None
+        })
+    );
     let response = parameterize(&none).unwrap();
     assert!(response.surface.is_none() && response.mse.is_none());
     assert!((response.params[3][0] - 1.0 / 3.0).abs() < 1e-12);
@@ -202,7 +215,10 @@ fn case_mse(
         method,
         postprocess: Some(postprocess),
         radius: Some(radius),
-        fit: Some(FitRequest::Bezier { degree: [d, d] }),
+        fit: Some(FitRequest::Bezier {
+            degree: [d, d],
+            outliers: None,
+        }),
         ..request.clone()
     };
     parameterize(&r).unwrap().mse.unwrap()

@@ -209,7 +209,9 @@ pub fn fit_to_tolerance(
         {
             best = Some((current, spec));
         }
-        let record = best.as_ref().map_or(f64::INFINITY, |(b, _)| b.closest_max_error);
+        let record = best
+            .as_ref()
+            .map_or(f64::INFINITY, |(b, _)| b.closest_max_error);
         stalled = if fitted.closest_max_error < record {
             0
         } else {

@@ -7,6 +7,7 @@ pub mod basis;
 pub mod correction;
 pub mod least_squares;
 pub mod projection;
+pub mod robust;
 pub mod surface;
 pub mod thin_plate;
 

@@ -78,6 +78,7 @@ pub fn parameterize_bounded(
         options.radius,
         options.postprocess,
         options.fit.as_ref(),
+        options.outliers,
         request.true_uv.as_deref(),
     );
     response.model = checkpoint.map(|c| response::ModelRef {

@@ -183,6 +183,9 @@ pub enum FitRequest {
     Bezier {
         #[serde(default = "default_degree")]
         degree: [usize; 2],
+        /// Fit robustly, ignoring at most this share of the points ([`crate::fit::robust`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        outliers: Option<f64>,
     },
     Bspline {
         #[serde(default = "default_degree")]
@@ -199,6 +202,9 @@ pub enum FitRequest {
         /// [`crate::fit::adaptive::DEFAULT_MAX_POLES`]).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         max_poles: Option<usize>,
+        /// As for a Bézier fit.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        outliers: Option<f64>,
     },
 }
 
@@ -206,7 +212,7 @@ impl FitRequest {
     /// The fit with defaults filled in.
     pub fn spec(self) -> FitSpec {
         match self {
-            FitRequest::Bezier { degree } => FitSpec::Bezier { degree },
+            FitRequest::Bezier { degree, .. } => FitSpec::Bezier { degree },
             FitRequest::Bspline {
                 degree,
                 levels,
@@ -283,6 +289,7 @@ fn default_degree() -> [usize; 2] {
 fn default_fit() -> Option<FitRequest> {
     Some(FitRequest::Bezier {
         degree: default_degree(),
+        outliers: None,
     })
 }
 
@@ -532,6 +539,17 @@ impl Request {
             postprocess: self.postprocess.unwrap_or(true),
             fit: self.fit.map(FitRequest::spec),
             tolerance,
+            outliers: match self.fit {
+                Some(
+                    FitRequest::Bspline { outliers, .. } | FitRequest::Bezier { outliers, .. },
+                ) => {
+                    if let Some(q) = outliers {
+                        crate::fit::robust::validate_share(q)?;
+                    }
+                    outliers
+                }
+                None => None,
+            },
             solver: Solver::Auto,
             closest: true,
             // A tolerance fit alternates fitting with correction: without a `correction` it

@@ -48,6 +48,9 @@ pub struct Response {
     /// With `report.points`: the points as read, caller's frame, input order.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub points: Option<Vec<[f64; 3]>>,
+    /// With `fit.outliers`: the points the fit ignored.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub outliers: Option<OutliersOut>,
 }
 
 /// The fitted surface at the (resolution + 1)² parameters (i/r, j/r), u fastest: enough to
@@ -119,6 +122,20 @@ pub struct FitOut {
     pub refinements: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub poles: Option<usize>,
+    /// The share of points a robust fit may ignore, as asked.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub outliers: Option<f64>,
+}
+
+/// The points a robust fit ignored (`fit.outliers`): left out of `mse`, `max_error`,
+/// `closest_*`, `distance`, the correction history and the tolerance; `distances` and
+/// `params` still have them (their parameters are their projections onto the surface).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct OutliersOut {
+    /// The most that could be ignored, as a share of the points.
+    pub share: f64,
+    /// Their indices, increasing.
+    pub indices: Vec<usize>,
 }
 
 /// Closest-point distances between the points and the surface, in the caller's units: what a
@@ -238,6 +255,7 @@ impl FitOut {
             tolerance_met: None,
             refinements: None,
             poles: None,
+            outliers: None,
         }
     }
 
@@ -327,6 +345,7 @@ impl Response {
         radius: f64,
         postprocess: bool,
         fit: Option<&FitSpec>,
+        outliers_share: Option<f64>,
         truth: Option<&[[f64; 2]]>,
     ) -> Response {
         Response {
@@ -340,7 +359,16 @@ impl Response {
             distance: outcome
                 .closest_distances
                 .as_deref()
-                .and_then(|d| Distance::new(d, frame.scale))
+                .and_then(|d| match &outcome.outliers {
+                    Some(out) if !out.is_empty() => {
+                        let kept: Vec<f64> = crate::fit::robust::complement(d.len(), out)
+                            .into_iter()
+                            .map(|k| d[k])
+                            .collect();
+                        Distance::new(&kept, frame.scale)
+                    }
+                    _ => Distance::new(d, frame.scale),
+                })
                 .map(|d| Distance {
                     within_tolerance: outcome.refinement.map(|r| r.within),
                     ..d
@@ -363,7 +391,14 @@ impl Response {
                     out.refinements = Some(r.refinements);
                     out.poles = outcome.surface.as_ref().map(|s| s.control.len());
                 }
+                out.outliers = outliers_share;
                 out
+            }),
+            outliers: outcome.outliers.as_ref().and_then(|indices| {
+                Some(OutliersOut {
+                    share: outliers_share?,
+                    indices: indices.clone(),
+                })
             }),
             boundary: None,
             diagnostics: outcome.diagnostics.into(),

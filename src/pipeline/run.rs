@@ -5,8 +5,10 @@
 use super::memory::{Budget, Reservation};
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
+use crate::fit::robust::{complement, detection_spec, trimmed};
 use crate::fit::{
-    Correction, FitSpec, Freedom, Surface, Tolerance, correct, edge_freedom, fit, fit_to_tolerance,
+    Corrected, Correction, FitSpec, Freedom, Surface, Tolerance, correct, edge_freedom, fit,
+    fit_to_tolerance, project,
 };
 use crate::geometry::Role;
 use crate::geometry::{
@@ -60,6 +62,8 @@ pub struct Options {
     /// chosen by refinement from one interval per direction (its levels are not used), each
     /// fit corrected by `correction`.
     pub tolerance: Option<Tolerance>,
+    /// Fit robustly, ignoring at most this share of the points ([`crate::fit::robust`]).
+    pub outliers: Option<f64>,
     pub solver: Solver,
     /// Measure the closest-point error of the fit (orthogonal projection of every point).
     pub closest: bool,
@@ -88,6 +92,7 @@ impl Default for Options {
             postprocess: true,
             fit: Some(FitSpec::Bezier { degree: [3, 3] }),
             tolerance: None,
+            outliers: None,
             solver: Solver::Auto,
             closest: true,
             correction: None,
@@ -146,6 +151,10 @@ pub struct Outcome {
     pub correction: Option<Vec<f64>>,
     /// How a tolerance fit went, if one was asked for.
     pub refinement: Option<Refinement>,
+    /// With [`Options::outliers`]: the points the fit ignored (increasing), left out of
+    /// `mse`, `max_error`, `closest_*`, the correction history and the tolerance; their
+    /// `params` are their projections onto the surface and `closest_distances` has them.
+    pub outliers: Option<Vec<usize>>,
     /// The radius graph as undirected pairs (i, j) of input indices, i < j where both are
     /// interior, if [`Options::keep_graph`].
     pub radius_graph: Option<Vec<[u32; 2]>>,
@@ -199,6 +208,80 @@ fn reserve_memory<'a>(
         estimate: need,
         limit,
         advice: advice.join(", or "),
+    })
+}
+
+/// One fit of the pipeline's fit stage, on the points given.
+struct Fitted {
+    surface: Surface,
+    /// The parameters the surface was last fitted at.
+    params: Vec<[f64; 2]>,
+    /// The closest-point errors (and correction), when measured.
+    corrected: Option<Corrected>,
+    /// For a tolerance fit: (tolerance met, refinements).
+    refinement: Option<(bool, usize)>,
+    fit_ms: f64,
+    correction_ms: f64,
+}
+
+/// Fits `points` at `params` as `options` say: a tolerance fit (fitting and correcting
+/// alternate with refining; all of its time is the fit's), or the fit, then correction or
+/// just the closest-point errors.
+fn fit_stage(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    freedom: &[Freedom],
+    spec: &FitSpec,
+    options: &Options,
+) -> Result<Fitted> {
+    let c = options.correction.unwrap_or(Correction {
+        iterations: 0,
+        tolerance: 0.0,
+    });
+    if let Some(tolerance) = &options.tolerance {
+        let t = Instant::now();
+        let adaptive = fit_to_tolerance(
+            points,
+            params,
+            freedom,
+            spec.degree(),
+            spec.smoothing(),
+            tolerance,
+            &c,
+            &options.cancel,
+        )?;
+        return Ok(Fitted {
+            surface: adaptive.corrected.surface.clone(),
+            params: adaptive.corrected.params.clone(),
+            corrected: Some(adaptive.corrected),
+            refinement: Some((adaptive.tolerance_met, adaptive.refinements)),
+            fit_ms: ms(t),
+            correction_ms: 0.0,
+        });
+    }
+    let t = Instant::now();
+    let s = fit(points, params, spec)?;
+    let fit_ms = ms(t);
+    options.cancel.check()?;
+    if !(options.closest || options.correction.is_some()) {
+        return Ok(Fitted {
+            surface: s,
+            params: params.to_vec(),
+            corrected: None,
+            refinement: None,
+            fit_ms,
+            correction_ms: 0.0,
+        });
+    }
+    let t = Instant::now();
+    let corrected = correct(points, params, freedom, spec, s, &c, &options.cancel)?;
+    Ok(Fitted {
+        surface: corrected.surface.clone(),
+        params: corrected.params.clone(),
+        corrected: Some(corrected),
+        refinement: None,
+        fit_ms,
+        correction_ms: ms(t),
     })
 }
 
@@ -299,102 +382,90 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
 
     let (mut surface, mut mse, mut max_error) = (None, None, None);
     let (mut closest_mse, mut closest_max_error, mut correction) = (None, None, None);
-    let mut closest_distances = None;
-    let mut refinement = None;
+    let (mut closest_distances, mut refinement, mut outliers) = (None, None, None);
     if let Some(spec) = &options.fit {
-        let freedom = || -> Vec<Freedom> {
-            cloud
-                .roles
-                .iter()
-                .map(|role| match role {
-                    Role::Interior(_) => Freedom::Free,
-                    Role::Boundary(b) if options.slide_boundary => {
-                        edge_freedom(cloud.boundary_uv[*b as usize])
-                    }
-                    Role::Boundary(_) => Freedom::Fixed,
-                })
-                .collect()
-        };
-        let c = options.correction.unwrap_or(Correction {
-            iterations: 0,
-            tolerance: 0.0,
-        });
-        let corrected = match &options.tolerance {
-            Some(tolerance) => {
-                // Fitting and correcting alternate with refining; the time is the fit's.
-                let t = Instant::now();
-                let adaptive = fit_to_tolerance(
-                    &cloud.points,
-                    &params,
-                    &freedom(),
-                    spec.degree(),
-                    spec.smoothing(),
-                    tolerance,
-                    &c,
-                    &options.cancel,
-                )?;
-                timings.fit = ms(t);
-                let within =
-                    crate::fit::adaptive::closest_distances(&cloud.points, &adaptive.corrected)
-                        .iter()
-                        .filter(|&&d| d <= tolerance.distance)
-                        .count() as f64
-                        / cloud.len().max(1) as f64;
-                refinement = Some(Refinement {
-                    tolerance: *tolerance,
-                    tolerance_met: adaptive.tolerance_met,
-                    refinements: adaptive.refinements,
-                    within,
-                });
-                Some(adaptive.corrected)
-            }
-            None => {
-                let t = Instant::now();
-                let s = fit(&cloud.points, &params, spec)?;
-                timings.fit = ms(t);
-                options.cancel.check()?;
-                if options.closest || options.correction.is_some() {
-                    let t = Instant::now();
-                    let corrected = correct(
-                        &cloud.points,
-                        &params,
-                        &freedom(),
-                        spec,
-                        s,
-                        &c,
-                        &options.cancel,
-                    )?;
-                    timings.correction = ms(t);
-                    Some(corrected)
-                } else {
-                    let (e, m) = s.errors(&cloud.points, &params);
-                    surface = Some(s);
-                    mse = Some(e);
-                    max_error = Some(m);
-                    None
+        let freedom: Vec<Freedom> = cloud
+            .roles
+            .iter()
+            .map(|role| match role {
+                Role::Interior(_) => Freedom::Free,
+                Role::Boundary(b) if options.slide_boundary => {
+                    edge_freedom(cloud.boundary_uv[*b as usize])
                 }
-            }
+                Role::Boundary(_) => Freedom::Fixed,
+            })
+            .collect();
+        let points = &cloud.points;
+        let (fitted, trimmed_out) = match options.outliers {
+            Some(q) => trimmed(
+                points,
+                &params,
+                q,
+                &detection_spec(spec, points.len()),
+                |kept| {
+                    let pick = |k: &usize| (points[*k], params[*k], freedom[*k]);
+                    let (p, (u, f)): (Vec<_>, (Vec<_>, Vec<_>)) =
+                        kept.iter().map(pick).map(|(p, u, f)| (p, (u, f))).unzip();
+                    let fitted = fit_stage(&p, &u, &f, spec, options)?;
+                    let s = fitted.surface.clone();
+                    let closest = match &fitted.corrected {
+                        Some(c) => c.closest_params.clone(),
+                        None => fitted.params.clone(),
+                    };
+                    Ok((fitted, s, closest))
+                },
+            )?,
+            None => (fit_stage(points, &params, &freedom, spec, options)?, vec![]),
         };
-        if let Some(corrected) = corrected {
+        timings.fit = fitted.fit_ms;
+        timings.correction = fitted.correction_ms;
+        let kept = complement(points.len(), &trimmed_out);
+        let kept_points: Vec<[f64; 3]> = kept.iter().map(|&k| points[k]).collect();
+        // The outliers' parameters are their projections onto the surface.
+        for &k in &trimmed_out {
+            params[k] = project(&fitted.surface, points[k], params[k], Freedom::Free).uv;
+        }
+        for (i, &k) in kept.iter().enumerate() {
+            params[k] = fitted.params[i];
+        }
+        let (e, m) = fitted.surface.errors(&kept_points, &fitted.params);
+        mse = Some(e);
+        max_error = Some(m);
+        if let Some(corrected) = &fitted.corrected {
             closest_mse = Some(corrected.closest_mse);
             closest_max_error = Some(corrected.closest_max_error);
-            closest_distances = Some(
-                corrected
-                    .closest_params
-                    .iter()
-                    .zip(&cloud.points)
-                    .map(|(&uv, &p)| corrected.surface.signed_distance(p, uv))
-                    .collect(),
-            );
-            if options.correction.is_some() {
-                correction = Some(corrected.history);
+            let mut signed: Vec<f64> = (0..points.len())
+                .map(|k| fitted.surface.signed_distance(points[k], params[k]))
+                .collect();
+            for (i, &k) in kept.iter().enumerate() {
+                signed[k] = fitted
+                    .surface
+                    .signed_distance(points[k], corrected.closest_params[i]);
             }
-            params = corrected.params;
-            let (e, m) = corrected.surface.errors(&cloud.points, &params);
-            surface = Some(corrected.surface);
-            mse = Some(e);
-            max_error = Some(m);
+            if options.correction.is_some() {
+                correction = Some(corrected.history.clone());
+            }
+            if let (Some(tolerance), Some((tolerance_met, refinements))) =
+                (&options.tolerance, fitted.refinement)
+            {
+                let within = kept
+                    .iter()
+                    .filter(|&&k| signed[k].abs() <= tolerance.distance)
+                    .count() as f64
+                    / kept.len().max(1) as f64;
+                refinement = Some(Refinement {
+                    tolerance: *tolerance,
+                    tolerance_met,
+                    refinements,
+                    within,
+                });
+            }
+            closest_distances = Some(signed);
         }
+        if options.outliers.is_some() {
+            outliers = Some(trimmed_out);
+        }
+        surface = Some(fitted.surface);
     }
     timings.total = ms(start);
     Ok(Outcome {
@@ -407,6 +478,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         closest_distances,
         correction,
         refinement,
+        outliers,
         radius_graph,
         diagnostics,
         timings,

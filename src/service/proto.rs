@@ -64,10 +64,14 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
         None
     } else {
         match r.fit {
-            None => Some(FitRequest::Bezier { degree: [3, 3] }),
+            None => Some(FitRequest::Bezier {
+                degree: [3, 3],
+                outliers: None,
+            }),
             Some(f) => Some(match f.kind.as_str() {
                 "" | "bezier" => FitRequest::Bezier {
                     degree: degree(&f.degree)?,
+                    outliers: f.outliers,
                 },
                 "bspline" => FitRequest::Bspline {
                     degree: degree(&f.degree)?,
@@ -78,6 +82,7 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
                         .max_poles
                         .map(|l| in_range(l, "fit.max_poles"))
                         .transpose()?,
+                    outliers: f.outliers,
                 },
                 other => return Err(format!("fit.kind '{other}' is not bezier or bspline")),
             }),
@@ -216,6 +221,11 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             tolerance_met: f.tolerance_met,
             refinements: f.refinements.map(|r| r as u64),
             poles: f.poles.map(|p| p as u64),
+            outliers: f.outliers,
+        }),
+        outliers: r.outliers.as_ref().map(|o| v1::Outliers {
+            share: o.share,
+            indices: o.indices.iter().map(|&i| i as u64).collect(),
         }),
         param_error: r.param_error.map(|p| v1::ParamError {
             rms: p.rms,
