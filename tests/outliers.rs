@@ -123,7 +123,12 @@ fn the_server_reports_outliers_in_json_and_protobuf() {
     // One interior point pushed 5 % of the extent off along the surface normal.
     let points = case_points("shiphull-264");
     let k = (0..points.len())
-        .find(|k| !case["boundary"]["indices"].as_array().unwrap().contains(&json!(k)))
+        .find(|k| {
+            !case["boundary"]["indices"]
+                .as_array()
+                .unwrap()
+                .contains(&json!(k))
+        })
         .unwrap();
     let reference = run(&case, json!({"kind": "bezier"}));
     let n = reference
@@ -144,7 +149,12 @@ fn the_server_reports_outliers_in_json_and_protobuf() {
     let reply = server.post_json(&case.to_string());
     assert_eq!(reply.status, 200, "{}", reply.text());
     let value = reply.json();
-    assert_eq!(value["outliers"]["indices"], json!([k]), "{}", value["outliers"]);
+    assert_eq!(
+        value["outliers"]["indices"],
+        json!([k]),
+        "{}",
+        value["outliers"]
+    );
     assert_eq!(value["fit"]["outliers"], json!(0.01));
 
     let request = Request::from_json(case.to_string().as_bytes()).unwrap();
