@@ -18,9 +18,10 @@
 //!    only the worst spans as a further candidate used fewer poles on one case and more on
 //!    three;
 //! 4. stop when every point is within T (`tolerance_met`), when no candidate fits within
-//!    `max_poles` or within as many poles as points (beyond, a fit interpolates), when none
-//!    is left, or after [`MAX_STALLED`] refinements in a row that did not lower the largest
-//!    distance.
+//!    `max_poles` or within [`POLES_PER_POINT`] poles per point (beyond, a fit only
+//!    interpolates), or when none is left. The excess does not fall monotonically (on a scan's
+//!    detected boundary it rose for three refinements before the fit met T at 432 poles), so
+//!    a stall is no reason to stop; an unreachable tolerance runs to the cap.
 //!
 //! Each refinement starts from the parameters the previous fit's correction ended at, so
 //! correction is a warm start rather than a fresh alternation. When T is not met the fit with
@@ -102,12 +103,14 @@ pub fn fit_to_tolerance(
             ),
         });
     }
-    // More poles than points interpolate rather than fit: the refinement stops there.
-    let cap = tolerance.max_poles.min(points.len().max(poles(&spec)));
+    // Far more poles than points only interpolate, held by the smoothing alone: the
+    // refinement stops at POLES_PER_POINT poles per point.
+    let cap = tolerance
+        .max_poles
+        .min((POLES_PER_POINT * points.len()).max(poles(&spec)));
     let mut current = fit_and_correct(points, params, freedom, &spec, correction, cancel)?;
     let mut best: Option<(Corrected, FitSpec)> = None;
     let mut refinements = 0;
-    let mut stalled = 0;
     loop {
         if current.closest_max_error <= t {
             return Ok(Adaptive {
@@ -209,20 +212,9 @@ pub fn fit_to_tolerance(
         {
             best = Some((current, spec));
         }
-        let record = best
-            .as_ref()
-            .map_or(f64::INFINITY, |(b, _)| b.closest_max_error);
-        stalled = if fitted.closest_max_error < record {
-            0
-        } else {
-            stalled + 1
-        };
         current = fitted;
         spec = candidate;
         refinements += 1;
-        if stalled == MAX_STALLED {
-            break;
-        }
     }
     let (corrected, spec) = match best {
         Some((b, s)) if b.closest_max_error < current.closest_max_error => (b, s),
@@ -266,9 +258,8 @@ fn excess(distances: &[f64], t: f64) -> f64 {
     distances.iter().map(|&d| (d - t).max(0.0).powi(2)).sum()
 }
 
-/// Refinement stops after this many in a row that do not lower the largest distance (noise
-/// the surface cannot follow, or points of another sheet).
-const MAX_STALLED: usize = 3;
+/// The most control points per point a tolerance fit refines to.
+const POLES_PER_POINT: usize = 4;
 
 /// The correction iterations a candidate refinement is ranked after.
 const TRIAL_ITERATIONS: usize = 3;
