@@ -164,16 +164,7 @@ fn the_server_reports_outliers_in_json_and_protobuf() {
         outliers: Some(0.01),
         ..Default::default()
     });
-    let reply = common::request(
-        &server.addr,
-        "POST",
-        "/v1/parameterize",
-        &[
-            ("Content-Type", "application/protobuf"),
-            ("Accept", "application/protobuf"),
-        ],
-        &message.encode_to_vec(),
-    );
+    let reply = server.post_protobuf(&message.encode_to_vec());
     assert_eq!(reply.status, 200, "{}", reply.text());
     let answer = v1::ParameterizeResponse::decode(reply.body.as_slice()).unwrap();
     let outliers = answer.outliers.unwrap();

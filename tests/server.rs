@@ -116,16 +116,7 @@ fn protobuf_and_gzip() {
         method: "lpsp".into(),
         ..Default::default()
     };
-    let reply = request(
-        &server.addr,
-        "POST",
-        "/v1/parameterize",
-        &[
-            ("Content-Type", "application/protobuf"),
-            ("Accept", "application/protobuf"),
-        ],
-        &message.encode_to_vec(),
-    );
+    let reply = server.post_protobuf(&message.encode_to_vec());
     assert_eq!(reply.status, 200);
     assert_eq!(reply.header("content-type"), Some("application/protobuf"));
     let answer = v1::ParameterizeResponse::decode(reply.body.as_slice()).unwrap();

@@ -232,16 +232,7 @@ fn the_server_answers_a_tolerance_fit_in_json_and_protobuf() {
         tolerance: Some(0.0),
         boundary: None,
     });
-    let reply = common::request(
-        &server.addr,
-        "POST",
-        "/v1/parameterize",
-        &[
-            ("Content-Type", "application/protobuf"),
-            ("Accept", "application/protobuf"),
-        ],
-        &message.encode_to_vec(),
-    );
+    let reply = server.post_protobuf(&message.encode_to_vec());
     assert_eq!(reply.status, 200, "{}", reply.text());
     let answer = v1::ParameterizeResponse::decode(reply.body.as_slice()).unwrap();
     let fit = answer.fit.unwrap();

@@ -242,7 +242,7 @@ fn fit_and_correct(
 }
 
 /// Every point's distance to its closest point on the corrected surface.
-pub fn closest_distances(points: &[[f64; 3]], c: &Corrected) -> Vec<f64> {
+fn closest_distances(points: &[[f64; 3]], c: &Corrected) -> Vec<f64> {
     points
         .iter()
         .zip(&c.closest_params)

@@ -66,6 +66,20 @@ impl Server {
         )
     }
 
+    /// `POST /v1/parameterize` in protobuf, asking for a protobuf answer.
+    pub fn post_protobuf(&self, body: &[u8]) -> Reply {
+        request(
+            &self.addr,
+            "POST",
+            "/v1/parameterize",
+            &[
+                ("Content-Type", "application/protobuf"),
+                ("Accept", "application/protobuf"),
+            ],
+            body,
+        )
+    }
+
     /// Sends a signal to the server process.
     pub fn signal(&self, name: &str) {
         let status = Command::new("kill")
