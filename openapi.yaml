@@ -399,7 +399,7 @@ components:
           default: pargcn
         model:
           type: string
-          description: '`name` or `name@version` (default: the highest version of pargcn-d2).'
+          description: '`name` or `name@version` (default: the promoted default model - the server''s --default-model, else the DEFAULT file of its model directory, else the embedded pargcn-d2@1; the highest version of a name when no version is given).'
         radius:
           type: number
           description: Radius of the neighbourhood graph, unit-cube frame; absent, 0.2·√(264/m).

@@ -1,15 +1,20 @@
-# The server, and (profile "train") a training job writing checkpoints into the volume the
-# server reads; the server reloads when a new version appears there.
+# The server, and (profile "train") a training job writing into the volume the server reads.
+# The job publishes a version only if it beats the served default on its validation set, and
+# a published version becomes the default only when promoted; the server reloads either.
 #
-#   docker compose -f deploy/docker-compose.yml up -d                 # the server
-#   docker compose -f deploy/docker-compose.yml --profile train up train   # train a model
-name: pargcn
+#   docker compose -p pargcn -f deploy/docker-compose.yml up -d server               # the server
+#   docker compose -p pargcn -f deploy/docker-compose.yml --profile train up train   # train
+#   docker compose -p pargcn -f deploy/docker-compose.yml run --rm train \
+#       model promote pargcn-d2@2 --models /models                                   # promote
+#
+# PARGCN_IMAGE names the image (your registry's), PARGCN_PORT the published port.
+# deploy/test.sh runs all of this for real.
 services:
   server:
     build:
       context: ..
       dockerfile: deploy/Dockerfile
-    image: pargcn:latest
+    image: ${PARGCN_IMAGE:-registry.example.com/pargcn:0.1.0}
     command: ["serve"]
     environment:
       PARGCN_ADDR: 0.0.0.0:8080
@@ -19,7 +24,7 @@ services:
       PARGCN_TIMEOUT: "60"
       PARGCN_RELOAD_INTERVAL: "5"
     ports:
-      - "8080:8080"
+      - "${PARGCN_PORT:-8080}:8080"
     volumes:
       - models:/models:ro
     healthcheck:
@@ -32,12 +37,13 @@ services:
     restart: unless-stopped
 
   train:
-    image: pargcn:latest
+    image: ${PARGCN_IMAGE:-registry.example.com/pargcn:0.1.0}
     profiles: ["train"]
     depends_on:
       server:
         condition: service_started
-    # A new version directory under /models/pargcn-d2/; --resume continues an interrupted run.
+    # The run works in /models/.runs/ (skipped by the server); --resume continues an
+    # interrupted one; --publish writes pargcn-d2/2 only if it beats the served default.
     command:
       - train
       - --resume
@@ -45,7 +51,8 @@ services:
       - --train=2000
       - --valid=100
       - --epochs=40
-      - --out=/models/pargcn-d2/2
+      - --out=/models/.runs/pargcn-d2/2
+      - --publish=/models/pargcn-d2/2
       - --quiet
     volumes:
       - models:/models

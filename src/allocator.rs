@@ -13,6 +13,11 @@
 //! The binary installs it (`#[global_allocator]` in `main.rs`); the library never does, so a
 //! program linking pargcn keeps its own allocator. Everywhere but Linux this is the system
 //! allocator.
+//!
+//! This is the crate's only unsafe code (the `[lints]` table denies it everywhere else): each
+//! unsafe block says what it relies on.
+
+#![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
 

@@ -37,19 +37,28 @@
 //! assert!(response.mse.unwrap() < 1e-4);
 //! ```
 
+#![cfg_attr(not(feature = "allocator"), forbid(unsafe_code))]
+
+#[cfg(feature = "allocator")]
 pub mod allocator;
+#[cfg(all(feature = "server", feature = "train"))]
 pub mod bench;
 pub mod cancel;
 pub mod error;
+#[cfg(feature = "train")]
 pub mod eval;
 pub mod fit;
 pub mod formats;
+#[cfg(feature = "server")]
 pub mod fuzz;
 pub mod geometry;
 pub mod model;
 pub mod pipeline;
+#[cfg(feature = "server")]
 pub mod service;
 pub mod synth;
+#[cfg(feature = "train")]
 pub mod train;
 
 pub use error::{Error, Result};
+pub use pipeline::{Request, Response, parameterize, parameterize_with};

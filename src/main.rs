@@ -46,8 +46,8 @@ enum Command {
         #[arg(long)]
         resolution: Option<usize>,
         /// Override the request's `method`.
-        #[arg(long, value_parser = ["pargcn", "lpsp", "recd", "uniform"])]
-        method: Option<String>,
+        #[arg(long, value_enum)]
+        method: Option<MethodName>,
         /// Override the request's `radius`.
         #[arg(long)]
         radius: Option<f64>,
@@ -96,6 +96,9 @@ enum ModelCommand {
         /// The checkpoint directory, e.g. models/pargcn-d2/0.
         #[arg(long)]
         out: PathBuf,
+        /// Replace a checkpoint that is already in --out.
+        #[arg(long)]
+        force: bool,
         /// Name recorded in model.json (default: the directory's parent's name).
         #[arg(long)]
         name: Option<String>,
@@ -111,6 +114,15 @@ enum ModelCommand {
     Info {
         /// The checkpoint directory.
         dir: PathBuf,
+    },
+    /// Make a model of a models directory its default (writes `DIR/DEFAULT`, which a server
+    /// serving DIR reloads), after verifying that it loads.
+    Promote {
+        /// The model, `name@version`.
+        model: String,
+        /// The models directory (`<name>/<version>/`).
+        #[arg(long, env = "PARGCN_MODELS")]
+        models: PathBuf,
     },
 }
 
@@ -174,7 +186,7 @@ fn run_parameterize(
     options: Option<PathBuf>,
     output: Option<PathBuf>,
     resolution: Option<usize>,
-    method: Option<String>,
+    method: Option<MethodName>,
     radius: Option<f64>,
     postprocess: Option<bool>,
     pretty: bool,
@@ -222,8 +234,7 @@ fn run_parameterize(
         pargcn::pipeline::request::JsonError::Invalid(e) => e.to_string(),
     })?;
     if let Some(m) = method {
-        request.method = serde_json::from_value::<MethodName>(serde_json::Value::String(m))
-            .map_err(|e| e.to_string())?;
+        request.method = m;
     }
     if radius.is_some() {
         request.radius = radius;
@@ -243,13 +254,27 @@ fn run_parameterize(
     } else {
         serde_json::to_string(&response)
     };
-    println!("{}", out.map_err(|e| e.to_string())?);
+    emit(&out.map_err(|e| e.to_string())?);
     if let (Some(path), Some(answer)) = (output, answer) {
         let file = write_answer(answer, &response, &request.points, resolution)
             .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
         std::fs::write(&path, file).map_err(|e| format!("writing {}: {e}", path.display()))?;
     }
     Ok(())
+}
+
+/// Prints `text` and a newline on stdout. A reader that went away (`pargcn model info | head`)
+/// ends the program quietly with success, as `cat` and `grep` do, instead of a panic.
+fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{text}").and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing standard output: {e}");
+        std::process::exit(1);
+    }
 }
 
 fn run_model(command: ModelCommand) -> Result<(), String> {
@@ -261,7 +286,14 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
             name,
             version,
             prior,
+            force,
         } => {
+            if !force && (out.join("model.json").exists() || out.join("model.mpk").exists()) {
+                return Err(format!(
+                    "{} already holds a checkpoint; pass --force to replace it",
+                    out.display()
+                ));
+            }
             if !(1..=10).contains(&degree) {
                 return Err(format!("--degree must be in 1..=10, got {degree}"));
             }
@@ -284,18 +316,20 @@ fn run_model(command: ModelCommand) -> Result<(), String> {
                 )
             };
             let info = save(&out, &model, &config, info).map_err(|e| e.to_string())?;
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?
-            );
+            emit(&serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?);
+            Ok(())
+        }
+        ModelCommand::Promote { model, models } => {
+            pargcn::model::registry::promote(&models, &model, &device)?;
+            emit(&format!(
+                "{model} is the default model of {}",
+                models.display()
+            ));
             Ok(())
         }
         ModelCommand::Info { dir } => {
             let checkpoint = load(&dir, &device).map_err(|e| e.to_string())?;
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&checkpoint.info).map_err(|e| e.to_string())?
-            );
+            emit(&serde_json::to_string_pretty(&checkpoint.info).map_err(|e| e.to_string())?);
             Ok(())
         }
     }

@@ -163,6 +163,38 @@ fn bench_prints_its_table() {
     let out = run_ok(&["bench", "--sizes", "200", "--reps", "3"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("peak MiB") && text.contains("BiCGSTAB"));
+    // --network takes --reps too.
+    let out = run_ok(&[
+        "bench",
+        "--network",
+        "--sizes",
+        "200",
+        "--reps",
+        "2",
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(rows[0]["reps"], 2, "{rows}");
+}
+
+#[test]
+fn eval_corrections_has_pargcn_rows() {
+    let out = run_ok(&["eval", "--cases", &shiphull(), "--corrections", "--json"]);
+    let all: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cells = all["corrections"].as_array().unwrap();
+    for post in [false, true] {
+        for fit in ["4x4", "19x19"] {
+            let c = cells
+                .iter()
+                .find(|c| c["method"] == "pargcn" && c["postprocess"] == post && c["fit"] == fit)
+                .unwrap_or_else(|| panic!("no pargcn row (post {post}, {fit}): {all}"));
+            let e: Vec<f64> = (0..3)
+                .map(|k| c["closest_mse"][k].as_f64().unwrap())
+                .collect();
+            // Correction never worsens the closest-point error it minimizes.
+            assert!(e[2] <= e[0] && e[2] > 0.0, "{c}");
+        }
+    }
 }
 
 #[test]
@@ -175,6 +207,28 @@ fn model_init_info_and_pargcn_parameterize() {
         dir.to_string_lossy().into_owned(),
     );
     run_ok(&["model", "init", "--degree", "2", "--out", &out_s]);
+    // A second init does not overwrite the checkpoint unless told to.
+    let again = pargcn()
+        .args(["model", "init", "--degree", "2", "--out", &out_s])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    run_ok(&["model", "init", "--degree", "2", "--out", &out_s, "--force"]);
+    // A reader that goes away at once (`model info | head -c 0`): a quiet success, no panic.
+    let mut child = pargcn()
+        .args(["model", "info", &out_s])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let closed = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&closed.stderr);
+    assert!(
+        closed.status.success() && !stderr.contains("panicked"),
+        "{stderr}"
+    );
     let info = run_ok(&["model", "info", &out_s]);
     let meta: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(meta["parameter_count"], 80_641);
@@ -182,16 +236,32 @@ fn model_init_info_and_pargcn_parameterize() {
         (meta["name"].as_str(), meta["version"].as_str()),
         (Some("pargcn-d2"), Some("7"))
     );
-    let run = run_ok(&[
+    let with_dir = [
         "parameterize",
         &shiphull(),
         "--method",
         "pargcn",
         "--models",
         &dir_s,
-    ]);
+    ];
+    // A new version is not the default until promoted.
+    let run = run_ok(&with_dir);
+    let response: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(response["model"]["version"], "1");
+    run_ok(&["model", "promote", "pargcn-d2@7", "--models", &dir_s]);
+    let run = run_ok(&with_dir);
     let response: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     assert_eq!(response["model"]["version"], "7");
+    // Promoting what is not there is refused, and the default stays.
+    let refused = pargcn()
+        .args(["model", "promote", "pargcn-d2@8", "--models", &dir_s])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("DEFAULT")).unwrap().trim(),
+        "pargcn-d2@7"
+    );
     assert_eq!(response["params"].as_array().unwrap().len(), 264);
     let _ = std::fs::remove_dir_all(&dir);
 }

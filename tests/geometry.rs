@@ -7,14 +7,13 @@ use pargcn::geometry::solve::{ParameterSystem, Solver};
 use pargcn::geometry::{Cloud, RadiusGraph, WeightMethod, Weights, postprocess, solve_params};
 use pargcn::synth::{CloudSpec, Rng, bezier_cloud};
 
+/// (points, boundary indices, boundary uv, true uv).
+type PlanarCloud = (Vec<[f64; 3]>, Vec<usize>, Vec<[f64; 2]>, Vec<[f64; 2]>);
+
 /// A planar cloud p = o + u·a + v·b over (u, v) ∈ [0, 1]² (a, b not orthogonal, the plane
 /// tilted), with `per_edge` evenly spaced boundary points per edge and `n` random interior
 /// points; returns (points, boundary indices, boundary uv, true uv).
-fn planar_cloud(
-    n: usize,
-    per_edge: usize,
-    seed: u64,
-) -> (Vec<[f64; 3]>, Vec<usize>, Vec<[f64; 2]>, Vec<[f64; 2]>) {
+fn planar_cloud(n: usize, per_edge: usize, seed: u64) -> PlanarCloud {
     let (o, a, b) = ([0.3, -0.2, 0.5], [0.9, 0.2, 0.4], [0.3, 0.8, -0.5]);
     let map =
         |uv: [f64; 2]| -> [f64; 3] { std::array::from_fn(|k| o[k] + uv[0] * a[k] + uv[1] * b[k]) };

@@ -197,7 +197,7 @@ fn one_chebconv_equals_the_dense_recursion() {
     let mut y = &t_prev * &theta[0] + &t_cur * &theta[1];
     for th in &theta[2..] {
         let t_next = (&lm * &t_cur) * faer::Scale(2.0) - &t_prev;
-        y = y + &t_next * th;
+        y += &t_next * th;
         t_prev = t_cur;
         t_cur = t_next;
     }

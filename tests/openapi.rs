@@ -26,97 +26,27 @@ fn resolve<'a>(spec: &'a Value, schema: &'a Value) -> &'a Value {
     }
 }
 
-fn type_matches(t: &str, v: &Value) -> bool {
-    match t {
-        "object" => v.is_object(),
-        "array" => v.is_array(),
-        "string" => v.is_string(),
-        "number" => v.is_number(),
-        "integer" => v.is_i64() || v.is_u64(),
-        "boolean" => v.is_boolean(),
-        "null" => v.is_null(),
-        _ => panic!("unknown type {t}"),
-    }
-}
-
-/// The subset of JSON Schema (2020-12) that openapi.yaml uses; errors name the path.
+/// Validates `v` against `schema` (a node of the spec) with the `jsonschema` crate, draft
+/// 2020-12 as OpenAPI 3.1 says: the whole spec is the root document, so the schema's
+/// `#/components/...` references resolve, and every keyword counts (`maximum`, `pattern`,
+/// `anyOf`, ...). The error names the instance path.
 fn validate(spec: &Value, schema: &Value, v: &Value, path: &str) -> Result<(), String> {
-    let schema = resolve(spec, schema);
-    if let Some(t) = schema.get("type") {
-        let ok = match t {
-            Value::String(t) => type_matches(t, v),
-            Value::Array(ts) => ts.iter().any(|t| type_matches(t.as_str().unwrap(), v)),
-            _ => false,
-        };
-        if !ok {
-            return Err(format!("{path}: {v} is not of type {t}"));
-        }
+    let mut root = spec.clone();
+    root["x-schema-under-test"] = schema.clone();
+    root["$ref"] = Value::String("#/x-schema-under-test".into());
+    let validator = jsonschema::options()
+        .with_draft(jsonschema::Draft::Draft202012)
+        .build(&root)
+        .map_err(|e| format!("openapi.yaml's schema does not compile: {e}"))?;
+    let errors: Vec<String> = validator
+        .iter_errors(v)
+        .map(|e| format!("{path}{}: {e}", e.instance_path()))
+        .collect();
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(errors.join("; "))
     }
-    if let Some(c) = schema.get("const") {
-        if c != v {
-            return Err(format!("{path}: {v} is not {c}"));
-        }
-    }
-    if let Some(e) = schema.get("enum").and_then(Value::as_array) {
-        if !e.contains(v) {
-            return Err(format!("{path}: {v} not in {e:?}"));
-        }
-    }
-    if let Some(min) = schema.get("minimum").and_then(Value::as_f64) {
-        if v.as_f64().is_some_and(|x| x < min) {
-            return Err(format!("{path}: {v} < {min}"));
-        }
-    }
-    if let Some(one_of) = schema.get("oneOf").and_then(Value::as_array) {
-        let matching = one_of
-            .iter()
-            .filter(|s| validate(spec, s, v, path).is_ok())
-            .count();
-        if matching != 1 {
-            return Err(format!("{path}: {v} matches {matching} of oneOf"));
-        }
-    }
-    if let Some(obj) = v.as_object() {
-        let props = schema.get("properties").and_then(Value::as_object);
-        for r in schema
-            .get("required")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-        {
-            if !obj.contains_key(r.as_str().unwrap()) {
-                return Err(format!("{path}: missing required {r}"));
-            }
-        }
-        for (k, x) in obj {
-            match props.and_then(|p| p.get(k)) {
-                Some(s) => validate(spec, s, x, &format!("{path}.{k}"))?,
-                None => {
-                    if schema.get("additionalProperties") == Some(&Value::Bool(false)) {
-                        return Err(format!("{path}: undocumented property {k}"));
-                    }
-                }
-            }
-        }
-    }
-    if let Some(items) = v.as_array() {
-        if let Some(n) = schema.get("minItems").and_then(Value::as_u64) {
-            if (items.len() as u64) < n {
-                return Err(format!("{path}: fewer than {n} items"));
-            }
-        }
-        if let Some(n) = schema.get("maxItems").and_then(Value::as_u64) {
-            if (items.len() as u64) > n {
-                return Err(format!("{path}: more than {n} items"));
-            }
-        }
-        if let Some(s) = schema.get("items") {
-            for (i, x) in items.iter().enumerate() {
-                validate(spec, s, x, &format!("{path}[{i}]"))?;
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Checks that `reply` to `method path` is documented and, for JSON bodies, valid.
@@ -145,10 +75,10 @@ fn conforms(spec: &Value, template: &str, method: &str, reply: &common::Reply) {
         schema.is_object(),
         "{method} {template} {status}: content type {media} is not documented"
     );
-    if media.ends_with("json") {
-        if let Err(e) = validate(spec, schema, &reply.json(), "$") {
-            panic!("{method} {template} {status}: {e}");
-        }
+    if media.ends_with("json")
+        && let Err(e) = validate(spec, schema, &reply.json(), "$")
+    {
+        panic!("{method} {template} {status}: {e}");
     }
 }
 
@@ -162,6 +92,16 @@ fn real_answers_match_the_spec() {
     let point = &spec["components"]["schemas"]["Point3"];
     assert!(validate(&spec, point, &serde_json::json!([1, 2]), "$").is_err());
     assert!(validate(&spec, point, &serde_json::json!([1, 2, 3.5]), "$").is_ok());
+    // Keywords the hand-written subset once skipped: a bound, and a fit of neither kind.
+    let request_schema = &spec["components"]["schemas"]["ParameterizeRequest"];
+    let mut shiphull: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
+    assert!(validate(&spec, request_schema, &shiphull, "$").is_ok());
+    shiphull["fit"] = serde_json::json!({"kind": "nurbs"});
+    assert!(validate(&spec, request_schema, &shiphull, "$").is_err());
+    shiphull["fit"] = serde_json::json!({"kind": "bezier", "outliers": 0.7});
+    assert!(validate(&spec, request_schema, &shiphull, "$").is_err());
+    shiphull["fit"] = serde_json::json!({"kind": "bspline", "tolerance": 1e-3, "max_poles": 9999});
+    assert!(validate(&spec, request_schema, &shiphull, "$").is_err());
     let dir = std::env::temp_dir().join(format!("pargcn-openapi-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("broken/1")).unwrap();

@@ -444,9 +444,52 @@ fn reloads_lose_no_request_and_a_corrupt_checkpoint_keeps_the_old_model() {
     let reply = server.post_json(&body);
     assert_eq!(
         reply.json()["model"]["version"],
-        "3",
-        "the newest version is the default"
+        "1",
+        "a new version is served when named, not as the default"
     );
+    // Promotion: the directory's DEFAULT file names it, and the reload makes it the default.
+    std::fs::write(dir.join("DEFAULT"), "pargcn-d2@3\n").unwrap();
+    let start = Instant::now();
+    while server.get("/v1/models").json()["default"] != "pargcn-d2@3" {
+        assert!(start.elapsed() < Duration::from_secs(20), "never promoted");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(server.post_json(&body).json()["model"]["version"], "3");
+    // A DEFAULT naming no loaded model is reported, and the default stays.
+    std::fs::write(dir.join("DEFAULT"), "pargcn-d2@9\n").unwrap();
+    let start = Instant::now();
+    loop {
+        let list = server.get("/v1/models").json();
+        if !list["broken"].as_array().unwrap().is_empty() {
+            assert_eq!(list["default"], "pargcn-d2@3", "{list}");
+            assert!(
+                list["broken"][0]["path"]
+                    .as_str()
+                    .unwrap()
+                    .ends_with("DEFAULT"),
+                "{list}"
+            );
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "a bad DEFAULT never noticed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::fs::write(dir.join("DEFAULT"), "pargcn-d2@3\n").unwrap();
+    let start = Instant::now();
+    while !server.get("/v1/models").json()["broken"]
+        .as_array()
+        .unwrap()
+        .is_empty()
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the good DEFAULT never reloaded"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 
     // Corrupt version 3: it is reported, and the old (verified) version 3 keeps serving.
     std::fs::write(dir.join("pargcn-d2/3/model.mpk"), b"not a model").unwrap();

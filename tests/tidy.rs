@@ -1,6 +1,7 @@
-//! The cheap rules of ARCHITECTURE.md that grep can check: every file says why it exists,
-//! the geometry and the fit know nothing of networks, serialization or HTTP, no test is
-//! skipped, and the README's test command is the one CI runs.
+//! The cheap rules of ARCHITECTURE.md that a reader of the sources can check: every file says
+//! why it exists, the geometry and the fit know nothing of networks, serialization or HTTP
+//! (read from whole `use` items, not single lines), no test is skipped, and the README's test
+//! command is the one CI runs.
 
 use std::path::{Path, PathBuf};
 
@@ -42,8 +43,135 @@ fn every_file_starts_with_a_module_doc() {
     }
 }
 
+/// The module path of a source file: `src/geometry/solve.rs` is `crate::geometry::solve`,
+/// `src/fit/mod.rs` is `crate::fit`.
+fn module_of(path: &Path) -> Vec<String> {
+    let rel = path.strip_prefix(root().join("src")).unwrap();
+    let mut module = vec!["crate".to_string()];
+    for part in rel.with_extension("").iter() {
+        let part = part.to_string_lossy();
+        if part != "mod" && part != "lib" && part != "main" {
+            module.push(part.to_string());
+        }
+    }
+    module
+}
+
+/// Splits `a, b::{c, d}, e` at the commas outside braces.
+fn split_top(list: &str) -> Vec<&str> {
+    let (mut depth, mut start, mut parts) = (0usize, 0usize, Vec::new());
+    for (i, c) in list.char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' => depth -= 1,
+            ',' if depth == 0 => {
+                parts.push(&list[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    parts.push(&list[start..]);
+    parts
+        .into_iter()
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .collect()
+}
+
+/// Every path a use tree names: `a::{b, c::{d as e, self}}` is `a::b`, `a::c::d`, `a::c`.
+fn expand_use_tree(prefix: &str, tree: &str, out: &mut Vec<String>) {
+    let tree = tree.trim();
+    let join = |a: &str, b: &str| {
+        if a.is_empty() {
+            b.to_string()
+        } else if b == "self" {
+            a.to_string()
+        } else {
+            format!("{a}::{b}")
+        }
+    };
+    match tree.find('{') {
+        Some(open) => {
+            let head = tree[..open].trim().trim_end_matches("::");
+            let close = tree.rfind('}').expect("a use tree's braces close");
+            let prefix = join(prefix, head);
+            for item in split_top(&tree[open + 1..close]) {
+                expand_use_tree(&prefix, item, out);
+            }
+        }
+        None => {
+            let path = tree.split(" as ").next().unwrap().trim();
+            out.push(join(prefix, path));
+        }
+    }
+}
+
+/// The absolute paths of every `use` item in `text` (however many lines each spans), with
+/// `self::` and `super::` resolved against `module`.
+fn use_paths(text: &str, module: &[String]) -> Vec<String> {
+    let code: String = text
+        .lines()
+        .map(|l| l.split("//").next().unwrap())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut paths = Vec::new();
+    let mut rest = code.as_str();
+    while let Some(at) = rest.find("use ") {
+        let before = rest[..at].trim_end();
+        let item_start = before.is_empty()
+            || before.ends_with(';')
+            || before.ends_with('}')
+            || before.ends_with('{')
+            || before.ends_with(']')
+            || before.ends_with("pub")
+            || before.ends_with(')');
+        let after = &rest[at + 4..];
+        let Some(end) = after.find(';') else { break };
+        if item_start {
+            let mut expanded = Vec::new();
+            expand_use_tree("", &after[..end].replace('\n', " "), &mut expanded);
+            for path in expanded {
+                let mut parts: Vec<&str> = path.split("::").map(str::trim).collect();
+                let mut base: Vec<String> = Vec::new();
+                if parts[0] == "self" || parts[0] == "super" {
+                    base = module.to_vec();
+                    while parts.first() == Some(&"super") {
+                        base.pop();
+                        parts.remove(0);
+                    }
+                    if parts.first() == Some(&"self") {
+                        parts.remove(0);
+                    }
+                }
+                base.extend(parts.iter().map(|p| p.to_string()));
+                paths.push(base.join("::"));
+            }
+        }
+        rest = &after[end..];
+    }
+    paths
+}
+
+#[test]
+fn use_items_are_read_whole() {
+    let module = vec!["crate".to_string(), "fit".to_string(), "basis".to_string()];
+    let text = "use std::io;\nuse crate::{\n    fit::Surface, // the patch\n    model::{\n        Pargcn as Net, self},\n};\nuse super::super::train::Step;\nfn f() { let _ = 1; }\n";
+    assert_eq!(
+        use_paths(text, &module),
+        [
+            "std::io",
+            "crate::fit::Surface",
+            "crate::model::Pargcn",
+            "crate::model",
+            "crate::train::Step",
+        ]
+    );
+}
+
 #[test]
 fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
+    // Crates and stages: a `use` item naming one, however it is grouped or spread over lines.
     let forbidden = [
         "burn",
         "axum",
@@ -51,48 +179,71 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
         "hyper",
         "tower",
         "serde",
+        "serde_json",
+        "prost",
+        "las",
+        "e57",
+        "crate::model",
+        "crate::train",
+        "crate::service",
         "crate::pipeline",
         "crate::eval",
         "crate::bench",
         "crate::formats",
-        "las::",
-        "e57::",
     ];
+    let names = |path: &str, word: &str| path == word || path.starts_with(&format!("{word}::"));
     for stage in ["src/geometry", "src/fit", "src/synth"] {
         let mut files = Vec::new();
         rust_files(&root().join(stage), &mut files);
         assert!(!files.is_empty());
         for path in files {
             let text = std::fs::read_to_string(&path).unwrap();
+            let module = module_of(&path);
+            for used in use_paths(&text, &module) {
+                for word in forbidden {
+                    assert!(!names(&used, word), "{} uses {used}", path.display());
+                }
+                // The fit does not know how parameters were found.
+                if stage == "src/fit" {
+                    assert!(
+                        !names(&used, "crate::geometry"),
+                        "{} depends on the geometry: {used}",
+                        path.display()
+                    );
+                }
+            }
+            // Paths written out in code, without a `use`.
             for line in text
                 .lines()
-                .filter(|l| l.trim_start().starts_with("use ") || l.contains("::"))
+                .filter(|l| !l.trim_start().starts_with("//") && l.contains("::"))
             {
-                for word in forbidden {
+                for word in forbidden.iter().filter(|w| w.contains("::")) {
+                    assert!(
+                        !line.contains(&format!("{word}::")),
+                        "{} uses {word}: {line}",
+                        path.display()
+                    );
+                }
+                for word in ["burn::", "axum::", "tokio::", "serde::", "las::", "e57::"] {
                     assert!(
                         !line.contains(word),
                         "{} uses {word}: {line}",
                         path.display()
                     );
                 }
+                if stage == "src/fit" {
+                    assert!(
+                        !line.contains("crate::geometry"),
+                        "{} depends on the geometry: {line}",
+                        path.display()
+                    );
+                }
             }
         }
     }
-    // The fit does not know how parameters were found.
-    let mut files = Vec::new();
-    rust_files(&root().join("src/fit"), &mut files);
-    for path in files {
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert!(
-            !text.contains("crate::geometry"),
-            "{} depends on the geometry",
-            path.display()
-        );
-    }
 }
 
-/// Lines of the Rust files under `stage` that mention any of `words` in code (`use` lines and
-/// paths).
+/// The `use` items and code lines of the Rust files under `stage` that name any of `words`.
 fn mentions(stage: &str, words: &[&str]) -> Vec<String> {
     let mut files = Vec::new();
     rust_files(&root().join(stage), &mut files);
@@ -100,6 +251,13 @@ fn mentions(stage: &str, words: &[&str]) -> Vec<String> {
     let mut hits = Vec::new();
     for path in files {
         let text = std::fs::read_to_string(&path).unwrap();
+        for used in use_paths(&text, &module_of(&path)) {
+            for word in words {
+                if used.starts_with(word.trim_end_matches("::")) {
+                    hits.push(format!("{}: use {used}", path.display()));
+                }
+            }
+        }
         for line in text
             .lines()
             .filter(|l| !l.trim_start().starts_with("//"))

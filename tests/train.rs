@@ -143,7 +143,75 @@ fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
         name: Some("tiny".into()),
         resume,
         quiet: true,
+        publish: None,
+        against: None,
+        promote: false,
     }
+}
+
+#[test]
+fn a_run_is_published_only_when_it_beats_the_model_it_replaces() {
+    let _turn = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    let root = std::env::temp_dir().join(format!("pargcn-publish-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let models = root.join("models");
+    // The baseline: an untrained network of the run's shape, without the prior.
+    let device = pargcn::model::inference_device();
+    let config = PargcnConfig::new().with_degree(2).with_hidden(8);
+    let base = models.join("tiny/0");
+    let info = pargcn::model::checkpoint::ModelInfo::for_directory(
+        &base,
+        None,
+        None,
+        &config,
+        0.35,
+        pargcn::model::Prior::None,
+        pargcn::model::pargcn::PRIOR_FLOOR,
+    );
+    pargcn::model::checkpoint::save(&base, &config.init(&device), &config, info).unwrap();
+    // A run with the LPSP prior starts at LPSP's weights: it beats the untrained network.
+    let run = |out: &str, target: &str, against: &str| TrainArgs {
+        prior: pargcn::train::PriorArg::Lpsp,
+        epochs: 1,
+        publish: Some(models.join(target)),
+        against: Some(against.into()),
+        promote: true,
+        ..tiny_run(&root.join(out), 1, false)
+    };
+    let won = train(&run(".runs/a/tiny/1", "tiny/1", "tiny@0")).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(models.join("tiny/1/model.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (json["name"].as_str(), json["version"].as_str()),
+        (Some("tiny"), Some("1"))
+    );
+    let published = &json["train"]["published"];
+    assert_eq!(published["beat"], "tiny@0");
+    assert_eq!(
+        published["validation_loss"].as_f64(),
+        Some(won.best_validation)
+    );
+    assert!(won.best_validation < published["its_validation_loss"].as_f64().unwrap());
+    assert_eq!(
+        std::fs::read_to_string(models.join("DEFAULT"))
+            .unwrap()
+            .trim(),
+        "tiny@1"
+    );
+    let (loaded, broken) = pargcn::model::Models::with_embedded(Some(&models), &device);
+    assert!(broken.is_empty(), "{broken:?}");
+    assert_eq!(loaded.select(None).unwrap().info.version, "1");
+    // The same run again (bit for bit the same loss) does not beat tiny@1: nothing written.
+    train(&run(".runs/b/tiny/2", "tiny/2", "tiny@1")).unwrap();
+    assert!(!models.join("tiny/2").exists());
+    assert_eq!(
+        std::fs::read_to_string(models.join("DEFAULT"))
+            .unwrap()
+            .trim(),
+        "tiny@1"
+    );
+    let _ = std::fs::remove_dir_all(&root);
 }
 
 #[test]

@@ -64,10 +64,7 @@ fn viewer_files_and_examples_are_served_from_the_binary() {
     assert_eq!(answer.status, 200, "{}", answer.text());
     let answer = answer.json();
     assert_eq!(answer["boundary"]["detected"], false);
-    assert_eq!(
-        answer["correction"]["iterations"].as_u64().unwrap() > 0,
-        true
-    );
+    assert!(answer["correction"]["iterations"].as_u64().unwrap() > 0);
     let unknown = server.get("/v1/examples/nope");
     assert_eq!(unknown.status, 404);
     assert!(

@@ -17,9 +17,13 @@ spec:
       securityContext:
         runAsNonRoot: true
         runAsUser: 65532
+        runAsGroup: 65532
+        # The model volume is group-writable by this group (the training Job writes to it).
+        fsGroup: 65532
       containers:
         - name: server
-          image: pargcn:latest
+          # Push the image to your registry and name it here.
+          image: registry.example.com/pargcn:0.1.0
           args: ["serve"]
           ports:
             - {name: http, containerPort: 8080}

@@ -23,9 +23,10 @@ pub struct BenchArgs {
     /// Interior point counts for the end-to-end rows.
     #[arg(long, num_args = 1.., default_values_t = [200usize, 2_000, 20_000, 100_000])]
     pub sizes: Vec<usize>,
-    /// Repetitions at m = 264 (larger sizes scale this down).
-    #[arg(long, default_value_t = 200)]
-    pub reps: usize,
+    /// Repetitions at up to 1,000 interior points (larger sizes scale this down); default 200
+    /// end to end, 20 with --network.
+    #[arg(long)]
+    pub reps: Option<usize>,
     /// Print JSON instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -252,14 +253,14 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
         return network_main(args);
     }
     if let Some(n) = args.one {
-        let row = measure(n, args.reps)?;
+        let row = measure(n, args.reps.unwrap_or(200))?;
         println!(
             "{}",
             serde_json::to_string(&row).map_err(|e| e.to_string())?
         );
         return Ok(());
     }
-    let reps = args.reps.to_string();
+    let reps = args.reps.unwrap_or(200).to_string();
     let rows: Vec<SizeRow> = in_children(&args.sizes, &["--reps", &reps])?;
     if args.json {
         println!(
@@ -328,14 +329,15 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
 
 fn network_main(args: &BenchArgs) -> Result<(), String> {
     if let Some(n) = args.one {
-        let row = network::measure_network(n)?;
+        let row = network::measure_network(n, args.reps.unwrap_or(20))?;
         println!(
             "{}",
             serde_json::to_string(&row).map_err(|e| e.to_string())?
         );
         return Ok(());
     }
-    let rows: Vec<network::NetworkRow> = in_children(&args.sizes, &["--network"])?;
+    let reps = args.reps.unwrap_or(20).to_string();
+    let rows: Vec<network::NetworkRow> = in_children(&args.sizes, &["--network", "--reps", &reps])?;
     if args.json {
         println!(
             "{}",

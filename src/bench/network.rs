@@ -35,8 +35,9 @@ fn sync(t: Tensor<1>) -> f32 {
     t.sum().into_scalar::<f32>()
 }
 
-/// Measures one size in this process.
-pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
+/// Measures one size in this process: `reps` repetitions up to 1,000 interior points, a
+/// quarter of them (at least 2) up to 5,000, one beyond.
+pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, String> {
     let radius = crate::pipeline::scaled_radius(interior);
     let s = bezier_cloud(
         &CloudSpec {
@@ -49,9 +50,9 @@ pub fn measure_network(interior: usize) -> Result<NetworkRow, String> {
     let cloud = s.to_cloud().map_err(|e| e.to_string())?;
     let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
     let reps = if interior <= 1_000 {
-        20
+        reps.max(1)
     } else if interior <= 5_000 {
-        5
+        (reps / 4).max(2)
     } else {
         1
     };

@@ -108,7 +108,9 @@ fn kinds(cases: &Path) -> Result<Vec<Kind>, String> {
             "crossing boundary",
             with(&ship, &|v| {
                 v["method"] = "lpsp".into();
-                v["boundary"]["uv"].as_array_mut().map(|a| a.swap(3, 40));
+                if let Some(a) = v["boundary"]["uv"].as_array_mut() {
+                    a.swap(3, 40)
+                }
             }),
             422,
         ),

@@ -1,10 +1,11 @@
 //! `eval --corrections`: the closest-point MSE after 0, 5 and 20 parameter corrections, for
-//! every closed-form method, on the synthetic sets or on case files.
+//! every method (PARGCN too, unless `--no-network`), on the synthetic sets or on case files.
 
 use super::{Case, DEGREES, EvalArgs, variants};
 use crate::fit::{Correction, FitSpec};
 use crate::geometry::Cloud;
-use crate::pipeline::{Options, run};
+use crate::model::Checkpoint;
+use crate::pipeline::{Options, run_with};
 use crate::synth::{CloudSpec, bezier_cloud};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -44,8 +45,9 @@ fn correct_cloud(
     radius: f64,
     spec: FitSpec,
     slide: bool,
+    net: Option<&Checkpoint>,
 ) -> Result<Vec<[f64; 3]>, String> {
-    variants(None)
+    variants(net)
         .into_iter()
         .map(|(method, postprocess)| {
             let base = Options {
@@ -57,7 +59,7 @@ fn correct_cloud(
                 slide_boundary: slide,
                 ..Options::default()
             };
-            let e0 = run(cloud, &base)
+            let e0 = run_with(cloud, &base, net)
                 .map_err(|e| e.to_string())?
                 .closest_mse
                 .unwrap_or(f64::NAN);
@@ -68,7 +70,7 @@ fn correct_cloud(
                 }),
                 ..base
             };
-            let out = run(cloud, &corrected).map_err(|e| e.to_string())?;
+            let out = run_with(cloud, &corrected, net).map_err(|e| e.to_string())?;
             let history = out.correction.unwrap_or_default();
             let e5 = history.get(4).or(history.last()).copied().unwrap_or(e0);
             Ok([e0, e5, out.closest_mse.unwrap_or(e0)])
@@ -77,7 +79,12 @@ fn correct_cloud(
 }
 
 /// Formats correction cells: a row per variant, three columns (0, 5, 20) per fit.
-pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> String {
+pub fn correction_table(
+    cells: &[CorrectionCell],
+    set: &str,
+    title: &str,
+    net: Option<&Checkpoint>,
+) -> String {
     let mut fits: Vec<String> = Vec::new();
     for c in cells.iter().filter(|c| c.set == set) {
         if !fits.contains(&c.fit) {
@@ -91,7 +98,7 @@ pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> Str
         }
     }
     out += "\n";
-    for (method, post) in variants(None) {
+    for (method, post) in variants(net) {
         let label = if post {
             format!("{} + post", method.name())
         } else {
@@ -118,10 +125,11 @@ pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> Str
 pub(super) fn correction_cells(
     args: &EvalArgs,
     case: Option<&PathBuf>,
+    net: Option<&Checkpoint>,
 ) -> Result<Vec<CorrectionCell>, String> {
     let mut cells = Vec::new();
     let mut push = |set: &str, fit: &str, per_cloud: &[Vec<[f64; 3]>]| {
-        for (v, (method, postprocess)) in variants(None).into_iter().enumerate() {
+        for (v, (method, postprocess)) in variants(net).into_iter().enumerate() {
             let mut mean = [0.0; 3];
             for r in per_cloud {
                 for k in 0..3 {
@@ -144,7 +152,7 @@ pub(super) fn correction_cells(
                 cloud, radius, set, ..
             } = Case::load(path, args.radius)?;
             for (label, spec) in case_fits() {
-                let r = correct_cloud(&cloud, radius, spec, args.slide)?;
+                let r = correct_cloud(&cloud, radius, spec, args.slide, net)?;
                 push(&set, &label, &[r]);
             }
         }
@@ -168,6 +176,7 @@ pub(super) fn correction_cells(
                                 radius,
                                 FitSpec::Bezier { degree: [d, d] },
                                 args.slide,
+                                net,
                             )
                         })
                         .collect::<Result<_, _>>()?;

@@ -207,7 +207,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     if args.corrections {
         let boundary = if args.slide { "sliding" } else { "fixed" };
         if args.cases.is_empty() {
-            corrected = correction_cells(args, None)?;
+            corrected = correction_cells(args, None, net)?;
             for set in ["exact", "noisy"] {
                 text += "\n";
                 text += &correction_table(
@@ -216,11 +216,12 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
                     &format!(
                         "{set} clouds: mean closest-point MSE after 0, 5 and 20 corrections, Bézier of the cloud's degree, {boundary} boundary"
                     ),
+                    net,
                 );
             }
         } else {
             for path in &args.cases {
-                let c = correction_cells(args, Some(path))?;
+                let c = correction_cells(args, Some(path), net)?;
                 let set = c.first().map(|c| c.set.clone()).unwrap_or_default();
                 text += "\n";
                 text += &correction_table(
@@ -230,6 +231,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
                         "{}: closest-point MSE after 0, 5 and 20 corrections, {boundary} boundary",
                         path.display()
                     ),
+                    net,
                 );
                 corrected.extend(c);
             }

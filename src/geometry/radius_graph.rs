@@ -51,7 +51,7 @@ impl RadiusGraph {
                 .unsorted()
                 .visit(|nb| {
                     if nb.distance > 0.0 {
-                        out.push(nb.item as u32);
+                        out.push(nb.item);
                     }
                 });
         };

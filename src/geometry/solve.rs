@@ -267,7 +267,7 @@ impl ParameterSystem {
                 reason: format!("sparse LU failed: {e:?}"),
             }
         })?;
-        Ok(Factorization::Faer(lu))
+        Ok(Factorization::Faer(Box::new(lu)))
     }
 
     /// Solves for the interior parameters; returns U_I (n rows of [u, v]).
@@ -364,7 +364,8 @@ impl ParameterSystem {
 /// An LU factorization of M, for forward and transposed (adjoint) solves.
 pub enum Factorization {
     MMatrix(MLu),
-    Faer(Lu<usize, f64>),
+    // Boxed: faer's LU is several times the size of the M-matrix one.
+    Faer(Box<Lu<usize, f64>>),
 }
 
 impl Factorization {

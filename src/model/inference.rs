@@ -40,6 +40,7 @@ pub fn network_weights_until(
     let weights = lambda.map(|l| Weights::on_graph(graph, to_f64(l)));
     // Everything large is freed before the cache is emptied, or it would stay parked.
     drop(line_graph);
+    #[cfg(feature = "allocator")]
     crate::allocator::release_cached();
     weights
 }

@@ -154,8 +154,8 @@ pub const DEFAULT_CORRECTION_ITERATIONS: usize = 20;
 /// The default relative-improvement tolerance of correction.
 pub const DEFAULT_CORRECTION_TOLERANCE: f64 = 1e-4;
 
-/// The weight method's name in a request.
-#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+/// The weight method's name in a request (and on the command line: `--method`).
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum MethodName {
     #[default]

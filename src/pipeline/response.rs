@@ -33,8 +33,8 @@ pub struct Response {
     /// The boundary the run used: the caller's, or the one found (`detected: true`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub boundary: Option<super::BoundaryUsed>,
-    pub diagnostics: DiagnosticsOut,
-    pub timings_ms: TimingsOut,
+    pub diagnostics: Diagnostics,
+    pub timings_ms: Timings,
     /// With `report.distances`: every point's signed closest-point distance to the surface
     /// (positive along Su × Sv), caller's units, input order.
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -176,29 +176,6 @@ pub struct ParamError {
     pub max: f64,
 }
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-pub struct DiagnosticsOut {
-    pub interior: usize,
-    pub boundary: usize,
-    pub edges: usize,
-    pub fallbacks: usize,
-    pub postprocess_fallbacks: usize,
-    /// Inner holes of a detected boundary (their points stay interior).
-    #[serde(default)]
-    pub holes: usize,
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-pub struct TimingsOut {
-    pub graph: f64,
-    pub weights: f64,
-    pub solve: f64,
-    pub postprocess: f64,
-    pub fit: f64,
-    pub correction: f64,
-    pub total: f64,
-}
-
 impl SurfaceOut {
     /// The surface in the caller's frame.
     pub fn new(surface: &Surface, frame: &Frame) -> SurfaceOut {
@@ -310,34 +287,11 @@ impl ParamError {
     }
 }
 
-impl From<Diagnostics> for DiagnosticsOut {
-    fn from(d: Diagnostics) -> Self {
-        DiagnosticsOut {
-            interior: d.interior,
-            boundary: d.boundary,
-            edges: d.edges,
-            fallbacks: d.fallbacks,
-            postprocess_fallbacks: d.postprocess_fallbacks,
-            holes: 0,
-        }
-    }
-}
-
-impl From<Timings> for TimingsOut {
-    fn from(t: Timings) -> Self {
-        TimingsOut {
-            graph: t.graph,
-            weights: t.weights,
-            solve: t.solve,
-            postprocess: t.postprocess,
-            fit: t.fit,
-            correction: t.correction,
-            total: t.total,
-        }
-    }
-}
-
 impl Response {
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "each argument is one part of the answer, named at the one call site"
+    )]
     pub(crate) fn new(
         outcome: Outcome,
         frame: &Frame,
@@ -401,8 +355,8 @@ impl Response {
                 })
             }),
             boundary: None,
-            diagnostics: outcome.diagnostics.into(),
-            timings_ms: outcome.timings.into(),
+            diagnostics: outcome.diagnostics,
+            timings_ms: outcome.timings,
             distances: None,
             radius_graph: None,
             surface_grid: None,

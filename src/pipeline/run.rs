@@ -18,6 +18,7 @@ use crate::geometry::{
 use crate::model::Checkpoint;
 use crate::model::inference::SINGLE_THREAD_EDGES;
 use crate::model::inference::network_weights_until;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -104,8 +105,8 @@ impl Default for Options {
     }
 }
 
-/// Milliseconds spent in each stage.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Milliseconds spent in each stage (the response's `timings_ms`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Timings {
     pub graph: f64,
     pub weights: f64,
@@ -117,8 +118,8 @@ pub struct Timings {
     pub total: f64,
 }
 
-/// Counts that tell how the cloud was handled.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Counts that tell how the cloud was handled (the response's `diagnostics`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Diagnostics {
     pub interior: usize,
     pub boundary: usize,
@@ -128,6 +129,10 @@ pub struct Diagnostics {
     pub fallbacks: usize,
     /// Interior points whose post-processing weights took the open-ring rule.
     pub postprocess_fallbacks: usize,
+    /// Inner holes of a detected boundary (their points stay interior); set by
+    /// [`crate::pipeline::parameterize`], which detects it.
+    #[serde(default)]
+    pub holes: usize,
 }
 
 /// What the pipeline produced.
@@ -294,7 +299,8 @@ pub fn run(cloud: &Cloud, options: &Options) -> Result<Outcome> {
     run_with(cloud, options, None)
 }
 
-/// [`run`] with the network `model` for `Method::Pargcn`.
+/// [`run`] with the network `model` for `Method::Pargcn`: the stages in order, each one
+/// function below, with a cancellation check between them.
 pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) -> Result<Outcome> {
     if let Some(spec) = &options.fit {
         spec.validate()?;
@@ -303,23 +309,9 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         c.validate()?;
     }
     let start = Instant::now();
-    /// The weight rule, with the network it needs resolved up front.
-    enum Rule<'a> {
-        Closed(WeightMethod),
-        Network(&'a Checkpoint),
-    }
-    let rule = match (options.method, model) {
-        (Method::Pargcn, None) => {
-            return Err(Error::MethodUnavailable {
-                method: "pargcn".into(),
-                reason: "no model is loaded; pass a model directory or use lpsp, recd or uniform"
-                    .into(),
-            });
-        }
-        (Method::Pargcn, Some(m)) => Rule::Network(m),
-        (Method::Closed(w), _) => Rule::Closed(w),
-    };
+    let rule = weight_rule(options.method, model)?;
     let mut timings = Timings::default();
+
     let t = Instant::now();
     let graph = RadiusGraph::build(cloud, options.radius)?;
     graph.check_reachability(cloud)?;
@@ -332,28 +324,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     };
 
     let t = Instant::now();
-    let stop = || options.cancel.is_cancelled();
-    let network = |m| network_weights_until(m, cloud, &graph, &stop).ok_or(Error::Cancelled);
-    let (weights, system) = match rule {
-        Rule::Closed(w) => (Ok(Weights::compute(w, cloud, &graph)), None),
-        Rule::Network(m) if graph.edge_count() > SINGLE_THREAD_EDGES => {
-            // The network's weights fill the radius graph's whole pattern, which is known
-            // before they are: its symbolic analysis (seconds on large clouds) runs beside the
-            // network, and the solve below only factors numerically. `weights` time includes it.
-            std::thread::scope(|scope| {
-                let ahead = scope.spawn(|| {
-                    let pattern = Weights::on_graph(&graph, vec![0.0; graph.edge_count()]);
-                    let system = ParameterSystem::new(cloud, &pattern);
-                    system.analyze(options.solver);
-                    system
-                });
-                let weights = network(m);
-                (weights, ahead.join().ok())
-            })
-        }
-        Rule::Network(m) => (network(m), None),
-    };
-    let weights = weights?;
+    let (weights, system) = weights_stage(rule, cloud, &graph, options)?;
     timings.weights = ms(t);
     options.cancel.check()?;
 
@@ -371,6 +342,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         edges: graph.edge_count(),
         fallbacks: weights.fallbacks,
         postprocess_fallbacks: 0,
+        holes: 0,
     };
     if options.postprocess {
         let t = Instant::now();
@@ -380,107 +352,195 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         options.cancel.check()?;
     }
 
-    let (mut surface, mut mse, mut max_error) = (None, None, None);
-    let (mut closest_mse, mut closest_max_error, mut correction) = (None, None, None);
-    let (mut closest_distances, mut refinement, mut outliers) = (None, None, None);
-    if let Some(spec) = &options.fit {
-        let freedom: Vec<Freedom> = cloud
-            .roles
-            .iter()
-            .map(|role| match role {
-                Role::Interior(_) => Freedom::Free,
-                Role::Boundary(b) if options.slide_boundary => {
-                    edge_freedom(cloud.boundary_uv[*b as usize])
-                }
-                Role::Boundary(_) => Freedom::Fixed,
-            })
-            .collect();
-        let points = &cloud.points;
-        let (fitted, trimmed_out) = match options.outliers {
-            Some(q) => trimmed(
-                points,
-                &params,
-                q,
-                &detection_spec(spec, points.len()),
-                |kept| {
-                    let pick = |k: &usize| (points[*k], params[*k], freedom[*k]);
-                    let (p, (u, f)): (Vec<_>, (Vec<_>, Vec<_>)) =
-                        kept.iter().map(pick).map(|(p, u, f)| (p, (u, f))).unzip();
-                    let fitted = fit_stage(&p, &u, &f, spec, options)?;
-                    let s = fitted.surface.clone();
-                    let closest = match &fitted.corrected {
-                        Some(c) => c.closest_params.clone(),
-                        None => fitted.params.clone(),
-                    };
-                    Ok((fitted, s, closest))
-                },
-            )?,
-            None => (fit_stage(points, &params, &freedom, spec, options)?, vec![]),
-        };
-        timings.fit = fitted.fit_ms;
-        timings.correction = fitted.correction_ms;
-        let kept = complement(points.len(), &trimmed_out);
-        let kept_points: Vec<[f64; 3]> = kept.iter().map(|&k| points[k]).collect();
-        // The outliers' parameters are their projections onto the surface.
-        for &k in &trimmed_out {
-            params[k] = project(&fitted.surface, points[k], params[k], Freedom::Free).uv;
-        }
-        for (i, &k) in kept.iter().enumerate() {
-            params[k] = fitted.params[i];
-        }
-        let (e, m) = fitted.surface.errors(&kept_points, &fitted.params);
-        mse = Some(e);
-        max_error = Some(m);
-        if let Some(corrected) = &fitted.corrected {
-            closest_mse = Some(corrected.closest_mse);
-            closest_max_error = Some(corrected.closest_max_error);
-            let mut signed: Vec<f64> = (0..points.len())
-                .map(|k| fitted.surface.signed_distance(points[k], params[k]))
-                .collect();
-            for (i, &k) in kept.iter().enumerate() {
-                signed[k] = fitted
-                    .surface
-                    .signed_distance(points[k], corrected.closest_params[i]);
-            }
-            if options.correction.is_some() {
-                correction = Some(corrected.history.clone());
-            }
-            if let (Some(tolerance), Some((tolerance_met, refinements))) =
-                (&options.tolerance, fitted.refinement)
-            {
-                let within = kept
-                    .iter()
-                    .filter(|&&k| signed[k].abs() <= tolerance.distance)
-                    .count() as f64
-                    / kept.len().max(1) as f64;
-                refinement = Some(Refinement {
-                    tolerance: *tolerance,
-                    tolerance_met,
-                    refinements,
-                    within,
-                });
-            }
-            closest_distances = Some(signed);
-        }
-        if options.outliers.is_some() {
-            outliers = Some(trimmed_out);
-        }
-        surface = Some(fitted.surface);
+    let fitted = match &options.fit {
+        Some(spec) => Some(fit_outcome(cloud, &mut params, spec, options)?),
+        None => None,
+    };
+    if let Some(f) = &fitted {
+        timings.fit = f.fit_ms;
+        timings.correction = f.correction_ms;
     }
     timings.total = ms(start);
+    let f = fitted.unwrap_or_default();
     Ok(Outcome {
         params,
-        surface,
-        mse,
-        max_error,
-        closest_mse,
-        closest_max_error,
-        closest_distances,
-        correction,
-        refinement,
-        outliers,
+        surface: f.surface,
+        mse: f.mse,
+        max_error: f.max_error,
+        closest_mse: f.closest_mse,
+        closest_max_error: f.closest_max_error,
+        closest_distances: f.closest_distances,
+        correction: f.correction,
+        refinement: f.refinement,
+        outliers: f.outliers,
         radius_graph,
         diagnostics,
         timings,
     })
+}
+
+/// The weight rule, with the network it needs resolved up front.
+enum Rule<'a> {
+    Closed(WeightMethod),
+    Network(&'a Checkpoint),
+}
+
+/// The rule for `method`; `pargcn` without a model is refused before any work.
+fn weight_rule(method: Method, model: Option<&Checkpoint>) -> Result<Rule<'_>> {
+    match (method, model) {
+        (Method::Pargcn, None) => Err(Error::MethodUnavailable {
+            method: "pargcn".into(),
+            reason: "no model is loaded; pass a model directory or use lpsp, recd or uniform"
+                .into(),
+        }),
+        (Method::Pargcn, Some(m)) => Ok(Rule::Network(m)),
+        (Method::Closed(w), _) => Ok(Rule::Closed(w)),
+    }
+}
+
+/// The convex-combination weights on `graph`, and for a large network run the parameter
+/// system analysed beside it.
+fn weights_stage(
+    rule: Rule<'_>,
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    options: &Options,
+) -> Result<(Weights, Option<ParameterSystem>)> {
+    let stop = || options.cancel.is_cancelled();
+    let network = |m| network_weights_until(m, cloud, graph, &stop).ok_or(Error::Cancelled);
+    let (weights, system) = match rule {
+        Rule::Closed(w) => (Ok(Weights::compute(w, cloud, graph)), None),
+        Rule::Network(m) if graph.edge_count() > SINGLE_THREAD_EDGES => {
+            // The network's weights fill the radius graph's whole pattern, which is known
+            // before they are: its symbolic analysis (seconds on large clouds) runs beside the
+            // network, and the solve only factors numerically. `weights` time includes it.
+            std::thread::scope(|scope| {
+                let ahead = scope.spawn(|| {
+                    let pattern = Weights::on_graph(graph, vec![0.0; graph.edge_count()]);
+                    let system = ParameterSystem::new(cloud, &pattern);
+                    system.analyze(options.solver);
+                    system
+                });
+                let weights = network(m);
+                (weights, ahead.join().ok())
+            })
+        }
+        Rule::Network(m) => (network(m), None),
+    };
+    Ok((weights?, system))
+}
+
+/// What the fit stage adds to the outcome.
+#[derive(Default)]
+struct FitOutcome {
+    surface: Option<Surface>,
+    mse: Option<f64>,
+    max_error: Option<f64>,
+    closest_mse: Option<f64>,
+    closest_max_error: Option<f64>,
+    closest_distances: Option<Vec<f64>>,
+    correction: Option<Vec<f64>>,
+    refinement: Option<Refinement>,
+    outliers: Option<Vec<usize>>,
+    fit_ms: f64,
+    correction_ms: f64,
+}
+
+/// How each point may move in correction: interior points freely, boundary points along
+/// their edge of the unit square when `slide`, else not at all.
+fn freedoms(cloud: &Cloud, slide: bool) -> Vec<Freedom> {
+    cloud
+        .roles
+        .iter()
+        .map(|role| match role {
+            Role::Interior(_) => Freedom::Free,
+            Role::Boundary(b) if slide => edge_freedom(cloud.boundary_uv[*b as usize]),
+            Role::Boundary(_) => Freedom::Fixed,
+        })
+        .collect()
+}
+
+/// The fit stage on the whole cloud: the fit (robust when [`Options::outliers`] says so),
+/// then its errors at the final `params` (updated in place: corrected, and the outliers
+/// projected onto the surface).
+fn fit_outcome(
+    cloud: &Cloud,
+    params: &mut [[f64; 2]],
+    spec: &FitSpec,
+    options: &Options,
+) -> Result<FitOutcome> {
+    let freedom = freedoms(cloud, options.slide_boundary);
+    let points = &cloud.points;
+    let (fitted, trimmed_out) = match options.outliers {
+        Some(q) => trimmed(
+            points,
+            params,
+            q,
+            &detection_spec(spec, points.len()),
+            |kept| {
+                let pick = |k: &usize| (points[*k], params[*k], freedom[*k]);
+                let (p, (u, f)): (Vec<_>, (Vec<_>, Vec<_>)) =
+                    kept.iter().map(pick).map(|(p, u, f)| (p, (u, f))).unzip();
+                let fitted = fit_stage(&p, &u, &f, spec, options)?;
+                let s = fitted.surface.clone();
+                let closest = match &fitted.corrected {
+                    Some(c) => c.closest_params.clone(),
+                    None => fitted.params.clone(),
+                };
+                Ok((fitted, s, closest))
+            },
+        )?,
+        None => (fit_stage(points, params, &freedom, spec, options)?, vec![]),
+    };
+    let kept = complement(points.len(), &trimmed_out);
+    let kept_points: Vec<[f64; 3]> = kept.iter().map(|&k| points[k]).collect();
+    // The outliers' parameters are their projections onto the surface.
+    for &k in &trimmed_out {
+        params[k] = project(&fitted.surface, points[k], params[k], Freedom::Free).uv;
+    }
+    for (i, &k) in kept.iter().enumerate() {
+        params[k] = fitted.params[i];
+    }
+    let (mse, max_error) = fitted.surface.errors(&kept_points, &fitted.params);
+    let mut out = FitOutcome {
+        mse: Some(mse),
+        max_error: Some(max_error),
+        outliers: options.outliers.is_some().then(|| trimmed_out.clone()),
+        fit_ms: fitted.fit_ms,
+        correction_ms: fitted.correction_ms,
+        ..FitOutcome::default()
+    };
+    if let Some(corrected) = &fitted.corrected {
+        out.closest_mse = Some(corrected.closest_mse);
+        out.closest_max_error = Some(corrected.closest_max_error);
+        let mut signed: Vec<f64> = (0..points.len())
+            .map(|k| fitted.surface.signed_distance(points[k], params[k]))
+            .collect();
+        for (i, &k) in kept.iter().enumerate() {
+            signed[k] = fitted
+                .surface
+                .signed_distance(points[k], corrected.closest_params[i]);
+        }
+        if options.correction.is_some() {
+            out.correction = Some(corrected.history.clone());
+        }
+        if let (Some(tolerance), Some((tolerance_met, refinements))) =
+            (&options.tolerance, fitted.refinement)
+        {
+            let within = kept
+                .iter()
+                .filter(|&&k| signed[k].abs() <= tolerance.distance)
+                .count() as f64
+                / kept.len().max(1) as f64;
+            out.refinement = Some(Refinement {
+                tolerance: *tolerance,
+                tolerance_met,
+                refinements,
+                within,
+            });
+        }
+        out.closest_distances = Some(signed);
+    }
+    out.surface = Some(fitted.surface);
+    Ok(out)
 }

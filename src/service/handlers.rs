@@ -1,6 +1,10 @@
 //! The endpoints of DESIGN §5. Parsing, negotiation and limits happen here; the work is one
 //! call of [`crate::pipeline::parameterize_bounded`] on the work pool.
 
+// A `Problem` is the answer itself (an RFC 9457 body), built once per failed request: boxing
+// it would only add an allocation to the error path.
+#![allow(clippy::result_large_err)]
+
 use super::metrics::Metrics;
 use super::problem::Problem;
 use super::proto::{request_from_proto, response_to_proto, v1};
@@ -276,10 +280,9 @@ pub async fn parameterize(
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.parse::<usize>().ok())
+        && len > limits.max_body_bytes
     {
-        if len > limits.max_body_bytes {
-            return Err(too_large(limits.max_body_bytes));
-        }
+        return Err(too_large(limits.max_body_bytes));
     }
     let read = tokio::time::timeout(
         limits.body_timeout,
@@ -438,14 +441,14 @@ struct InFlight<'a>(&'a Metrics);
 
 impl<'a> InFlight<'a> {
     fn enter(metrics: &'a Metrics) -> InFlight<'a> {
-        metrics.in_flight.fetch_add(1, Ordering::Relaxed);
+        metrics.in_flight.inc();
         InFlight(metrics)
     }
 }
 
 impl Drop for InFlight<'_> {
     fn drop(&mut self) {
-        self.0.in_flight.fetch_sub(1, Ordering::Relaxed);
+        self.0.in_flight.dec();
     }
 }
 

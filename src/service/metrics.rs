@@ -1,12 +1,14 @@
-//! Prometheus metrics in the text exposition format, kept by hand (a handful of series do not
-//! need a metrics crate): request counts by route and status, request durations by route and
-//! the duration of each pipeline stage as histograms, in-flight requests, rejections, and the
-//! number of loaded models.
+//! The server's Prometheus metrics, kept with `prometheus-client` and written in the text
+//! exposition format 0.0.4 (label values escaped by the crate): request counts by route and
+//! status, request durations by route and the duration of each pipeline stage as histograms,
+//! in-flight requests, rejections, time-outs, the loaded and broken models, and reloads.
 
-use std::collections::BTreeMap;
-use std::fmt::Write as _;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
 
 /// Histogram bucket upper bounds, seconds: 0.25 ms .. 60 s.
 const BUCKETS: [f64; 16] = [
@@ -14,155 +16,196 @@ const BUCKETS: [f64; 16] = [
     60.0,
 ];
 
-#[derive(Default, Clone)]
-struct Histogram {
-    counts: [u64; BUCKETS.len()],
-    count: u64,
-    sum: f64,
+fn histogram() -> Histogram {
+    Histogram::new(BUCKETS)
 }
 
-impl Histogram {
-    fn observe(&mut self, seconds: f64) {
-        for (c, &b) in self.counts.iter_mut().zip(&BUCKETS) {
-            if seconds <= b {
-                *c += 1;
-            }
-        }
-        self.count += 1;
-        self.sum += seconds;
-    }
-
-    fn write(&self, out: &mut String, name: &str, label: &str, value: &str) {
-        for (c, b) in self.counts.iter().zip(&BUCKETS) {
-            let _ = writeln!(out, "{name}_bucket{{{label}=\"{value}\",le=\"{b}\"}} {c}");
-        }
-        let _ = writeln!(
-            out,
-            "{name}_bucket{{{label}=\"{value}\",le=\"+Inf\"}} {}",
-            self.count
-        );
-        let _ = writeln!(out, "{name}_sum{{{label}=\"{value}\"}} {}", self.sum);
-        let _ = writeln!(out, "{name}_count{{{label}=\"{value}\"}} {}", self.count);
-    }
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RouteStatus {
+    route: String,
+    status: u16,
 }
 
-/// The server's metrics.
-#[derive(Default)]
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct Route {
+    route: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct Stage {
+    stage: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct Outcome {
+    result: String,
+}
+
+type Histograms<L> = Family<L, Histogram, fn() -> Histogram>;
+
+/// The server's metrics. The handles are shared with the registry that renders them, so an
+/// update is one atomic operation (a read lock and an atomic for a labelled series).
 pub struct Metrics {
-    requests: Mutex<BTreeMap<(String, u16), u64>>,
-    durations: Mutex<BTreeMap<String, Histogram>>,
-    stages: Mutex<BTreeMap<String, Histogram>>,
-    pub in_flight: AtomicI64,
-    pub rejected: AtomicU64,
-    pub timeouts: AtomicU64,
-    pub models_loaded: AtomicI64,
-    pub models_broken: AtomicI64,
-    pub reloads_ok: AtomicU64,
-    pub reloads_failed: AtomicU64,
+    registry: Registry,
+    requests: Family<RouteStatus, Counter>,
+    durations: Histograms<Route>,
+    stages: Histograms<Stage>,
+    reloads: Family<Outcome, Counter>,
+    /// Parameterizations admitted and not yet answered.
+    pub in_flight: Gauge,
+    /// Requests refused with 503 because the queue was full.
+    pub rejected: Counter,
+    /// Requests answered 504 after the time limit.
+    pub timeouts: Counter,
+    /// Models loaded and serving.
+    pub models_loaded: Gauge,
+    /// Checkpoint directories that failed to load at the last reload.
+    pub models_broken: Gauge,
+}
+
+impl Default for Metrics {
+    fn default() -> Metrics {
+        let mut registry = Registry::default();
+        let requests = Family::<RouteStatus, Counter>::default();
+        let durations = Histograms::<Route>::new_with_constructor(histogram as fn() -> Histogram);
+        let stages = Histograms::<Stage>::new_with_constructor(histogram as fn() -> Histogram);
+        let reloads = Family::<Outcome, Counter>::default();
+        let (in_flight, rejected, timeouts) =
+            (Gauge::default(), Counter::default(), Counter::default());
+        let (models_loaded, models_broken) = (Gauge::default(), Gauge::default());
+        // Counters are registered without `_total`: the encoder appends it.
+        registry.register(
+            "pargcn_http_requests",
+            "Requests answered, by route and status.",
+            requests.clone(),
+        );
+        registry.register(
+            "pargcn_http_request_duration_seconds",
+            "Request duration, by route.",
+            durations.clone(),
+        );
+        registry.register(
+            "pargcn_stage_duration_seconds",
+            "Pipeline stage duration of successful parameterizations.",
+            stages.clone(),
+        );
+        registry.register(
+            "pargcn_in_flight_requests",
+            "Parameterizations admitted and not yet answered.",
+            in_flight.clone(),
+        );
+        registry.register(
+            "pargcn_rejected_requests",
+            "Requests refused with 503 because the queue was full.",
+            rejected.clone(),
+        );
+        registry.register(
+            "pargcn_timed_out_requests",
+            "Requests answered 504 after the time limit.",
+            timeouts.clone(),
+        );
+        registry.register(
+            "pargcn_models_loaded",
+            "Models loaded and serving.",
+            models_loaded.clone(),
+        );
+        registry.register(
+            "pargcn_models_broken",
+            "Checkpoint directories that failed to load at the last reload.",
+            models_broken.clone(),
+        );
+        registry.register(
+            "pargcn_model_reloads",
+            "Registry reloads, by result.",
+            reloads.clone(),
+        );
+        Metrics {
+            registry,
+            requests,
+            durations,
+            stages,
+            reloads,
+            in_flight,
+            rejected,
+            timeouts,
+            models_loaded,
+            models_broken,
+        }
+    }
 }
 
 impl Metrics {
     /// One finished request.
     pub fn request(&self, route: &str, status: u16, seconds: f64) {
-        if let Ok(mut r) = self.requests.lock() {
-            *r.entry((route.to_string(), status)).or_default() += 1;
-        }
-        if let Ok(mut d) = self.durations.lock() {
-            d.entry(route.to_string()).or_default().observe(seconds);
-        }
+        let route = route.to_string();
+        self.requests
+            .get_or_create(&RouteStatus {
+                route: route.clone(),
+                status,
+            })
+            .inc();
+        self.durations
+            .get_or_create(&Route { route })
+            .observe(seconds);
     }
 
     /// One pipeline stage's duration.
     pub fn stage(&self, stage: &str, seconds: f64) {
-        if let Ok(mut s) = self.stages.lock() {
-            s.entry(stage.to_string()).or_default().observe(seconds);
-        }
+        self.stages
+            .get_or_create(&Stage {
+                stage: stage.to_string(),
+            })
+            .observe(seconds);
     }
 
-    /// The exposition text.
+    /// One registry reload: `ok` when every checkpoint directory loaded.
+    pub fn reload(&self, ok: bool) {
+        let result = if ok { "ok" } else { "broken" };
+        self.reloads
+            .get_or_create(&Outcome {
+                result: result.to_string(),
+            })
+            .inc();
+    }
+
+    /// The exposition text (Prometheus text format 0.0.4).
     pub fn render(&self) -> String {
         let mut out = String::new();
-        out.push_str("# HELP pargcn_http_requests_total Requests answered, by route and status.\n");
-        out.push_str("# TYPE pargcn_http_requests_total counter\n");
-        if let Ok(r) = self.requests.lock() {
-            for ((route, status), n) in r.iter() {
-                let _ = writeln!(
-                    out,
-                    "pargcn_http_requests_total{{route=\"{route}\",status=\"{status}\"}} {n}"
-                );
-            }
-        }
-        out.push_str("# HELP pargcn_http_request_duration_seconds Request duration, by route.\n");
-        out.push_str("# TYPE pargcn_http_request_duration_seconds histogram\n");
-        if let Ok(d) = self.durations.lock() {
-            for (route, h) in d.iter() {
-                h.write(
-                    &mut out,
-                    "pargcn_http_request_duration_seconds",
-                    "route",
-                    route,
-                );
-            }
-        }
-        out.push_str(
-            "# HELP pargcn_stage_duration_seconds Pipeline stage duration of successful parameterizations.\n",
-        );
-        out.push_str("# TYPE pargcn_stage_duration_seconds histogram\n");
-        if let Ok(s) = self.stages.lock() {
-            for (stage, h) in s.iter() {
-                h.write(&mut out, "pargcn_stage_duration_seconds", "stage", stage);
-            }
-        }
-        let gauges = [
-            (
-                "pargcn_in_flight_requests",
-                "gauge",
-                "Parameterizations admitted and not yet answered.",
-                self.in_flight.load(Ordering::Relaxed).to_string(),
-            ),
-            (
-                "pargcn_rejected_requests_total",
-                "counter",
-                "Requests refused with 503 because the queue was full.",
-                self.rejected.load(Ordering::Relaxed).to_string(),
-            ),
-            (
-                "pargcn_timed_out_requests_total",
-                "counter",
-                "Requests answered 504 after the time limit.",
-                self.timeouts.load(Ordering::Relaxed).to_string(),
-            ),
-            (
-                "pargcn_models_loaded",
-                "gauge",
-                "Models loaded and serving.",
-                self.models_loaded.load(Ordering::Relaxed).to_string(),
-            ),
-            (
-                "pargcn_models_broken",
-                "gauge",
-                "Checkpoint directories that failed to load at the last reload.",
-                self.models_broken.load(Ordering::Relaxed).to_string(),
-            ),
-        ];
-        for (name, kind, help, value) in gauges {
-            let _ = writeln!(
-                out,
-                "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}"
-            );
-        }
-        out.push_str("# HELP pargcn_model_reloads_total Registry reloads, by result.\n");
-        out.push_str("# TYPE pargcn_model_reloads_total counter\n");
-        let _ = writeln!(
-            out,
-            "pargcn_model_reloads_total{{result=\"ok\"}} {}",
-            self.reloads_ok.load(Ordering::Relaxed)
-        );
-        let _ = writeln!(
-            out,
-            "pargcn_model_reloads_total{{result=\"broken\"}} {}",
-            self.reloads_failed.load(Ordering::Relaxed)
-        );
+        // Writing into a String cannot fail.
+        let _ = prometheus_client::encoding::prometheus_text::encode(&mut out, &self.registry);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Metrics;
+
+    #[test]
+    fn series_are_named_counted_and_escaped() {
+        let m = Metrics::default();
+        m.request("/v1/parameterize", 200, 0.003);
+        m.request("/v1/parameterize", 200, 0.2);
+        m.request("/odd\"route\\", 404, 0.001);
+        m.stage("weights", 0.002);
+        m.rejected.inc();
+        m.in_flight.inc();
+        m.reload(true);
+        let text = m.render();
+        assert!(
+            text.contains(
+                "pargcn_http_requests_total{route=\"/v1/parameterize\",status=\"200\"} 2"
+            ),
+            "{text}"
+        );
+        assert!(text.contains(r#"route="/odd\"route\\""#), "{text}");
+        assert!(text.contains(
+            "pargcn_http_request_duration_seconds_bucket{route=\"/v1/parameterize\",le=\"0.005\"} 1"
+        ));
+        assert!(text.contains("pargcn_stage_duration_seconds_count{stage=\"weights\"} 1"));
+        assert!(text.contains("pargcn_rejected_requests_total 1"));
+        assert!(text.contains("pargcn_in_flight_requests 1"));
+        assert!(text.contains("pargcn_model_reloads_total{result=\"ok\"} 1"));
+        assert!(text.contains("# TYPE pargcn_stage_duration_seconds histogram"));
     }
 }

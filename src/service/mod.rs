@@ -49,6 +49,11 @@ pub struct ServeArgs {
     /// embedded default and reloaded when it changes.
     #[arg(long, env = "PARGCN_MODELS")]
     pub models: Option<PathBuf>,
+    /// The default model (`name@version`), for requests that name none. Without it, the
+    /// `DEFAULT` file of --models names it, else the embedded model is the default: a new
+    /// version in --models is served when named, and is the default only once promoted.
+    #[arg(long, env = "PARGCN_DEFAULT_MODEL")]
+    pub default_model: Option<String>,
     /// Parameterizations running at once (default: the number of cores).
     #[arg(long, env = "PARGCN_WORKERS")]
     pub workers: Option<usize>,
@@ -193,7 +198,7 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    let registry = Registry::new(args.models.clone());
+    let registry = Registry::new(args.models.clone(), args.default_model.clone());
     let state = Arc::new(AppState {
         registry,
         pool: WorkPool::new(
@@ -218,12 +223,9 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
 
 fn update_model_gauges(state: &AppState) {
     let m = &state.metrics;
-    m.models_loaded.store(
-        state.registry.models().entries.len() as i64,
-        Ordering::Relaxed,
-    );
-    m.models_broken
-        .store(state.registry.broken().len() as i64, Ordering::Relaxed);
+    m.models_loaded
+        .set(state.registry.models().entries.len() as i64);
+    m.models_broken.set(state.registry.broken().len() as i64);
 }
 
 /// Reloads the registry off the executor and updates the gauges.
@@ -231,14 +233,9 @@ async fn reload(state: &Arc<AppState>, why: &str) {
     tracing::info!(why, "reloading models");
     let s = state.clone();
     let result = tokio::task::spawn_blocking(move || s.registry.reload()).await;
-    match result {
-        Ok((_, broken)) if broken.is_empty() => {
-            state.metrics.reloads_ok.fetch_add(1, Ordering::Relaxed);
-        }
-        _ => {
-            state.metrics.reloads_failed.fetch_add(1, Ordering::Relaxed);
-        }
-    }
+    state
+        .metrics
+        .reload(matches!(result, Ok((_, ref broken)) if broken.is_empty()));
     update_model_gauges(state);
 }
 

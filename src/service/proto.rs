@@ -11,7 +11,7 @@ pub mod v1 {
 }
 
 fn triples(flat: &[f64], field: &str) -> Result<Vec<[f64; 3]>, String> {
-    if flat.len() % 3 != 0 {
+    if !flat.len().is_multiple_of(3) {
         return Err(format!(
             "{field} has {} numbers; it must hold x, y, z for every point",
             flat.len()
@@ -21,7 +21,7 @@ fn triples(flat: &[f64], field: &str) -> Result<Vec<[f64; 3]>, String> {
 }
 
 fn pairs(flat: &[f64], field: &str) -> Result<Vec<[f64; 2]>, String> {
-    if flat.len() % 2 != 0 {
+    if !flat.len().is_multiple_of(2) {
         return Err(format!(
             "{field} has {} numbers; it must hold u, v pairs",
             flat.len()

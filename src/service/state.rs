@@ -22,6 +22,8 @@ pub struct BrokenModel {
 /// The models, reloaded from `dir` on demand.
 pub struct Registry {
     dir: Option<PathBuf>,
+    /// `--default-model`: the default, over the directory's DEFAULT file.
+    default_model: Option<String>,
     current: RwLock<Arc<Models>>,
     broken: RwLock<Vec<BrokenModel>>,
     /// The directory's fingerprint at the last reload (to reload only on a change).
@@ -31,10 +33,12 @@ pub struct Registry {
 }
 
 impl Registry {
-    /// Loads the embedded default model and every checkpoint under `dir`.
-    pub fn new(dir: Option<PathBuf>) -> Registry {
+    /// Loads the embedded default model and every checkpoint under `dir`; `default_model`
+    /// (`name@version`) is the default, over `dir`'s DEFAULT file.
+    pub fn new(dir: Option<PathBuf>, default_model: Option<String>) -> Registry {
         let registry = Registry {
             dir,
+            default_model,
             current: RwLock::new(Arc::new(Models::default())),
             broken: RwLock::new(Vec::new()),
             fingerprint: Mutex::new(Vec::new()),
@@ -62,6 +66,14 @@ impl Registry {
             return Vec::new();
         };
         let mut out = Vec::new();
+        let file = dir.join(crate::model::registry::DEFAULT_FILE);
+        if let Ok(m) = std::fs::metadata(&file) {
+            out.push((
+                file,
+                m.len(),
+                m.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+            ));
+        }
         for d in crate::model::registry::checkpoint_dirs(dir) {
             for f in ["model.json", "model.mpk"] {
                 let p = d.join(f);
@@ -86,11 +98,16 @@ impl Registry {
         let _guard = self.reloading.lock();
         let fingerprint = self.scan();
         let previous = self.models();
-        let (models, broken) = Models::reload(
+        let (mut models, mut broken) = Models::reload(
             self.dir.as_deref(),
             &previous,
             &crate::model::inference_device(),
         );
+        if let Some(spec) = &self.default_model {
+            if let Err(e) = models.pin(spec, std::path::Path::new("--default-model")) {
+                broken.push((PathBuf::from("--default-model"), e));
+            }
+        }
         let broken: Vec<BrokenModel> = broken
             .into_iter()
             .map(|(path, e)| {
@@ -180,6 +197,7 @@ impl WorkPool {
                 let done = finished.load(Ordering::SeqCst);
                 if done != seen && active.load(Ordering::SeqCst) == 0 {
                     seen = done;
+                    #[cfg(feature = "allocator")]
                     let _ = tokio::task::spawn_blocking(crate::allocator::release_idle).await;
                 }
             }
@@ -209,7 +227,7 @@ impl WorkPool {
             return Err(Problem::shutting_down());
         }
         let Ok(admission) = self.admitted.clone().try_acquire_owned() else {
-            metrics.rejected.fetch_add(1, Ordering::Relaxed);
+            metrics.rejected.inc();
             return Err(Problem::overloaded(1));
         };
         let token = Cancel::child_of(&self.abort);
@@ -265,7 +283,7 @@ impl WorkPool {
             }
             Err(_) => {
                 token.cancel();
-                metrics.timeouts.fetch_add(1, Ordering::Relaxed);
+                metrics.timeouts.inc();
                 Err(Problem::new(
                     StatusCode::GATEWAY_TIMEOUT,
                     "timeout",

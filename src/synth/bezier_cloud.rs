@@ -133,3 +133,50 @@ fn random_rotation(rng: &mut Rng) -> [[f64; 3]; 3] {
 fn apply(r: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|i| r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{CloudSpec, bezier_cloud};
+
+    /// FNV-1a over the bits of every coordinate, parameter and boundary index.
+    fn digest(cloud: &super::SyntheticCloud) -> u64 {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |x: u64| {
+            for b in x.to_le_bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        cloud.points.iter().flatten().for_each(|x| eat(x.to_bits()));
+        cloud.params.iter().flatten().for_each(|x| eat(x.to_bits()));
+        cloud.boundary.iter().for_each(|&i| eat(i as u64));
+        h
+    }
+
+    /// A seed names the same cloud forever: the exact and the noisy cloud of seed 7 (the
+    /// README's example and many tests), bit for bit. A change here is a change of every
+    /// synthetic data set and of every figure measured on one.
+    #[test]
+    fn seed_seven_names_the_same_clouds() {
+        let exact = bezier_cloud(
+            &CloudSpec {
+                degree: 2,
+                interior: 200,
+                noise: 0.0,
+            },
+            7,
+        );
+        let noisy = bezier_cloud(
+            &CloudSpec {
+                degree: 5,
+                interior: 200,
+                noise: 1e-2,
+            },
+            7,
+        );
+        assert_eq!((exact.points.len(), noisy.points.len()), (264, 264));
+        assert_eq!(
+            [digest(&exact), digest(&noisy)],
+            [6_684_999_205_221_085_606, 10_105_525_816_999_687_041]
+        );
+    }
+}

@@ -57,3 +57,67 @@ impl Rng {
         (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Rng;
+
+    /// Known answers, so that a seed names the same cloud forever: SplitMix64 from seed
+    /// 1234567 (the vector in Vigna's reference `splitmix64.c`) fills the state, and
+    /// xoshiro256** from the state {1, 2, 3, 4} gives the reference implementation's outputs.
+    #[test]
+    fn the_generators_give_the_reference_vectors() {
+        let rng = Rng::new(1_234_567);
+        assert_eq!(
+            rng.s,
+            [
+                6_457_827_717_110_365_317,
+                3_203_168_211_198_807_973,
+                9_817_491_932_198_370_423,
+                4_593_380_528_125_082_431,
+            ]
+        );
+        let mut rng = Rng { s: [1, 2, 3, 4] };
+        let out: Vec<u64> = (0..6).map(|_| rng.next_u64()).collect();
+        assert_eq!(
+            out,
+            [
+                11_520,
+                0,
+                1_509_978_240,
+                1_215_971_899_390_074_240,
+                1_216_172_134_540_287_360,
+                607_988_272_756_665_600,
+            ]
+        );
+    }
+
+    /// The seed that the README's and the tests' clouds use, pinned: its first outputs, and
+    /// the floats made from them (the 53-bit uniform and Box–Muller).
+    #[test]
+    fn seed_seven_is_pinned() {
+        let mut rng = Rng::new(7);
+        assert_eq!(
+            [rng.next_u64(), rng.next_u64(), rng.next_u64()],
+            [
+                12_923_355_070_828_475_994,
+                5_142_052_590_334_782_674,
+                15_488_392_906_492_639_638
+            ]
+        );
+        let mut rng = Rng::new(7);
+        assert_eq!(
+            rng.uniform(),
+            (12_923_355_070_828_475_994u64 >> 11) as f64 / 2f64.powi(53)
+        );
+        let mut rng = Rng::new(7);
+        let (a, b) = (
+            (12_923_355_070_828_475_994u64 >> 11) as f64 / 2f64.powi(53),
+            (5_142_052_590_334_782_674u64 >> 11) as f64 / 2f64.powi(53),
+        );
+        assert_eq!(
+            rng.normal(),
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        );
+    }
+}

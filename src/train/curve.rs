@@ -91,7 +91,8 @@ pub fn plot(path: &Path, rows: &[CurveRow], lpsp: [f64; 2]) -> Result<(), String
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
-    let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
+    type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+    let series: [Series; 3] = [
         (
             "training",
             RGBColor(31, 119, 180),

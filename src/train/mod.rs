@@ -22,6 +22,7 @@
 pub mod curve;
 pub mod data;
 pub mod loss;
+mod publish;
 pub mod record;
 
 use crate::geometry::{Weights, postprocess};
@@ -41,7 +42,10 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-#[derive(clap::Args, Debug, Clone, Serialize, Deserialize, PartialEq)]
+/// `pargcn train`'s command line. What defines the run is copied into [`RunSettings`], the
+/// part of `state.json` that `--resume` checks; the flags (`--resume`, `--quiet`, `--epochs`,
+/// the paths) are not part of it.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct TrainArgs {
     /// Degree d of the training surfaces and of the loss's Bézier fit (K = 2d + 1).
     #[arg(long, default_value_t = 2)]
@@ -79,11 +83,9 @@ pub struct TrainArgs {
     /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (a learned
     /// correction of LPSP's weights, starting from them; see `model::Prior`).
     #[arg(long, value_enum, default_value_t = PriorArg::None)]
-    #[serde(default = "no_prior")]
     pub prior: PriorArg,
     /// The LPSP prior's weight floor ε in ln(λ_lpsp + ε).
     #[arg(long, default_value_t = crate::model::pargcn::PRIOR_FLOOR)]
-    #[serde(default = "default_floor")]
     pub prior_floor: f64,
     /// The checkpoint directory, `models/<name>/<version>`.
     #[arg(long)]
@@ -97,12 +99,44 @@ pub struct TrainArgs {
     pub init: Option<PathBuf>,
     /// Continue the run in --out where it stopped (a directory without one starts afresh).
     #[arg(long)]
-    #[serde(skip)]
     pub resume: bool,
+    /// When the run ends, copy its best checkpoint to this version directory of a models
+    /// directory (`MODELS/<name>/<version>`), but only if its validation loss beats the
+    /// model it would replace (--against, else that directory's default) on this run's
+    /// validation set. Nothing is written otherwise, so a served directory only ever gains
+    /// versions that won.
+    #[arg(long)]
+    pub publish: Option<PathBuf>,
+    /// With --publish: the model to beat (`name@version`, in the models directory or embedded).
+    #[arg(long, requires = "publish")]
+    pub against: Option<String>,
+    /// With --publish: also make the published version the models directory's default
+    /// (its DEFAULT file; a server serving the directory reloads it).
+    #[arg(long, requires = "publish")]
+    pub promote: bool,
     /// No progress bar (logs only).
     #[arg(long)]
-    #[serde(skip)]
     pub quiet: bool,
+}
+
+/// The settings that define a training run (its data, network and optimizer): recorded in
+/// `state.json`, and on `--resume` required to equal the command line's.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunSettings {
+    pub degree: usize,
+    pub interior: usize,
+    pub radius: f64,
+    pub noise: f64,
+    pub train: usize,
+    pub valid: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub hidden: usize,
+    #[serde(default = "no_prior")]
+    pub prior: PriorArg,
+    #[serde(default = "default_floor")]
+    pub prior_floor: f64,
 }
 
 fn no_prior() -> PriorArg {
@@ -133,7 +167,12 @@ impl From<PriorArg> for Prior {
 /// `state.json`: where a run stands, for --resume and for model.json's `train` block.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainState {
-    pub args: TrainArgs,
+    /// `args` in the state files of earlier versions, which also held the flags.
+    #[serde(alias = "args")]
+    pub run: RunSettings,
+    /// The epochs asked for, in all.
+    #[serde(default)]
+    pub epochs: usize,
     /// Epochs completed.
     pub epochs_done: usize,
     pub clouds_seen: usize,
@@ -183,21 +222,35 @@ impl TrainArgs {
         Ok(())
     }
 
-    /// The arguments that must not change on --resume (all but the epoch target and flags).
-    fn same_run(&self, other: &TrainArgs) -> bool {
-        let strip = |a: &TrainArgs| TrainArgs {
-            epochs: 0,
-            name: None,
-            resume: false,
-            quiet: false,
-            ..a.clone()
-        };
-        strip(self) == strip(other)
+    /// What defines the run: all but the epoch target, the paths and the flags.
+    pub fn settings(&self) -> RunSettings {
+        RunSettings {
+            degree: self.degree,
+            interior: self.interior,
+            radius: self.radius,
+            noise: self.noise,
+            train: self.train,
+            valid: self.valid,
+            batch: self.batch,
+            lr: self.lr,
+            seed: self.seed,
+            hidden: self.hidden,
+            prior: self.prior,
+            prior_floor: self.prior_floor,
+        }
     }
 }
 
 /// Runs `pargcn train`.
 pub fn main(args: &TrainArgs) -> Result<(), String> {
+    if let Some(target) = &args.publish {
+        if target.join("model.json").exists() {
+            return Err(format!(
+                "--publish {}: a checkpoint is already there; name a new version",
+                target.display()
+            ));
+        }
+    }
     let state = train(args)?;
     println!(
         "best epoch {} of {}: validation loss {:.4e} (LPSP {:.4e}, LPSP + post {:.4e}); {} clouds in {:.0} s; checkpoint in {}",
@@ -227,21 +280,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
 
     tracing::info!(clouds = args.valid, "generating the validation set");
-    let validation: Vec<Sample> = (0..args.valid)
-        .into_par_iter()
-        .filter_map(|v| {
-            Sample::generate(
-                &spec,
-                args.radius,
-                (args.prior.into(), args.prior_floor),
-                validation_seed(args.seed, v),
-            )
-            .ok()
-        })
-        .collect();
-    if validation.is_empty() {
-        return Err("no validation cloud could be generated (radius too small?)".into());
-    }
+    let validation = validation_set(args, (args.prior.into(), args.prior_floor))?;
 
     let resumable = out.join("state.json").is_file();
     if args.resume && !resumable {
@@ -259,7 +298,8 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             "LPSP on the validation set"
         );
         let state = TrainState {
-            args: args.clone(),
+            run: args.settings(),
+            epochs: args.epochs,
             epochs_done: 0,
             clouds_seen: 0,
             wall_s: 0.0,
@@ -382,7 +422,25 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     if state.best_epoch > 0 {
         restate_best(args, &state)?;
     }
+    if let Some(target) = &args.publish {
+        publish::publish(args, &state, &validation, target)?;
+    }
     Ok(state)
+}
+
+/// The run's validation clouds (the same seeds at every epoch), with `prior`'s logits.
+fn validation_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String> {
+    let spec = args.spec();
+    let validation: Vec<Sample> = (0..args.valid)
+        .into_par_iter()
+        .filter_map(|v| {
+            Sample::generate(&spec, args.radius, prior, validation_seed(args.seed, v)).ok()
+        })
+        .collect();
+    if validation.is_empty() {
+        return Err("no validation cloud could be generated (radius too small?)".into());
+    }
+    Ok(validation)
 }
 
 /// What one optimizer step produced.

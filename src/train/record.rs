@@ -129,11 +129,11 @@ pub(super) fn resume(
         std::fs::read_to_string(&path).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
     let mut state: TrainState =
         serde_json::from_str(&text).map_err(|e| format!("--resume: {}", io_error(&path, e)))?;
-    if !args.same_run(&state.args) {
+    if args.settings() != state.run {
         return Err(format!(
             "--resume: {} was started with other settings ({:?}); only --epochs may change",
             out.display(),
-            state.args
+            state.run
         ));
     }
     let dir = out.join("epochs").join(format!("{:04}", state.epochs_done));
@@ -143,7 +143,7 @@ pub(super) fn resume(
     let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes))
         .map_err(|e| io_error(&path, e))?;
     let optimizer = AdamConfig::new().init().load_record(record);
-    state.args.epochs = args.epochs;
+    state.epochs = args.epochs;
     tracing::info!(
         epochs_done = state.epochs_done,
         "resuming from {}",
