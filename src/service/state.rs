@@ -103,10 +103,10 @@ impl Registry {
             &previous,
             &crate::model::inference_device(),
         );
-        if let Some(spec) = &self.default_model {
-            if let Err(e) = models.pin(spec, std::path::Path::new("--default-model")) {
-                broken.push((PathBuf::from("--default-model"), e));
-            }
+        if let Some(spec) = &self.default_model
+            && let Err(e) = models.pin(spec, std::path::Path::new("--default-model"))
+        {
+            broken.push((PathBuf::from("--default-model"), e));
         }
         let broken: Vec<BrokenModel> = broken
             .into_iter()

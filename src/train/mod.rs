@@ -243,13 +243,13 @@ impl TrainArgs {
 
 /// Runs `pargcn train`.
 pub fn main(args: &TrainArgs) -> Result<(), String> {
-    if let Some(target) = &args.publish {
-        if target.join("model.json").exists() {
-            return Err(format!(
-                "--publish {}: a checkpoint is already there; name a new version",
-                target.display()
-            ));
-        }
+    if let Some(target) = &args.publish
+        && target.join("model.json").exists()
+    {
+        return Err(format!(
+            "--publish {}: a checkpoint is already there; name a new version",
+            target.display()
+        ));
     }
     let state = train(args)?;
     println!(
