@@ -122,7 +122,9 @@ EOF
 
 default_model() { curl -sf "$url/v1/models" | python3 -c 'import json,sys; print(json.load(sys.stdin)["default"])'; }
 versions() { curl -sf "$url/v1/models" | python3 -c 'import json,sys; print(" ".join(m["name"]+"@"+m["version"] for m in json.load(sys.stdin)["models"]))'; }
-wait_for() { # DESCRIPTION COMMAND...: polls COMMAND for up to 60 s
+serves() { versions | grep -qw "$1"; }
+default_is() { [ "$(default_model)" = "$1" ]; }
+wait_for() { # DESCRIPTION COMMAND...: polls COMMAND (a function too) for up to 60 s
   local what=$1; shift
   for _ in $(seq 1 120); do "$@" && return 0; sleep 0.5; done
   fail "$what"
@@ -136,16 +138,16 @@ tiny=(--prior=lpsp --train=8 --valid=4 --epochs=1 --batch=4 --quiet)
 run_train train "${tiny[@]}" --out=/models/.runs/pargcn-d2/2 --publish=/models/pargcn-d2/2 --against=pargcn-d2@0 2>&1 \
   | tee "$work/train.log" | grep -E "published" || true
 grep -q "^published pargcn-d2@2" "$work/train.log" || fail "the run did not publish over an untrained network"
-wait_for "the server to load pargcn-d2@2" sh -c "curl -sf $url/v1/models | grep -q '\"version\":\"2\"'"
+wait_for "the server to load pargcn-d2@2" serves pargcn-d2@2
 echo "served: $(versions)"
-[ "$(default_model)" = pargcn-d2@1 ] || fail "a published version became the default without promotion"
+default_is pargcn-d2@1 || fail "a published version became the default without promotion"
 echo "default still $(default_model): publishing does not promote"
 # Against the trained default, the tiny run may lose: then nothing may appear.
 run_train train "${tiny[@]}" --seed=2 --out=/models/.runs/pargcn-d2/3 --publish=/models/pargcn-d2/3 2>&1 \
   | tee "$work/train3.log" | grep -E "published" || true
 if grep -q "^not published" "$work/train3.log"; then
   sleep 6 # a reload interval and a bit: had anything appeared, the server would list it
-  versions | grep -q 'pargcn-d2@3' && fail "a run that lost left pargcn-d2/3 behind"
+  serves pargcn-d2@3 && fail "a run that lost left pargcn-d2/3 behind"
   echo "a run that did not beat the default wrote no version"
 else
   grep -q "^published pargcn-d2@3" "$work/train3.log" || fail "the second run neither published nor said why"
@@ -154,7 +156,7 @@ fi
 
 step "promotion, then the reload"
 run_train model promote pargcn-d2@2 --models /models
-wait_for "the default to become pargcn-d2@2" sh -c "[ \"\$(curl -sf $url/v1/models | python3 -c 'import json,sys; print(json.load(sys.stdin)[\"default\"])')\" = pargcn-d2@2 ]"
+wait_for "the default to become pargcn-d2@2" default_is pargcn-d2@2
 version=$(curl -sf -H 'Content-Type: application/json' --data-binary @assets/examples/shiphull-264.json "$url/v1/parameterize" \
   | python3 -c 'import json,sys; print(json.load(sys.stdin)["model"]["version"])')
 [ "$version" = 2 ] || fail "a request naming no model got version $version after the promotion"

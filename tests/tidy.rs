@@ -217,16 +217,9 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
                 .lines()
                 .filter(|l| !l.trim_start().starts_with("//") && l.contains("::"))
             {
-                for word in forbidden.iter().filter(|w| w.contains("::")) {
+                for word in forbidden {
                     assert!(
                         !line.contains(&format!("{word}::")),
-                        "{} uses {word}: {line}",
-                        path.display()
-                    );
-                }
-                for word in ["burn::", "axum::", "tokio::", "serde::", "las::", "e57::"] {
-                    assert!(
-                        !line.contains(word),
                         "{} uses {word}: {line}",
                         path.display()
                     );

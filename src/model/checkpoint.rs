@@ -53,6 +53,16 @@ fn default_floor() -> f64 {
     super::pargcn::PRIOR_FLOOR
 }
 
+/// The name and version a checkpoint directory `<name>/<version>/` stands for: the names of
+/// its parent and of itself.
+pub fn name_and_version(dir: &Path) -> (Option<String>, Option<String>) {
+    let component = |p: Option<&Path>| {
+        p.and_then(|p| p.file_name())
+            .map(|s| s.to_string_lossy().into_owned())
+    };
+    (component(dir.parent()), component(Some(dir)))
+}
+
 impl ModelInfo {
     /// Metadata for a `config` network to be saved in `dir` (`models/<name>/<version>`):
     /// name and version default to the names of the directory's parent and of the directory;
@@ -67,17 +77,12 @@ impl ModelInfo {
         prior: Prior,
         prior_floor: f64,
     ) -> ModelInfo {
-        let component = |p: Option<&Path>| {
-            p.and_then(|p| p.file_name())
-                .map(|s| s.to_string_lossy().into_owned())
-        };
+        let (dir_name, dir_version) = name_and_version(dir);
         ModelInfo {
             name: name
-                .or_else(|| component(dir.parent()))
+                .or(dir_name)
                 .unwrap_or_else(|| format!("pargcn-d{}", config.degree)),
-            version: version
-                .or_else(|| component(Some(dir)))
-                .unwrap_or_else(|| "0".into()),
+            version: version.or(dir_version).unwrap_or_else(|| "0".into()),
             degree: config.degree,
             cheb_k: config.cheb_k(),
             radius,

@@ -9,7 +9,7 @@
 //! `name@version`, so that a training job writing `pargcn-d2/2` beside it changes nothing
 //! until someone promotes it (`pargcn model promote`, or `pargcn train --publish --promote`).
 
-use super::checkpoint::{Checkpoint, CheckpointError, from_parts, load};
+use super::checkpoint::{Checkpoint, CheckpointError, from_parts, load, name_and_version};
 use crate::error::{Error, Result};
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};
@@ -233,12 +233,8 @@ fn version_order(a: &str, b: &str) -> std::cmp::Ordering {
 /// a model it is not.
 fn load_in_place(dir: &Path, device: &Device) -> std::result::Result<Checkpoint, CheckpointError> {
     let c = load(dir, device)?;
-    let part = |p: Option<&Path>| {
-        p.and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    };
-    let (name, version) = (part(dir.parent()), part(Some(dir)));
+    let (name, version) = name_and_version(dir);
+    let (name, version) = (name.unwrap_or_default(), version.unwrap_or_default());
     if c.info.name != name || c.info.version != version {
         return Err(CheckpointError::Metadata {
             path: dir.join("model.json"),

@@ -352,16 +352,13 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
         options.cancel.check()?;
     }
 
-    let fitted = match &options.fit {
-        Some(spec) => Some(fit_outcome(cloud, &mut params, spec, options)?),
-        None => None,
+    let f = match &options.fit {
+        Some(spec) => fit_outcome(cloud, &mut params, spec, options)?,
+        None => FitOutcome::default(),
     };
-    if let Some(f) = &fitted {
-        timings.fit = f.fit_ms;
-        timings.correction = f.correction_ms;
-    }
+    timings.fit = f.fit_ms;
+    timings.correction = f.correction_ms;
     timings.total = ms(start);
-    let f = fitted.unwrap_or_default();
     Ok(Outcome {
         params,
         surface: f.surface,

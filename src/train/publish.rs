@@ -5,6 +5,7 @@
 
 use super::{TrainArgs, TrainState, io_error, validation_loss, validation_set};
 use crate::model::Models;
+use crate::model::checkpoint::name_and_version;
 use crate::model::registry::promote;
 use crate::train::data::Sample;
 use std::path::Path;
@@ -18,13 +19,8 @@ pub(super) fn publish(
     validation: &[Sample],
     target: &Path,
 ) -> Result<bool, String> {
-    let part = |p: Option<&Path>| {
-        p.and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-    };
-    let (Some(version), Some(name), Some(models_dir)) = (
-        part(Some(target)),
-        part(target.parent()),
+    let ((Some(name), Some(version)), Some(models_dir)) = (
+        name_and_version(target),
         target.parent().and_then(Path::parent),
     ) else {
         return Err(format!(
