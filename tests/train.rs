@@ -126,9 +126,19 @@ fn surrogate_gives_the_network_gradient() {
 fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
     TrainArgs {
         degree: 2,
+        degrees: vec![],
         interior: 30,
+        interior_max: None,
         radius: 0.35,
+        radius_scaled: false,
         noise: 0.0,
+        noise_max: None,
+        exact_share: 0.0,
+        sampling: vec![pargcn::train::SamplingArg::Uniform],
+        edge_spread: 1.0,
+        holes: 0,
+        valid_cases: vec![],
+        valid_case_degree: 3,
         train: 8,
         valid: 4,
         epochs,
@@ -253,5 +263,85 @@ fn resumed_training_equals_an_uninterrupted_run() {
     let mut other = tiny_run(&resumed, 4, true);
     other.lr = 1e-2;
     assert!(train(&other).unwrap_err().contains("other settings"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A run on the wide distribution with a case file: it resumes onto the same path, scores the
+/// file every epoch (the selection score is the geometric mean of the two PARGCN/LPSP ratios,
+/// and picks the best epoch), and records its mixture in model.json and the case in the curve.
+#[test]
+fn a_mixed_run_scores_its_case_file_and_records_its_mixture() {
+    use pargcn::train::SamplingArg::*;
+    let _turn = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    let root = std::env::temp_dir().join(format!("pargcn-mixed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let case = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/cases/real/shiphull-264.json");
+    let mixed = |out: &std::path::Path, epochs: usize, resume: bool| TrainArgs {
+        degrees: vec![2, 3],
+        interior_max: Some(60),
+        radius: 0.3,
+        radius_scaled: true,
+        noise_max: Some(1e-3),
+        exact_share: 0.5,
+        sampling: vec![Uniform, Clusters, Stripes, Gradient],
+        edge_spread: 1.5,
+        holes: 1,
+        valid_cases: vec![case.clone()],
+        prior: pargcn::train::PriorArg::Lpsp,
+        ..tiny_run(out, epochs, resume)
+    };
+    let straight = root.join("straight/tiny/1");
+    let resumed = root.join("resumed/tiny/1");
+    let a = train(&mixed(&straight, 2, false)).unwrap();
+    train(&mixed(&resumed, 1, false)).unwrap();
+    let b = train(&mixed(&resumed, 2, true)).unwrap();
+    assert_eq!(a.run.valid_cases, ["shiphull-264.json"]);
+    assert_eq!(a.lpsp_cases.len(), 1);
+    for (x, y) in a.curve.iter().zip(&b.curve) {
+        assert_eq!(x.train_loss, y.train_loss, "epoch {}", x.epoch);
+        assert_eq!(x.valid_cases, y.valid_cases, "epoch {}", x.epoch);
+    }
+    for r in &a.curve {
+        let expected = ((r.validation_loss / a.lpsp_validation[0])
+            * (r.valid_cases[0] / a.lpsp_cases[0]))
+            .sqrt();
+        assert!((r.score - expected).abs() <= 1e-12 * expected, "{r:?}");
+    }
+    let best = a
+        .curve
+        .iter()
+        .min_by(|x, y| x.score.total_cmp(&y.score))
+        .unwrap();
+    assert_eq!(a.best_epoch, best.epoch);
+    assert_eq!(a.best_score, best.score);
+    let csv = std::fs::read_to_string(straight.join("learning_curve.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.ends_with(",case:shiphull-264.json,lpsp:shiphull-264.json,score"),
+        "{header}"
+    );
+    assert_eq!(csv.lines().count(), 3);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(straight.join("model.json")).unwrap())
+            .unwrap();
+    let data = &json["train"]["data"];
+    assert_eq!(data["interior_max"], 60);
+    assert_eq!(data["radius_rule"], "radius·sqrt(264/m)");
+    assert_eq!(
+        data["sampling"],
+        serde_json::json!(["uniform", "clusters", "stripes", "gradient"])
+    );
+    assert!(data["mixture"].as_str().unwrap().contains("degrees [2, 3]"));
+    assert_eq!(
+        data["valid_cases"],
+        serde_json::json!(["shiphull-264.json"])
+    );
+    assert!(
+        !std::fs::read_to_string(straight.join("model.json"))
+            .unwrap()
+            .contains(env!("CARGO_MANIFEST_DIR")),
+        "model.json names a path of this machine"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -8,6 +8,10 @@
 //! n = 200 (the paper's formula prints 68, which contradicts its own m = 264). The cloud is
 //! normalized to the unit cube; optional Gaussian noise N(0, σ²) is then added to every
 //! coordinate of every point. Interior points come first, boundary points last.
+//!
+//! [`bezier_cloud_with`] lays the parameters out otherwise (a [`Layout`]: clusters, scan
+//! stripes, a density gradient, other boundary counts, holes), for training on clouds like
+//! the ones scanners produce; [`super::mixture`] draws layouts at random.
 
 use super::rng::Rng;
 use crate::fit::{KnotVector, Surface, SurfaceKind};
@@ -29,7 +33,8 @@ pub struct CloudSpec {
 pub struct SyntheticCloud {
     /// All m points, unit-cube frame (noise included).
     pub points: Vec<[f64; 3]>,
-    /// Indices of the boundary points (the last 4⌈√n⌉ + 4), counter-clockwise.
+    /// Indices of the boundary points (the last 4⌈√n⌉ + 4 in the paper's layout),
+    /// counter-clockwise.
     pub boundary: Vec<usize>,
     /// The true parameters of every point.
     pub params: Vec<[f64; 2]>,
@@ -50,8 +55,91 @@ impl SyntheticCloud {
     }
 }
 
-/// Draws the cloud of `spec` for `seed`.
+/// Where the parameters of a cloud fall, beyond the paper's uniform draw: a density over the
+/// parameter square, the number of boundary points per edge, and holes. The default is the
+/// paper's layout, and draws exactly what [`bezier_cloud`] always drew.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Layout {
+    pub density: Density,
+    /// Points strictly inside each edge (bottom, right, top, left); `None`: ⌈√n⌉ each.
+    pub edges: Option<[usize; 4]>,
+    /// Discs (centre, radius) of the parameter square where no interior point falls.
+    pub holes: Vec<([f64; 2], f64)>,
+}
+
+/// A density of interior parameters over (0, 1)², relative to its maximum 1 (the acceptance
+/// probability of rejection sampling). Every non-uniform density stays at or above 0.1, so
+/// the sampler needs at most about ten draws per point and no region is left empty by it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Density {
+    /// The paper's: uniform.
+    #[default]
+    Uniform,
+    /// Gaussian clusters of standard deviation `spread` around `centres`, over a uniform floor
+    /// of 0.15 (hand-held scans dwell on some regions).
+    Clusters { centres: Vec<[f64; 2]>, spread: f64 },
+    /// `count` stripes across the square at `angle` (radians), each `width` (a share of the
+    /// spacing) wide, ten times denser than between them (a line scanner's passes).
+    Stripes {
+        angle: f64,
+        count: usize,
+        width: f64,
+    },
+    /// Density rising linearly from 1 to `ratio` along `angle` (a scanner's falloff with
+    /// distance).
+    Gradient { angle: f64, ratio: f64 },
+}
+
+impl Density {
+    /// The relative density at `x` in (0, 1)², in (0, 1].
+    pub fn at(&self, x: [f64; 2]) -> f64 {
+        match self {
+            Density::Uniform => 1.0,
+            Density::Clusters { centres, spread } => {
+                let near = centres
+                    .iter()
+                    .map(|c| {
+                        let d2 = (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2);
+                        (-d2 / (2.0 * spread * spread)).exp()
+                    })
+                    .fold(0.0, f64::max);
+                0.15 + 0.85 * near
+            }
+            Density::Stripes {
+                angle,
+                count,
+                width,
+            } => {
+                // Position across the stripes, scaled so that [0, 1) spans the square's
+                // projection on the stripes' normal.
+                let (s, c) = angle.sin_cos();
+                let across = x[0] * c + x[1] * s;
+                let (lo, hi) = (c.min(0.0) + s.min(0.0), c.max(0.0) + s.max(0.0));
+                let t = (across - lo) / (hi - lo) * *count as f64;
+                if (t.fract() - 0.5).abs() < 0.5 * width {
+                    1.0
+                } else {
+                    0.1
+                }
+            }
+            Density::Gradient { angle, ratio } => {
+                let (s, c) = angle.sin_cos();
+                let along = x[0] * c + x[1] * s;
+                let (lo, hi) = (c.min(0.0) + s.min(0.0), c.max(0.0) + s.max(0.0));
+                let t = ((along - lo) / (hi - lo)).clamp(0.0, 1.0);
+                (1.0 + (ratio - 1.0) * t) / ratio
+            }
+        }
+    }
+}
+
+/// Draws the cloud of `spec` for `seed`, with the paper's layout.
 pub fn bezier_cloud(spec: &CloudSpec, seed: u64) -> SyntheticCloud {
+    bezier_cloud_with(spec, &Layout::default(), seed)
+}
+
+/// Draws the cloud of `spec` for `seed` with its parameters laid out as `layout` says.
+pub fn bezier_cloud_with(spec: &CloudSpec, layout: &Layout, seed: u64) -> SyntheticCloud {
     let mut rng = Rng::new(seed);
     let d = spec.degree;
     let mut control = Vec::with_capacity((d + 1) * (d + 1));
@@ -70,19 +158,20 @@ pub fn bezier_cloud(spec: &CloudSpec, seed: u64) -> SyntheticCloud {
     };
 
     let mut params: Vec<[f64; 2]> = (0..spec.interior)
-        .map(|_| [rng.uniform_open(), rng.uniform_open()])
+        .map(|_| interior_parameter(layout, &mut rng))
         .collect();
     let per_edge = (spec.interior as f64).sqrt().ceil() as usize;
-    let edge = |rng: &mut Rng| {
-        let mut t: Vec<f64> = (0..per_edge).map(|_| rng.uniform_open()).collect();
+    let counts = layout.edges.unwrap_or([per_edge; 4]);
+    let edge = |rng: &mut Rng, count: usize| {
+        let mut t: Vec<f64> = (0..count).map(|_| rng.uniform_open()).collect();
         t.sort_by(f64::total_cmp);
         t
     };
     let (bottom, right, top, left) = (
-        edge(&mut rng),
-        edge(&mut rng),
-        edge(&mut rng),
-        edge(&mut rng),
+        edge(&mut rng, counts[0]),
+        edge(&mut rng, counts[1]),
+        edge(&mut rng, counts[2]),
+        edge(&mut rng, counts[3]),
     );
     let first_boundary = params.len();
     params.push([0.0, 0.0]);
@@ -111,6 +200,30 @@ pub fn bezier_cloud(spec: &CloudSpec, seed: u64) -> SyntheticCloud {
         params,
         surface,
     }
+}
+
+/// One interior parameter by rejection from `layout`'s density outside its holes. The
+/// paper's layout takes exactly two draws, as it always has (the seeds name the same clouds).
+/// After 10,000 rejections in a row (a layout whose holes cover the square) the point is
+/// taken uniformly, so that drawing always ends.
+fn interior_parameter(layout: &Layout, rng: &mut Rng) -> [f64; 2] {
+    if layout.density == Density::Uniform && layout.holes.is_empty() {
+        return [rng.uniform_open(), rng.uniform_open()];
+    }
+    for _ in 0..10_000 {
+        let x = [rng.uniform_open(), rng.uniform_open()];
+        let in_hole = layout
+            .holes
+            .iter()
+            .any(|(c, r)| (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) < r * r);
+        if in_hole {
+            continue;
+        }
+        if layout.density == Density::Uniform || rng.uniform() < layout.density.at(x) {
+            return x;
+        }
+    }
+    [rng.uniform_open(), rng.uniform_open()]
 }
 
 /// A rotation matrix about an axis uniform on the sphere by an angle uniform in [0, π].

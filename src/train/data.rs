@@ -10,7 +10,7 @@
 use crate::error::Result;
 use crate::geometry::{Cloud, RadiusGraph};
 use crate::model::{LineGraph, Prior, edge_features};
-use crate::synth::{CloudSpec, Rng, bezier_cloud};
+use crate::synth::{Mixture, Rng};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::ops::Range;
 
@@ -24,6 +24,24 @@ pub fn validation_seed(seed: u64, v: usize) -> u64 {
     (seed << 32) + (1 << 31) + v as u64
 }
 
+/// The radius of a cloud's radius graph: `base`, or with `scaled` the density-scaled
+/// `base·√(264/m)` that the server uses by default (so r = 0.2 at the paper's m = 264).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadiusRule {
+    pub base: f64,
+    pub scaled: bool,
+}
+
+impl RadiusRule {
+    pub fn for_points(&self, m: usize) -> f64 {
+        if self.scaled {
+            self.base * (264.0 / m.max(1) as f64).sqrt()
+        } else {
+            self.base
+        }
+    }
+}
+
 /// One cloud with its radius graph.
 #[derive(Debug, Clone)]
 pub struct Sample {
@@ -31,24 +49,38 @@ pub struct Sample {
     pub graph: RadiusGraph,
     /// The prior's logits on the graph's edges, if the network has one.
     pub prior: Option<Vec<f32>>,
+    /// The degree (d, d) of the Bézier fit its loss is measured with: the degree of its
+    /// surface for a synthetic cloud.
+    pub degree: usize,
 }
 
 impl Sample {
-    /// The cloud of `spec` for `seed`, its radius graph and the logits of `prior` (with its floor).
+    /// Cloud `seed` of `mixture`, its radius graph and the logits of `prior` (with its floor).
     pub fn generate(
-        spec: &CloudSpec,
-        radius: f64,
+        mixture: &Mixture,
+        radius: RadiusRule,
         prior: (Prior, f64),
         seed: u64,
     ) -> Result<Sample> {
-        let cloud = bezier_cloud(spec, seed).to_cloud()?;
-        let graph = RadiusGraph::build(&cloud, radius)?;
+        let (spec, synthetic) = mixture.cloud(seed);
+        Sample::on_cloud(synthetic.to_cloud()?, radius, prior, spec.degree)
+    }
+
+    /// `cloud` (a case file's, for one) with its radius graph and prior, scored at `degree`.
+    pub fn on_cloud(
+        cloud: Cloud,
+        radius: RadiusRule,
+        prior: (Prior, f64),
+        degree: usize,
+    ) -> Result<Sample> {
+        let graph = RadiusGraph::build(&cloud, radius.for_points(cloud.len()))?;
         graph.check_reachability(&cloud)?;
         let prior = prior.0.logits(&cloud, &graph, prior.1);
         Ok(Sample {
             cloud,
             graph,
             prior,
+            degree,
         })
     }
 }
@@ -124,11 +156,11 @@ pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
 
 /// Generates the batches of `seeds` (in order, `batch` clouds each) on a worker thread and
 /// hands each to `consume` as soon as it is ready; at most two batches wait in the queue.
-/// A cloud that cannot be generated (it never happens with the default spec, but a tiny
-/// radius can cut points off) is skipped and counted in the return value.
+/// A cloud that cannot be generated (it never happens with the paper's distribution,
+/// but a tiny radius can cut points off) is skipped and counted in the return value.
 pub fn for_each_batch<E>(
-    spec: &CloudSpec,
-    radius: f64,
+    mixture: &Mixture,
+    radius: RadiusRule,
     prior: (Prior, f64),
     seeds: &[u64],
     batch: usize,
@@ -142,7 +174,7 @@ pub fn for_each_batch<E>(
                 let samples: Vec<Sample> = chunk
                     .iter()
                     .filter_map(|&s| {
-                        let r = Sample::generate(spec, radius, prior, s).ok();
+                        let r = Sample::generate(mixture, radius, prior, s).ok();
                         skipped += r.is_none() as usize;
                         r
                     })

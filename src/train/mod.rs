@@ -29,12 +29,12 @@ use crate::geometry::{Weights, postprocess};
 use crate::model::checkpoint;
 use crate::model::inference::to_f64;
 use crate::model::{Pargcn, PargcnConfig, Prior};
-use crate::synth::CloudSpec;
+use crate::synth::{DensityKind, Mixture};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use curve::CurveRow;
-use data::{Batch, Sample, epoch_order, for_each_batch, train_seed, validation_seed};
+use data::{Batch, RadiusRule, Sample, epoch_order, for_each_batch, train_seed, validation_seed};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use record::{restate_best, resume, save_epoch};
@@ -47,18 +47,44 @@ use std::time::Instant;
 /// the paths) are not part of it.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct TrainArgs {
-    /// Degree d of the training surfaces and of the loss's Bézier fit (K = 2d + 1).
+    /// Degree d of the network (K = 2d + 1), and of the training surfaces and the loss's
+    /// Bézier fit unless --degrees says otherwise.
     #[arg(long, default_value_t = 2)]
     pub degree: usize,
-    /// Interior points per cloud.
+    /// Degrees of the training surfaces, one drawn per cloud (comma-separated); each cloud's
+    /// loss fits a Bézier patch of its own degree. Default: --degree.
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub degrees: Vec<usize>,
+    /// Interior points per cloud (with --interior-max, the smallest).
     #[arg(long, default_value_t = 200)]
     pub interior: usize,
-    /// Radius of the radius graph.
+    /// Largest number of interior points: n is log-uniform in [--interior, --interior-max].
+    #[arg(long)]
+    pub interior_max: Option<usize>,
+    /// Radius of the radius graph (with --radius-scaled, at m = 264).
     #[arg(long, default_value_t = 0.2)]
     pub radius: f64,
-    /// Noise σ added to the training and validation clouds.
+    /// Scale the radius with the cloud's size, r = --radius·√(264/m): the server's default.
+    #[arg(long)]
+    pub radius_scaled: bool,
+    /// Noise σ added to the training and validation clouds (with --noise-max, the smallest).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f64,
+    /// Largest σ: σ is in [--noise, --noise-max], log-uniform when --noise > 0.
+    #[arg(long)]
+    pub noise_max: Option<f64>,
+    /// Share of exact clouds (σ = 0) beside the noisy ones.
+    #[arg(long, default_value_t = 0.0)]
+    pub exact_share: f64,
+    /// Densities of the interior parameters, one drawn per cloud (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values_t = [SamplingArg::Uniform])]
+    pub sampling: Vec<SamplingArg>,
+    /// Boundary points per edge vary: ⌈√n⌉·f, f log-uniform in [1/S, S] (1: the paper's).
+    #[arg(long, default_value_t = 1.0)]
+    pub edge_spread: f64,
+    /// Up to this many holes per cloud (discs left empty inside the parameter square).
+    #[arg(long, default_value_t = 0)]
+    pub holes: usize,
     /// Training clouds per epoch.
     #[arg(long, default_value_t = 1000)]
     pub train: usize,
@@ -114,19 +140,70 @@ pub struct TrainArgs {
     /// (its DEFAULT file; a server serving the directory reloads it).
     #[arg(long, requires = "publish")]
     pub promote: bool,
+    /// Case files (request JSON with a boundary) scored every epoch beside the synthetic
+    /// validation set. With them the best epoch is the one with the lowest geometric mean
+    /// of PARGCN/LPSP loss ratios over the synthetic set and each file.
+    #[arg(long, num_args = 1..)]
+    pub valid_cases: Vec<PathBuf>,
+    /// Degree of the Bézier fit the case files are scored with.
+    #[arg(long, default_value_t = 3)]
+    pub valid_case_degree: usize,
     /// No progress bar (logs only).
     #[arg(long)]
     pub quiet: bool,
 }
 
+/// `--sampling`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplingArg {
+    Uniform,
+    Clusters,
+    Stripes,
+    Gradient,
+}
+
+impl From<SamplingArg> for DensityKind {
+    fn from(s: SamplingArg) -> DensityKind {
+        match s {
+            SamplingArg::Uniform => DensityKind::Uniform,
+            SamplingArg::Clusters => DensityKind::Clusters,
+            SamplingArg::Stripes => DensityKind::Stripes,
+            SamplingArg::Gradient => DensityKind::Gradient,
+        }
+    }
+}
+
 /// The settings that define a training run (its data, network and optimizer): recorded in
-/// `state.json`, and on `--resume` required to equal the command line's.
+/// `state.json`, and on `--resume` required to equal the command line's. Fields added after
+/// the first version default to the paper's distribution, so earlier state files resume.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RunSettings {
     pub degree: usize,
+    #[serde(default)]
+    pub degrees: Vec<usize>,
     pub interior: usize,
+    #[serde(default)]
+    pub interior_max: Option<usize>,
     pub radius: f64,
+    #[serde(default)]
+    pub radius_scaled: bool,
     pub noise: f64,
+    #[serde(default)]
+    pub noise_max: Option<f64>,
+    #[serde(default)]
+    pub exact_share: f64,
+    #[serde(default = "uniform_sampling")]
+    pub sampling: Vec<SamplingArg>,
+    #[serde(default = "one")]
+    pub edge_spread: f64,
+    #[serde(default)]
+    pub holes: usize,
+    /// The file names (not paths) of --valid-cases.
+    #[serde(default)]
+    pub valid_cases: Vec<String>,
+    #[serde(default = "three")]
+    pub valid_case_degree: usize,
     pub train: usize,
     pub valid: usize,
     pub batch: usize,
@@ -137,6 +214,18 @@ pub struct RunSettings {
     pub prior: PriorArg,
     #[serde(default = "default_floor")]
     pub prior_floor: f64,
+}
+
+fn uniform_sampling() -> Vec<SamplingArg> {
+    vec![SamplingArg::Uniform]
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn three() -> usize {
+    3
 }
 
 fn no_prior() -> PriorArg {
@@ -181,15 +270,56 @@ pub struct TrainState {
     pub best_validation: f64,
     /// LPSP's validation loss (with and without post-processing), for comparison.
     pub lpsp_validation: [f64; 2],
+    /// LPSP's loss on each --valid-cases file.
+    #[serde(default)]
+    pub lpsp_cases: Vec<f64>,
+    /// The selection score of the best epoch (see [`score`]); absent in earlier state files,
+    /// whose score was the validation loss.
+    #[serde(default = "nan")]
+    pub best_score: f64,
     pub curve: Vec<CurveRow>,
 }
 
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// What selects the best epoch: the validation loss alone, or with case files the geometric
+/// mean of the PARGCN/LPSP ratios over the synthetic set and each file (ratios, so that a
+/// real cloud with MSEs a hundred times the synthetic ones weighs the same).
+pub fn score(validation: f64, lpsp: f64, cases: &[f64], lpsp_cases: &[f64]) -> f64 {
+    if cases.is_empty() {
+        return validation;
+    }
+    let logs: Vec<f64> = std::iter::once(validation / lpsp)
+        .chain(cases.iter().zip(lpsp_cases).map(|(c, l)| c / l))
+        .map(f64::ln)
+        .collect();
+    (logs.iter().sum::<f64>() / logs.len() as f64).exp()
+}
+
 impl TrainArgs {
-    fn spec(&self) -> CloudSpec {
-        CloudSpec {
-            degree: self.degree,
-            interior: self.interior,
-            noise: self.noise,
+    /// The distribution of the run's training and validation clouds.
+    pub fn mixture(&self) -> Mixture {
+        Mixture {
+            degrees: if self.degrees.is_empty() {
+                vec![self.degree]
+            } else {
+                self.degrees.clone()
+            },
+            interior: [self.interior, self.interior_max.unwrap_or(self.interior)],
+            noise: [self.noise, self.noise_max.unwrap_or(self.noise)],
+            exact_share: self.exact_share,
+            densities: self.sampling.iter().map(|&s| s.into()).collect(),
+            edge_spread: self.edge_spread,
+            holes: self.holes,
+        }
+    }
+
+    fn radius_rule(&self) -> RadiusRule {
+        RadiusRule {
+            base: self.radius,
+            scaled: self.radius_scaled,
         }
     }
 
@@ -204,8 +334,32 @@ impl TrainArgs {
         if !(1..=10).contains(&self.degree) {
             return fail("degree", "must be in 1..=10");
         }
+        if self.degrees.iter().any(|d| !(1..=10).contains(d)) {
+            return fail("degrees", "must each be in 1..=10");
+        }
+        if !(1..=10).contains(&self.valid_case_degree) {
+            return fail("valid-case-degree", "must be in 1..=10");
+        }
         if self.interior < 4 {
             return fail("interior", "must be at least 4");
+        }
+        if self.interior_max.is_some_and(|n| n < self.interior) {
+            return fail("interior-max", "must be at least --interior");
+        }
+        if self
+            .noise_max
+            .is_some_and(|s| !(s.is_finite() && s >= self.noise))
+        {
+            return fail("noise-max", "must be a number at least --noise");
+        }
+        if !(0.0..=1.0).contains(&self.exact_share) {
+            return fail("exact-share", "must be in [0, 1]");
+        }
+        if !(self.edge_spread.is_finite() && self.edge_spread >= 1.0) {
+            return fail("edge-spread", "must be at least 1");
+        }
+        if self.holes > 5 {
+            return fail("holes", "must be at most 5");
         }
         if !(self.radius.is_finite() && self.radius > 0.0) {
             return fail("radius", "must be positive");
@@ -226,9 +380,26 @@ impl TrainArgs {
     pub fn settings(&self) -> RunSettings {
         RunSettings {
             degree: self.degree,
+            degrees: self.degrees.clone(),
             interior: self.interior,
+            interior_max: self.interior_max,
             radius: self.radius,
+            radius_scaled: self.radius_scaled,
             noise: self.noise,
+            noise_max: self.noise_max,
+            exact_share: self.exact_share,
+            sampling: self.sampling.clone(),
+            edge_spread: self.edge_spread,
+            holes: self.holes,
+            valid_cases: self
+                .valid_cases
+                .iter()
+                .map(|p| {
+                    p.file_name()
+                        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+                })
+                .collect(),
+            valid_case_degree: self.valid_case_degree,
             train: self.train,
             valid: self.valid,
             batch: self.batch,
@@ -275,27 +446,37 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     args.check()?;
     let device = Device::flex().autodiff();
     let config = args.config();
-    let spec = args.spec();
+    let mixture = args.mixture();
     let out = &args.out;
     std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
 
     tracing::info!(clouds = args.valid, "generating the validation set");
     let validation = validation_set(args, (args.prior.into(), args.prior_floor))?;
+    let cases = case_set(args, (args.prior.into(), args.prior_floor))?;
 
     let resumable = out.join("state.json").is_file();
     if args.resume && !resumable {
         tracing::info!("--resume: {} holds no run yet; starting one", out.display());
     }
     let (mut model, mut optimizer, mut state) = if args.resume && resumable {
-        resume(args, &device)?
+        let (model, optimizer, mut state) = resume(args, &device)?;
+        if state.best_score.is_nan() {
+            state.best_score = state.best_validation;
+        }
+        (model, optimizer, state)
     } else {
         // burn draws initial weights from its global RNG; seed it for a reproducible run.
         device.seed(args.seed);
-        let lpsp = lpsp_validation(&validation, args.degree);
+        let lpsp = lpsp_validation(&validation);
+        let lpsp_cases: Vec<f64> = cases
+            .iter()
+            .map(|c| lpsp_validation(std::slice::from_ref(c))[0])
+            .collect();
         tracing::info!(
             lpsp = lpsp[0],
             lpsp_post = lpsp[1],
-            "LPSP on the validation set"
+            ?lpsp_cases,
+            "LPSP on the validation set (and the case files)"
         );
         let state = TrainState {
             run: args.settings(),
@@ -306,6 +487,8 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             best_epoch: 0,
             best_validation: f64::INFINITY,
             lpsp_validation: lpsp,
+            lpsp_cases,
+            best_score: f64::INFINITY,
             curve: Vec::new(),
         };
         let model = match (&args.init, Prior::from(args.prior)) {
@@ -331,7 +514,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             (None, Prior::None) => config.init(&device),
             (None, Prior::Lpsp) => config.init(&device).with_zero_output(),
         };
-        let [v, vp] = validation_loss(&model.valid(), &validation, args.degree);
+        let [v, vp] = validation_loss(&model.valid(), &validation);
         tracing::info!(
             validation = v,
             validation_post = vp,
@@ -362,13 +545,13 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             .collect();
         let (mut loss_sum, mut clouds, mut failed) = (0.0, 0usize, 0usize);
         let skipped = for_each_batch(
-            &spec,
-            args.radius,
+            &mixture,
+            args.radius_rule(),
             (args.prior.into(), args.prior_floor),
             &seeds,
             args.batch,
             |batch| {
-                let step = train_step(&model, &batch, args.degree, &device);
+                let step = train_step(&model, &batch, &device);
                 failed += step.failed;
                 if let Some(grads) = step.grads {
                     model = optimizer.step(args.lr, model.clone(), grads);
@@ -386,7 +569,18 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             },
         )?;
         let train_loss = loss_sum / clouds.max(1) as f64;
-        let [val, val_post] = validation_loss(&model.valid(), &validation, args.degree);
+        let inference = model.valid();
+        let [val, val_post] = validation_loss(&inference, &validation);
+        let case_losses: Vec<f64> = cases
+            .iter()
+            .map(|c| validation_loss(&inference, std::slice::from_ref(c))[0])
+            .collect();
+        let score = score(
+            val,
+            state.lpsp_validation[0],
+            &case_losses,
+            &state.lpsp_cases,
+        );
         state.epochs_done = epoch;
         state.clouds_seen += clouds;
         state.wall_s += started.elapsed().as_secs_f64();
@@ -397,19 +591,24 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             train_loss,
             validation_loss: val,
             validation_loss_post: val_post,
+            valid_cases: case_losses.clone(),
+            score,
         };
         tracing::info!(
             epoch,
             train_loss,
             validation = val,
             validation_post = val_post,
+            ?case_losses,
+            score,
             skipped = skipped + failed,
             seconds = started.elapsed().as_secs_f64(),
             "epoch done"
         );
         state.curve.push(row);
-        let improved = val < state.best_validation;
+        let improved = score < state.best_score;
         if improved {
+            state.best_score = score;
             state.best_validation = val;
             state.best_epoch = epoch;
         }
@@ -418,7 +617,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     progress.finish_and_clear();
     // Also when no epoch ran (a resume at its target): redraws the curve and restates the
     // best checkpoint's record (epochs done, clouds seen so far) with this build.
-    curve::write(out, &state.curve, state.lpsp_validation)?;
+    curve::write(out, &state)?;
     if state.best_epoch > 0 {
         restate_best(args, &state)?;
     }
@@ -430,17 +629,45 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
 
 /// The run's validation clouds (the same seeds at every epoch), with `prior`'s logits.
 fn validation_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String> {
-    let spec = args.spec();
+    let mixture = args.mixture();
     let validation: Vec<Sample> = (0..args.valid)
         .into_par_iter()
         .filter_map(|v| {
-            Sample::generate(&spec, args.radius, prior, validation_seed(args.seed, v)).ok()
+            Sample::generate(
+                &mixture,
+                args.radius_rule(),
+                prior,
+                validation_seed(args.seed, v),
+            )
+            .ok()
         })
         .collect();
     if validation.is_empty() {
         return Err("no validation cloud could be generated (radius too small?)".into());
     }
     Ok(validation)
+}
+
+/// The --valid-cases clouds, scored at --valid-case-degree. The radius is the file's, else
+/// the server's density-scaled default.
+fn case_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String> {
+    args.valid_cases
+        .iter()
+        .map(|path| {
+            let fail = |e: &dyn std::fmt::Display| format!("--valid-cases {}: {e}", path.display());
+            let text = std::fs::read_to_string(path).map_err(|e| fail(&e))?;
+            let request: crate::pipeline::Request =
+                serde_json::from_str(&text).map_err(|e| fail(&e))?;
+            let cloud = request.prepare().map_err(|e| fail(&e))?.cloud;
+            let radius = RadiusRule {
+                base: request
+                    .radius
+                    .unwrap_or_else(|| crate::pipeline::request::default_radius(cloud.len())),
+                scaled: false,
+            };
+            Sample::on_cloud(cloud, radius, prior, args.valid_case_degree).map_err(|e| fail(&e))
+        })
+        .collect()
 }
 
 /// What one optimizer step produced.
@@ -454,7 +681,7 @@ struct Step {
 
 /// Forward on the batch, exact ∂L/∂λ per cloud (mean over the batch), backward through the
 /// surrogate Σ λ·g.
-fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> Step {
+fn train_step(model: &Pargcn, batch: &Batch, device: &Device) -> Step {
     let (graph, features, prior) = batch.tensors(device);
     let lambda = model.forward_with_prior(&graph, features, prior);
     let values = to_f64(lambda.clone());
@@ -467,7 +694,7 @@ fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> 
             if lambda.iter().any(|x| !x.is_finite()) {
                 return None;
             }
-            loss::loss_and_gradient(&s.cloud, &s.graph, lambda, degree)
+            loss::loss_and_gradient(&s.cloud, &s.graph, lambda, s.degree)
                 .ok()
                 .filter(|l| l.loss.is_finite() && l.gradient.iter().all(|g| g.is_finite()))
         })
@@ -500,8 +727,9 @@ fn train_step(model: &Pargcn, batch: &Batch, degree: usize, device: &Device) -> 
     }
 }
 
-/// Mean validation loss of `model` (inference mode), without and with post-processing.
-pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f64; 2] {
+/// Mean validation loss of `model` (inference mode), without and with post-processing, each
+/// sample fitted at its own degree.
+pub fn validation_loss(model: &Pargcn, samples: &[Sample]) -> [f64; 2] {
     let device = Device::flex();
     let mut sums = [0.0; 2];
     let mut count = 0usize;
@@ -514,7 +742,7 @@ pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f6
                 continue;
             };
             let weights = Weights::on_graph(&s.graph, lambda.to_vec());
-            if let Some(l) = losses(s, &weights, degree) {
+            if let Some(l) = losses(s, &weights) {
                 sums[0] += l[0];
                 sums[1] += l[1];
                 count += 1;
@@ -525,12 +753,12 @@ pub fn validation_loss(model: &Pargcn, samples: &[Sample], degree: usize) -> [f6
 }
 
 /// LPSP's mean loss on `samples`, without and with post-processing.
-fn lpsp_validation(samples: &[Sample], degree: usize) -> [f64; 2] {
+fn lpsp_validation(samples: &[Sample]) -> [f64; 2] {
     let per: Vec<[f64; 2]> = samples
         .par_iter()
         .filter_map(|s| {
             let w = Weights::compute(crate::geometry::WeightMethod::Lpsp, &s.cloud, &s.graph);
-            losses(s, &w, degree)
+            losses(s, &w)
         })
         .collect();
     let n = per.len().max(1) as f64;
@@ -541,7 +769,8 @@ fn lpsp_validation(samples: &[Sample], degree: usize) -> [f64; 2] {
 }
 
 /// The Bézier MSE at the parameters of `weights`, and after post-processing them.
-fn losses(s: &Sample, weights: &Weights, degree: usize) -> Option<[f64; 2]> {
+fn losses(s: &Sample, weights: &Weights) -> Option<[f64; 2]> {
+    let degree = s.degree;
     let solver = crate::geometry::Solver::Auto;
     let params = crate::geometry::solve_params(&s.cloud, weights, solver).ok()?;
     let mut post = params.clone();

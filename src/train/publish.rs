@@ -41,9 +41,9 @@ pub(super) fn publish(
     let own = (args.prior.into(), args.prior_floor);
     let theirs = (baseline.info.prior, baseline.info.prior_floor);
     let baseline_loss = if own == theirs {
-        validation_loss(&baseline.model, validation, args.degree)[0]
+        validation_loss(&baseline.model, validation)[0]
     } else {
-        validation_loss(&baseline.model, &validation_set(args, theirs)?, args.degree)[0]
+        validation_loss(&baseline.model, &validation_set(args, theirs)?)[0]
     };
     let spec = format!("{name}@{version}");
     if !(state.best_validation < baseline_loss) {

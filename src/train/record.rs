@@ -21,11 +21,24 @@ pub(super) fn model_info(
             "trained": true,
             "checkpoint": kind,
             "data": {
-                "surfaces": format!("random Bezier of bidegree ({0}, {0}), DESIGN §3", args.degree),
+                "surfaces": surfaces(args),
                 "interior": args.interior,
-                "boundary": 4 * (args.interior as f64).sqrt().ceil() as usize + 4,
+                "interior_max": args.interior_max,
+                "boundary": if args.edge_spread > 1.0 {
+                    serde_json::json!(format!("ceil(sqrt n)·f per edge + 4 corners, f log-uniform in [1/{0}, {0}]", args.edge_spread))
+                } else {
+                    serde_json::json!(4 * (args.interior as f64).sqrt().ceil() as usize + 4)
+                },
                 "radius": args.radius,
+                "radius_rule": if args.radius_scaled { "radius·sqrt(264/m)" } else { "fixed" },
                 "noise": args.noise,
+                "noise_max": args.noise_max,
+                "exact_share": args.exact_share,
+                "sampling": args.sampling,
+                "holes": args.holes,
+                "mixture": args.mixture().describe(),
+                "valid_cases": state.run.valid_cases,
+                "valid_case_degree": (!args.valid_cases.is_empty()).then_some(args.valid_case_degree),
                 "train_clouds": args.train,
                 "validation_clouds": args.valid,
                 "train_seeds": format!("{}·2^32 + t, t < {}", args.seed, args.train),
@@ -54,6 +67,10 @@ pub(super) fn model_info(
             "validation_loss_post": row.map(|r| r.validation_loss_post),
             "lpsp_validation_loss": state.lpsp_validation[0],
             "lpsp_validation_loss_post": state.lpsp_validation[1],
+            "valid_cases": row.map(|r| &r.valid_cases),
+            "lpsp_valid_cases": &state.lpsp_cases,
+            "score": row.map(|r| r.score),
+            "selection": if args.valid_cases.is_empty() { "validation loss" } else { "geometric mean of PARGCN/LPSP ratios: synthetic validation set and each valid case" },
             "loss": "Bezier least-squares MSE (1/3m) sum |S(u_k) - p_k|^2 at the network's parameters",
             "learning_curve": "learning_curve.csv",
         }),
@@ -65,6 +82,21 @@ pub(super) fn model_info(
             args.radius,
             args.prior.into(),
             args.prior_floor,
+        )
+    }
+}
+
+/// What surfaces the run trained on, in words.
+fn surfaces(args: &TrainArgs) -> String {
+    if args.degrees.is_empty() || args.degrees == [args.degree] {
+        format!(
+            "random Bezier of bidegree ({0}, {0}), DESIGN §3",
+            args.degree
+        )
+    } else {
+        format!(
+            "random Bezier of bidegree (d, d), d uniform in {:?}, DESIGN §3; each fitted at its own degree",
+            args.degrees
         )
     }
 }
@@ -108,7 +140,7 @@ pub(super) fn save_epoch(
     let path = out.join("state.json");
     let text = serde_json::to_string_pretty(state).map_err(|e| e.to_string())?;
     write_atomic(&path, text.as_bytes())?;
-    curve::write(out, &state.curve, state.lpsp_validation)
+    curve::write(out, state)
 }
 
 /// Writes through a temporary file and a rename, so an interrupted run never leaves half a
