@@ -115,20 +115,77 @@ fn eval_prints_table_one_and_json() {
     for row in ["uniform", "recd + post", "lpsp + post", "pargcn + post"] {
         assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
     }
+    // The paper's rows (a) beside ours, and the B-spline tables.
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("paper pargcn") && l.contains("1.690e-5")),
+        "{text}"
+    );
+    assert!(text.contains("exact clouds, B-spline of bidegree (d, d), 4 levels"));
+    assert!(text.contains("Best PARGCN variant / best LPSP variant"));
     let out = run_ok(&["eval", "--json", "--cases", &shiphull()]);
     let cells: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
-    // 8 variants (the embedded network's two among them) + true_uv at 4 degrees.
-    assert_eq!(cells.len(), 36);
-    let pargcn = cells
-        .iter()
-        .find(|c| c["method"] == "pargcn" && c["degree"] == 3 && c["postprocess"] == false)
-        .unwrap();
-    assert!(pargcn["mean_mse"].as_f64().unwrap().is_finite());
-    let recd = cells
-        .iter()
-        .find(|c| c["method"] == "recd" && c["degree"] == 2 && c["postprocess"] == false)
-        .unwrap();
-    assert!((recd["mean_mse"].as_f64().unwrap() / 7.893e-4 - 1.0).abs() < 0.01);
+    // (8 variants, the embedded network's two among them, + true_uv) × 2 fits × 4 degrees.
+    assert_eq!(cells.len(), 72);
+    let find = |method: &str, fit: &str, d: usize| {
+        cells
+            .iter()
+            .find(|c| {
+                c["method"] == method
+                    && c["fit"] == fit
+                    && c["degree"] == d
+                    && c["postprocess"] == false
+            })
+            .unwrap_or_else(|| panic!("no {method} {fit} d={d}"))["mean_mse"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(find("pargcn", "bezier", 3).is_finite());
+    assert!((find("recd", "bezier", 2) / 7.893e-4 - 1.0).abs() < 0.01);
+    // 361 poles (smoothed) against 16: at the same parameters, the B-spline fits closer.
+    for method in ["lpsp", "true_uv"] {
+        assert!(find(method, "bspline", 3) < 0.1 * find(method, "bezier", 3));
+    }
+}
+
+/// Two networks side by side: each has its rows, named, and the best-against-LPSP table has
+/// a line per network and fit; on the ship hull the LPSP-prior network is within a few per
+/// cent of LPSP, the paper-schedule network (no prior, far less training) behind it.
+#[test]
+fn eval_compares_several_networks() {
+    let models = format!("{}/models", env!("CARGO_MANIFEST_DIR"));
+    let out = run_ok(&[
+        "eval",
+        "--cases",
+        &shiphull(),
+        "--models",
+        &models,
+        "--model",
+        "pargcn-d2@1",
+        "pargcn-d2-paper@1",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for row in ["pargcn-d2@1 + post", "pargcn-d2-paper@1 + post"] {
+        assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
+    }
+    assert!(text.contains("(e) face, B-spline, 4 levels"));
+    let ratio = |label: &str| -> Vec<f64> {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(label))
+            .unwrap_or_else(|| panic!("{label} in\n{text}"));
+        line.split_whitespace()
+            .rev()
+            .take(4)
+            .map(|x| x.parse().unwrap())
+            .collect()
+    };
+    for r in ratio("shiphull-264 bezier     pargcn-d2@1 ") {
+        assert!((0.9..1.05).contains(&r), "{r}");
+    }
+    for r in ratio("shiphull-264 bezier     pargcn-d2-paper@1") {
+        assert!(r > 1.0, "{r}");
+    }
 }
 
 #[test]

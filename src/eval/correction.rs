@@ -1,7 +1,7 @@
 //! `eval --corrections`: the closest-point MSE after 0, 5 and 20 parameter corrections, for
 //! every method (PARGCN too, unless `--no-network`), on the synthetic sets or on case files.
 
-use super::{Case, DEGREES, EvalArgs, variants};
+use super::{Case, DEGREES, EvalArgs, Variant, row_label, variants};
 use crate::fit::{Correction, FitSpec};
 use crate::geometry::Cloud;
 use crate::model::Checkpoint;
@@ -18,6 +18,9 @@ pub struct CorrectionCell {
     /// "d=3" (Bézier of that degree), "4x4" or "19x19".
     pub fit: String,
     pub method: String,
+    /// The network of a `pargcn` cell, `name@version`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
     pub postprocess: bool,
     /// Mean closest-point MSE after 0, 5 and 20 corrections.
     pub closest_mse: [f64; 3],
@@ -45,15 +48,15 @@ fn correct_cloud(
     radius: f64,
     spec: FitSpec,
     slide: bool,
-    net: Option<&Checkpoint>,
+    rows: &[Variant],
 ) -> Result<Vec<[f64; 3]>, String> {
-    variants(net)
-        .into_iter()
-        .map(|(method, postprocess)| {
+    rows.iter()
+        .map(|v| {
+            let net = v.net;
             let base = Options {
-                method,
+                method: v.method,
                 radius,
-                postprocess,
+                postprocess: v.postprocess,
                 fit: Some(spec.clone()),
                 closest: true,
                 slide_boundary: slide,
@@ -79,35 +82,38 @@ fn correct_cloud(
 }
 
 /// Formats correction cells: a row per variant, three columns (0, 5, 20) per fit.
-pub fn correction_table(
-    cells: &[CorrectionCell],
-    set: &str,
-    title: &str,
-    net: Option<&Checkpoint>,
-) -> String {
+pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> String {
     let mut fits: Vec<String> = Vec::new();
+    let mut rows: Vec<(String, Option<String>, bool)> = Vec::new();
     for c in cells.iter().filter(|c| c.set == set) {
         if !fits.contains(&c.fit) {
             fits.push(c.fit.clone());
         }
+        let key = (c.method.clone(), c.model.clone(), c.postprocess);
+        if !rows.contains(&key) {
+            rows.push(key);
+        }
     }
-    let mut out = format!("{title}\n{:<16}", "method");
+    let several = rows.iter().filter(|r| r.1.is_some()).count() > 2;
+    let mut out = format!("{title}\n{:<26}", "method");
     for f in &fits {
         for k in [0, 5, 20] {
             out += &format!("{:>11}", format!("{f}:{k}"));
         }
     }
     out += "\n";
-    for (method, post) in variants(net) {
-        let label = if post {
-            format!("{} + post", method.name())
-        } else {
-            method.name().to_string()
-        };
-        out += &format!("{label:<16}");
+    for (method, model, post) in rows {
+        out += &format!(
+            "{:<26}",
+            row_label(&method, model.as_deref(), post, several)
+        );
         for f in &fits {
             match cells.iter().find(|c| {
-                c.set == set && &c.fit == f && c.method == method.name() && c.postprocess == post
+                c.set == set
+                    && &c.fit == f
+                    && c.method == method
+                    && c.model == model
+                    && c.postprocess == post
             }) {
                 Some(c) => c
                     .closest_mse
@@ -125,11 +131,12 @@ pub fn correction_table(
 pub(super) fn correction_cells(
     args: &EvalArgs,
     case: Option<&PathBuf>,
-    net: Option<&Checkpoint>,
+    nets: &[&Checkpoint],
 ) -> Result<Vec<CorrectionCell>, String> {
+    let rows = variants(nets);
     let mut cells = Vec::new();
     let mut push = |set: &str, fit: &str, per_cloud: &[Vec<[f64; 3]>]| {
-        for (v, (method, postprocess)) in variants(net).into_iter().enumerate() {
+        for (v, row) in rows.iter().enumerate() {
             let mut mean = [0.0; 3];
             for r in per_cloud {
                 for k in 0..3 {
@@ -139,8 +146,9 @@ pub(super) fn correction_cells(
             cells.push(CorrectionCell {
                 set: set.into(),
                 fit: fit.into(),
-                method: method.name().into(),
-                postprocess,
+                method: row.method.name().into(),
+                model: row.model(),
+                postprocess: row.postprocess,
                 closest_mse: mean,
                 clouds: per_cloud.len(),
             });
@@ -152,7 +160,7 @@ pub(super) fn correction_cells(
                 cloud, radius, set, ..
             } = Case::load(path, args.radius)?;
             for (label, spec) in case_fits() {
-                let r = correct_cloud(&cloud, radius, spec, args.slide, net)?;
+                let r = correct_cloud(&cloud, radius, spec, args.slide, &rows)?;
                 push(&set, &label, &[r]);
             }
         }
@@ -176,7 +184,7 @@ pub(super) fn correction_cells(
                                 radius,
                                 FitSpec::Bezier { degree: [d, d] },
                                 args.slide,
-                                net,
+                                &rows,
                             )
                         })
                         .collect::<Result<_, _>>()?;

@@ -19,7 +19,10 @@ mod tolerance;
 
 use correction::correction_cells;
 pub use correction::{CorrectionCell, correction_table};
-pub use table::{Cell, case_cells, synthetic_cells, table};
+pub use table::{
+    BSPLINE_LEVELS, BSPLINE_SMOOTHING, Cell, PAPER_TABLE, best_against_lpsp, case_cells,
+    paper_table, synthetic_cells, table,
+};
 pub use tolerance::{ToleranceCell, tolerance_cells, tolerance_table};
 
 use crate::geometry::{Cloud, WeightMethod};
@@ -62,9 +65,11 @@ pub struct EvalArgs {
     /// Directory of models beside the embedded default (`<name>/<version>/`).
     #[arg(long, env = "PARGCN_MODELS")]
     pub models: Option<PathBuf>,
-    /// The network of the `pargcn` rows (`name` or `name@version`; default: the default model).
-    #[arg(long)]
-    pub model: Option<String>,
+    /// The networks of the `pargcn` rows (`name` or `name@version`, one or several; default:
+    /// the default model). With several, each has its rows, named `name@version`, and a
+    /// last table compares each one's best variant with LPSP's.
+    #[arg(long, num_args = 1..)]
+    pub model: Vec<String>,
     /// Leave the `pargcn` rows out.
     #[arg(long)]
     pub no_network: bool,
@@ -81,16 +86,53 @@ pub struct EvalArgs {
 
 pub const DEGREES: [usize; 4] = [2, 3, 4, 5];
 
-/// Every method with and without post-processing; `pargcn` when a network is given.
-fn variants(net: Option<&Checkpoint>) -> Vec<(Method, bool)> {
-    let mut v: Vec<(Method, bool)> = WeightMethod::ALL
-        .iter()
-        .flat_map(|&w| [(Method::Closed(w), false), (Method::Closed(w), true)])
-        .collect();
-    if net.is_some() {
-        v.extend([(Method::Pargcn, false), (Method::Pargcn, true)]);
+/// One row of a table: a method with or without post-processing, and for `pargcn` its network.
+#[derive(Clone, Copy)]
+struct Variant<'a> {
+    method: Method,
+    postprocess: bool,
+    net: Option<&'a Checkpoint>,
+}
+
+impl Variant<'_> {
+    /// The network's `name@version`, for `pargcn` rows.
+    fn model(&self) -> Option<String> {
+        self.net
+            .map(|c| format!("{}@{}", c.info.name, c.info.version))
     }
-    v
+}
+
+/// Every closed-form method with and without post-processing, then each network's two rows.
+fn variants<'a>(nets: &[&'a Checkpoint]) -> Vec<Variant<'a>> {
+    let closed = WeightMethod::ALL.iter().flat_map(|&w| {
+        [false, true].map(|postprocess| Variant {
+            method: Method::Closed(w),
+            postprocess,
+            net: None,
+        })
+    });
+    let networks = nets.iter().flat_map(|&net| {
+        [false, true].map(|postprocess| Variant {
+            method: Method::Pargcn,
+            postprocess,
+            net: Some(net),
+        })
+    });
+    closed.chain(networks).collect()
+}
+
+/// The label of a row: `lpsp + post`; a network's rows are `pargcn` when the table has one
+/// network and `name@version` when it compares several.
+fn row_label(method: &str, model: Option<&str>, postprocess: bool, several: bool) -> String {
+    let name = match model {
+        Some(m) if several => m,
+        _ => method,
+    };
+    if postprocess {
+        format!("{name} + post")
+    } else {
+        name.to_string()
+    }
 }
 
 /// A case file, validated, with the radius to use (`--radius`, else the request's, else
@@ -134,15 +176,20 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     for (path, e) in &broken {
         eprintln!("warning: skipping {}: {e}", path.display());
     }
-    let net = if args.no_network {
-        None
+    let specs: Vec<Option<&str>> = if args.no_network {
+        vec![]
+    } else if args.model.is_empty() {
+        vec![None]
     } else {
-        let c = models
-            .select(args.model.as_deref())
-            .map_err(|e| e.to_string())?;
-        eprintln!("pargcn rows: model {}@{}", c.info.name, c.info.version);
-        Some(c)
+        args.model.iter().map(|m| Some(m.as_str())).collect()
     };
+    let mut nets: Vec<&Checkpoint> = Vec::new();
+    for spec in specs {
+        let c = models.select(spec).map_err(|e| e.to_string())?;
+        eprintln!("pargcn rows: model {}@{}", c.info.name, c.info.version);
+        nets.push(c);
+    }
+    let nets = &nets[..];
     let total = if args.cases.is_empty() {
         2 * DEGREES.len() * args.clouds
     } else {
@@ -156,39 +203,73 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     let mut cells = Vec::new();
     let mut text = String::new();
     if args.cases.is_empty() {
-        cells = synthetic_cells(args, net, &progress)?;
+        cells = synthetic_cells(args, nets, &progress)?;
         let r = args.radius.unwrap_or(0.2);
         let m = args.interior + 4 * (args.interior as f64).sqrt().ceil() as usize + 4;
         text += &table(
             &cells,
             "exact",
+            "bezier",
             &format!(
-                "Table 1 (a): exact clouds, n = {} (m = {m}), r = {r}, {} clouds per cell; mean Bézier MSE at the cloud's degree",
+                "Table 1 (a): exact clouds, n = {} (m = {m}), r = {r}, {} clouds per cell; mean Bézier MSE at the cloud's degree; the paper's values last",
                 args.interior, args.clouds
             ),
+            Some(0),
         );
         text += "\n";
         text += &table(
             &cells,
             "noisy",
+            "bezier",
             &format!(
                 "Table 1 (b): noisy clouds, σ = {}, otherwise as (a)",
                 args.noise
             ),
+            Some(1),
         );
+        for set in ["exact", "noisy"] {
+            text += "\n";
+            text += &table(
+                &cells,
+                set,
+                "bspline",
+                &format!(
+                    "{set} clouds, B-spline of bidegree (d, d), {BSPLINE_LEVELS} levels of uniform refinement, smoothing {BSPLINE_SMOOTHING:e} (the paper's row (e) fit)"
+                ),
+                None,
+            );
+        }
     } else {
         for path in &args.cases {
-            let c = case_cells(path, args.radius, net)?;
+            let c = case_cells(path, args.radius, nets)?;
             let set = c.first().map(|c| c.set.clone()).unwrap_or_default();
             text += &table(
                 &c,
                 &set,
+                "bezier",
                 &format!("{}: Bézier MSE at degree (d, d)", path.display()),
+                None,
+            );
+            text += "\n";
+            text += &table(
+                &c,
+                &set,
+                "bspline",
+                &format!(
+                    "{}: B-spline of bidegree (d, d), {BSPLINE_LEVELS} levels, smoothing {BSPLINE_SMOOTHING:e}",
+                    path.display()
+                ),
+                None,
             );
             text += "\n";
             cells.extend(c);
             progress.inc(1);
         }
+        text += &paper_table();
+    }
+    if !nets.is_empty() {
+        text += "\n";
+        text += &best_against_lpsp(&cells);
     }
     let mut tolerance = Vec::new();
     if !args.tolerance.is_empty() {
@@ -207,7 +288,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     if args.corrections {
         let boundary = if args.slide { "sliding" } else { "fixed" };
         if args.cases.is_empty() {
-            corrected = correction_cells(args, None, net)?;
+            corrected = correction_cells(args, None, nets)?;
             for set in ["exact", "noisy"] {
                 text += "\n";
                 text += &correction_table(
@@ -216,12 +297,11 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
                     &format!(
                         "{set} clouds: mean closest-point MSE after 0, 5 and 20 corrections, Bézier of the cloud's degree, {boundary} boundary"
                     ),
-                    net,
                 );
             }
         } else {
             for path in &args.cases {
-                let c = correction_cells(args, Some(path), net)?;
+                let c = correction_cells(args, Some(path), nets)?;
                 let set = c.first().map(|c| c.set.clone()).unwrap_or_default();
                 text += "\n";
                 text += &correction_table(
@@ -231,7 +311,6 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
                         "{}: closest-point MSE after 0, 5 and 20 corrections, {boundary} boundary",
                         path.display()
                     ),
-                    net,
                 );
                 corrected.extend(c);
             }
