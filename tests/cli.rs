@@ -109,9 +109,16 @@ fn bad_input_is_a_one_line_error_and_a_failure() {
 
 #[test]
 fn eval_prints_table_one_and_json() {
-    let out = run_ok(&["eval", "--clouds", "2", "--interior", "60"]);
+    let out = run_ok(&["eval", "--clouds", "2", "--interior", "60", "--wide"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("Table 1 (a)") && text.contains("Table 1 (b)"));
+    // The wide set: its own tables and its lines in the ratio table.
+    assert!(
+        text.contains("wide clouds (the training distribution"),
+        "{text}"
+    );
+    assert!(text.contains("wide clouds, B-spline of bidegree"), "{text}");
+    assert!(text.lines().any(|l| l.starts_with("wide bezier")), "{text}");
     for row in ["uniform", "recd + post", "lpsp + post", "pargcn + post"] {
         assert!(text.lines().any(|l| l.starts_with(row)), "{row} in\n{text}");
     }

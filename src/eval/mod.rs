@@ -8,6 +8,8 @@
 //! without post-processing and fitted by a Bézier patch of its own degree; a cell is the mean
 //! MSE per coordinate in the unit-cube frame. Cloud c of degree d has seed
 //! `seed + 1_000_000·d + c`, and its noisy twin the same seed, so (a) and (b) share surfaces.
+//! With `--wide`, a third set: clouds of the wide training distribution (`Mixture::wide`)
+//! at each degree, with the density-scaled radius.
 //!
 //! Case files: every method at Bézier degrees 2..5, plus the fit at the file's `true_uv`;
 //! with `--tolerance`, the poles a fit to a tolerance uses against uniform refinement.
@@ -70,6 +72,11 @@ pub struct EvalArgs {
     /// last table compares each one's best variant with LPSP's.
     #[arg(long, num_args = 1..)]
     pub model: Vec<String>,
+    /// Also score the wide set: per degree, clouds of the distribution `pargcn-d2@2` was
+    /// trained on (`synth::Mixture::wide`: n 100..2000, half noisy, clustered, striped and
+    /// graded sampling, varying edge counts, holes), r = 0.2·√(264/m) unless --radius.
+    #[arg(long)]
+    pub wide: bool,
     /// Leave the `pargcn` rows out.
     #[arg(long)]
     pub no_network: bool,
@@ -191,7 +198,7 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
     }
     let nets = &nets[..];
     let total = if args.cases.is_empty() {
-        2 * DEGREES.len() * args.clouds
+        (2 + args.wide as usize) * DEGREES.len() * args.clouds
     } else {
         args.cases.len()
     };
@@ -227,7 +234,25 @@ pub fn main(args: &EvalArgs) -> Result<(), String> {
             ),
             Some(1),
         );
-        for set in ["exact", "noisy"] {
+        if args.wide {
+            text += "\n";
+            text += &table(
+                &cells,
+                "wide",
+                "bezier",
+                &format!(
+                    "wide clouds (the training distribution of pargcn-d2@2), {} per cell, r = 0.2·√(264/m); mean Bézier MSE at the cloud's degree",
+                    args.clouds
+                ),
+                None,
+            );
+        }
+        let sets: &[&str] = if args.wide {
+            &["exact", "noisy", "wide"]
+        } else {
+            &["exact", "noisy"]
+        };
+        for set in sets {
             text += "\n";
             text += &table(
                 &cells,

@@ -8,8 +8,9 @@ use super::{Case, DEGREES, EvalArgs, Variant, row_label, variants};
 use crate::fit::{FitSpec, fit};
 use crate::geometry::Cloud;
 use crate::model::Checkpoint;
+use crate::pipeline::request::default_radius;
 use crate::pipeline::{Options, run_with};
-use crate::synth::{CloudSpec, bezier_cloud};
+use crate::synth::{CloudSpec, Mixture, bezier_cloud};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -121,7 +122,11 @@ fn push_cells(
     }
 }
 
-/// The synthetic Table 1 cells.
+/// Cloud c of degree d in the wide set has seed `seed + 1_000_000·d + WIDE_SEEDS + c`: other
+/// surfaces than the exact and noisy sets'.
+const WIDE_SEEDS: u64 = 500_000;
+
+/// The synthetic Table 1 cells (with `--wide`, the wide set's too).
 pub fn synthetic_cells(
     args: &EvalArgs,
     nets: &[&Checkpoint],
@@ -148,6 +153,27 @@ pub fn synthetic_cells(
                 })
                 .collect::<Result<_, _>>()?;
             push_cells(&mut cells, set, d, &rows, &per_cloud);
+        }
+    }
+    if args.wide {
+        for &d in &DEGREES {
+            let mixture = Mixture::wide(vec![d]);
+            let per_cloud: Vec<Vec<([f64; 2], usize)>> = (0..args.clouds)
+                .into_par_iter()
+                .map(|c| {
+                    let seed = args.seed + 1_000_000 * d as u64 + WIDE_SEEDS + c as u64;
+                    let cloud = mixture
+                        .cloud(seed)
+                        .1
+                        .to_cloud()
+                        .map_err(|e| e.to_string())?;
+                    let r = args.radius.unwrap_or_else(|| default_radius(cloud.len()));
+                    let out = evaluate_cloud(&cloud, r, d, &rows);
+                    progress.inc(1);
+                    out
+                })
+                .collect::<Result<_, _>>()?;
+            push_cells(&mut cells, "wide", d, &rows, &per_cloud);
         }
     }
     Ok(cells)

@@ -71,6 +71,21 @@ impl Mixture {
         }
     }
 
+    /// The wide distribution that `pargcn-d2@2` was trained on and that `pargcn eval --wide`
+    /// scores, over `degrees`: n log-uniform in [100, 2000], half the clouds exact and half
+    /// with σ log-uniform in [1e-4, 1e-2], every density, edge counts ×½..×2, up to 2 holes.
+    pub fn wide(degrees: Vec<usize>) -> Mixture {
+        Mixture {
+            degrees,
+            interior: [100, 2000],
+            noise: [1e-4, 1e-2],
+            exact_share: 0.5,
+            densities: DensityKind::ALL.to_vec(),
+            edge_spread: 2.0,
+            holes: 2,
+        }
+    }
+
     /// The spec and layout of cloud `seed`.
     pub fn draw(&self, seed: u64) -> (CloudSpec, Layout) {
         let mut rng = Rng::new(seed ^ 0xa076_1d64_78bd_642f);
@@ -170,15 +185,7 @@ mod tests {
     use crate::synth::bezier_cloud;
 
     fn wide() -> Mixture {
-        Mixture {
-            degrees: vec![2, 3, 4, 5],
-            interior: [100, 2000],
-            noise: [1e-4, 1e-2],
-            exact_share: 0.5,
-            densities: DensityKind::ALL.to_vec(),
-            edge_spread: 2.0,
-            holes: 2,
-        }
+        Mixture::wide(vec![2, 3, 4, 5])
     }
 
     #[test]
