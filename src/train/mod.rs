@@ -8,7 +8,8 @@
 //! The output directory is one registry entry, `models/<name>/<version>/`:
 //!
 //! ```text
-//! model.mpk, model.json        the best epoch by validation loss (what the registry serves)
+//! model.mpk, model.json        the best epoch by validation loss, or with --valid-cases by
+//!                              the PARGCN/LPSP score (what the registry serves)
 //! epochs/NNNN/model.{mpk,json} every epoch's checkpoint
 //! optimizer.bpk, state.json    the last epoch's Adam state and the run's progress (--resume)
 //! learning_curve.csv, .png     one row per epoch
