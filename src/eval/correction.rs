@@ -1,7 +1,7 @@
 //! `eval --corrections`: the closest-point MSE after 0, 5 and 20 parameter corrections, for
 //! every method (PARGCN too, unless `--no-network`), on the synthetic sets or on case files.
 
-use super::{Case, DEGREES, EvalArgs, Variant, row_label, variants};
+use super::{Case, DEGREES, EvalArgs, RowKey, Variant, row_label, several_networks, variants};
 use crate::fit::{Correction, FitSpec};
 use crate::geometry::Cloud;
 use crate::model::Checkpoint;
@@ -84,7 +84,7 @@ fn correct_cloud(
 /// Formats correction cells: a row per variant, three columns (0, 5, 20) per fit.
 pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> String {
     let mut fits: Vec<String> = Vec::new();
-    let mut rows: Vec<(String, Option<String>, bool)> = Vec::new();
+    let mut rows: Vec<RowKey> = Vec::new();
     for c in cells.iter().filter(|c| c.set == set) {
         if !fits.contains(&c.fit) {
             fits.push(c.fit.clone());
@@ -94,7 +94,7 @@ pub fn correction_table(cells: &[CorrectionCell], set: &str, title: &str) -> Str
             rows.push(key);
         }
     }
-    let several = rows.iter().filter(|r| r.1.is_some()).count() > 2;
+    let several = several_networks(&rows);
     let mut out = format!("{title}\n{:<26}", "method");
     for f in &fits {
         for k in [0, 5, 20] {

@@ -29,6 +29,7 @@ pub use tolerance::{ToleranceCell, tolerance_cells, tolerance_table};
 
 use crate::geometry::{Cloud, WeightMethod};
 use crate::model::{Checkpoint, Models};
+use crate::pipeline::request::default_radius;
 use crate::pipeline::{Method, Request};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -128,6 +129,17 @@ fn variants<'a>(nets: &[&'a Checkpoint]) -> Vec<Variant<'a>> {
     closed.chain(networks).collect()
 }
 
+/// A table's row key: method, network (`name@version`) and post-processing.
+type RowKey = (String, Option<String>, bool);
+
+/// Whether the rows of a table hold more than one network, so that their rows are named.
+fn several_networks(rows: &[RowKey]) -> bool {
+    let mut models: Vec<&String> = rows.iter().filter_map(|r| r.1.as_ref()).collect();
+    models.sort();
+    models.dedup();
+    models.len() > 1
+}
+
 /// The label of a row: `lpsp + post`; a network's rows are `pargcn` when the table has one
 /// network and `name@version` when it compares several.
 fn row_label(method: &str, model: Option<&str>, postprocess: bool, several: bool) -> String {
@@ -144,15 +156,16 @@ fn row_label(method: &str, model: Option<&str>, postprocess: bool, several: bool
 
 /// A case file, validated, with the radius to use (`--radius`, else the request's, else
 /// 0.2·√(264/m)) and its name for the tables.
-struct Case {
-    request: Request,
-    cloud: Cloud,
-    radius: f64,
-    set: String,
+/// Also `pargcn train --valid-cases`'s reader.
+pub(crate) struct Case {
+    pub(crate) request: Request,
+    pub(crate) cloud: Cloud,
+    pub(crate) radius: f64,
+    pub(crate) set: String,
 }
 
 impl Case {
-    fn load(path: &PathBuf, radius: Option<f64>) -> Result<Case, String> {
+    pub(crate) fn load(path: &PathBuf, radius: Option<f64>) -> Result<Case, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("reading {}: {e}", path.display()))?;
         let request: Request =
@@ -163,7 +176,7 @@ impl Case {
             .cloud;
         let radius = radius
             .or(request.radius)
-            .unwrap_or(0.2 * (264.0 / cloud.len() as f64).sqrt());
+            .unwrap_or_else(|| default_radius(cloud.len()));
         let set = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())

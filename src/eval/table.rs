@@ -4,7 +4,7 @@
 //! with the paper's own values beside ours, and, for the networks, the ratio of the best
 //! PARGCN variant to the best LPSP variant.
 
-use super::{Case, DEGREES, EvalArgs, Variant, row_label, variants};
+use super::{Case, DEGREES, EvalArgs, RowKey, Variant, row_label, several_networks, variants};
 use crate::fit::{FitSpec, fit};
 use crate::geometry::Cloud;
 use crate::model::Checkpoint;
@@ -310,18 +310,14 @@ pub fn table(cells: &[Cell], set: &str, fit: &str, title: &str, paper: Option<us
         .iter()
         .filter(|c| c.set == set && c.fit == fit)
         .collect();
-    let mut rows: Vec<(String, Option<String>, bool)> = Vec::new();
+    let mut rows: Vec<RowKey> = Vec::new();
     for c in &mine {
         let key = (c.method.clone(), c.model.clone(), c.postprocess);
         if !rows.contains(&key) {
             rows.push(key);
         }
     }
-    let several = {
-        let mut models: Vec<&String> = mine.iter().filter_map(|c| c.model.as_ref()).collect();
-        models.dedup();
-        models.len() > 1
-    };
+    let several = several_networks(&rows);
     let mut out = format!("{title}\n{:<26}", "method");
     for d in DEGREES {
         out += &format!("{:>11}", format!("d={d}"));

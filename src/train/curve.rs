@@ -54,7 +54,7 @@ pub fn write(dir: &Path, state: &TrainState) -> Result<(), String> {
             lpsp[0],
             lpsp[1]
         );
-        for (i, _) in names.iter().enumerate() {
+        for i in 0..names.len() {
             let case = r.valid_cases.get(i).copied().unwrap_or(f64::NAN);
             let base = state.lpsp_cases.get(i).copied().unwrap_or(f64::NAN);
             let _ = write!(csv, ",{case:.6e},{base:.6e}");

@@ -649,24 +649,20 @@ fn validation_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, 
     Ok(validation)
 }
 
-/// The --valid-cases clouds, scored at --valid-case-degree. The radius is the file's, else
-/// the server's density-scaled default.
+/// The --valid-cases clouds, scored at --valid-case-degree, read as `pargcn eval --cases`
+/// reads them (the radius is the file's, else the server's density-scaled default).
 fn case_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String> {
     args.valid_cases
         .iter()
         .map(|path| {
-            let fail = |e: &dyn std::fmt::Display| format!("--valid-cases {}: {e}", path.display());
-            let text = std::fs::read_to_string(path).map_err(|e| fail(&e))?;
-            let request: crate::pipeline::Request =
-                serde_json::from_str(&text).map_err(|e| fail(&e))?;
-            let cloud = request.prepare().map_err(|e| fail(&e))?.cloud;
+            let case =
+                crate::eval::Case::load(path, None).map_err(|e| format!("--valid-cases: {e}"))?;
             let radius = RadiusRule {
-                base: request
-                    .radius
-                    .unwrap_or_else(|| crate::pipeline::request::default_radius(cloud.len())),
+                base: case.radius,
                 scaled: false,
             };
-            Sample::on_cloud(cloud, radius, prior, args.valid_case_degree).map_err(|e| fail(&e))
+            Sample::on_cloud(case.cloud, radius, prior, args.valid_case_degree)
+                .map_err(|e| format!("--valid-cases {}: {e}", path.display()))
         })
         .collect()
 }
