@@ -239,6 +239,25 @@ fn bench_prints_its_table() {
     ]);
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(rows[0]["reps"], 2, "{rows}");
+    assert!(rows[0]["frozen"].as_f64().unwrap() > 0.0, "{rows}");
+    // --lpsp-only skips the dense methods; the ILU(0) tables stay, at rounding residuals.
+    let out = run_ok(&[
+        "bench",
+        "--sizes",
+        "200",
+        "--reps",
+        "2",
+        "--lpsp-only",
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(rows[0]["uniform_total"].is_null(), "{rows}");
+    for residual in ["post_ilu_residual", "ilu_residual", "lu_residual"] {
+        assert!(
+            rows[0][residual].as_f64().unwrap() < 1e-12,
+            "{residual}: {rows}"
+        );
+    }
 }
 
 #[test]

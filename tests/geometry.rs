@@ -313,7 +313,7 @@ fn solver_residual_is_at_rounding_level_at_100k_unknowns() {
 }
 
 #[test]
-fn the_three_solvers_agree_and_the_adjoint_solves_the_transpose() {
+fn the_solvers_agree_and_the_adjoint_solves_the_transpose() {
     let s = bezier_cloud(
         &CloudSpec {
             degree: 2,
@@ -332,6 +332,14 @@ fn the_three_solvers_agree_and_the_adjoint_solves_the_transpose() {
         .unwrap();
     assert!(max_param_error(&lu, &it) < 1e-10);
     assert!(relative_residual(&system, &cloud, &weights, &it) < 1e-12);
+    // ILU(0)-BiCGSTAB, cold and from a guess near the answer (Auto takes it on this dense
+    // radius-graph pattern from 50k unknowns).
+    let near: Vec<[f64; 2]> = lu.iter().map(|u| [u[0] + 1e-3, u[1] - 1e-3]).collect();
+    for guess in [None, Some(near.as_slice())] {
+        let ilu = system.solve(&cloud, &weights, Solver::Ilu, guess).unwrap();
+        assert!(max_param_error(&lu, &ilu) < 1e-10);
+        assert!(relative_residual(&system, &cloud, &weights, &ilu) < 1e-12);
+    }
     // Mᵀ w = g from the same factorization.
     let f = system.factor(&weights).unwrap();
     let g = faer::Mat::from_fn(system.unknowns(), 2, |k, c| {

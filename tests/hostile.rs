@@ -282,12 +282,13 @@ fn model_json_must_agree_with_its_directory() {
 
 #[test]
 fn a_request_beyond_the_memory_limit_is_refused_before_it_runs() {
-    let server = Server::start(&["--max-memory", "100M"]);
+    // pargcn on the ship hull is estimated at ~66 MiB, lpsp at ~49 MiB.
+    let server = Server::start(&["--max-memory", "60M"]);
     let reply = server.post_json(&shiphull_with("pargcn"));
     let (status, kind, detail) = problem(&reply);
     assert_eq!((status, kind.as_str()), (413, "memory-limit"), "{detail}");
     assert!(
-        detail.contains("100 MiB") && detail.contains("method lpsp needs about"),
+        detail.contains("60 MiB") && detail.contains("method lpsp needs about"),
         "{detail}"
     );
     // What it suggests fits.

@@ -39,7 +39,7 @@ pub struct BenchArgs {
     pub network: bool,
     /// Benchmark the HTTP service under load (requests/s, p50/p99 latency, overhead over the
     /// library call) on this case file instead.
-    #[arg(long)]
+    #[arg(long, visible_alias = "server")]
     pub load: Option<PathBuf>,
     /// Requests per measurement with --load.
     #[arg(long, default_value_t = 400)]
@@ -51,6 +51,11 @@ pub struct BenchArgs {
     /// The directory of the case files, for --soak.
     #[arg(long, default_value = "../shared/cases/real")]
     pub cases: PathBuf,
+    /// Only the lpsp pipeline and the first-solve comparison: skips the uniform and recd
+    /// rows, whose dense systems take most of the time from 100k points on, and above 200k
+    /// unknowns (the 1M row) every solver comparison but the two LUs.
+    #[arg(long)]
+    pub lpsp_only: bool,
 }
 
 /// One size's measurements, milliseconds.
@@ -69,17 +74,39 @@ pub struct SizeRow {
     pub fit: f64,
     pub total: f64,
     /// Median end-to-end times of the other methods (with post-processing, bicubic fit).
-    pub uniform_total: f64,
-    pub recd_total: f64,
+    /// (`None` with --lpsp-only.)
+    pub uniform_total: Option<f64>,
+    pub recd_total: Option<f64>,
     /// The first (lpsp) solve with each solver: time and relative residual ‖b − Mx‖/‖b‖.
     pub lu_ms: f64,
     pub lu_residual: f64,
     pub faer_lu_ms: f64,
     pub faer_lu_residual: f64,
-    pub bicgstab_ms: f64,
-    pub bicgstab_residual: f64,
+    /// (`None` with --lpsp-only above 200k unknowns.)
+    pub bicgstab_ms: Option<f64>,
+    pub bicgstab_residual: Option<f64>,
     /// The solver that `Solver::Auto` picks for this system.
     pub auto: String,
+    /// The post-processing solve (after the first lpsp solve), with what `Solver::Auto`
+    /// factors and with ILU(0)-BiCGSTAB started from the first solve's parameters: ms and
+    /// relative residual.
+    /// The first lpsp solve with ILU(0)-BiCGSTAB from the right-hand side.
+    #[serde(default)]
+    pub ilu_ms: Option<f64>,
+    #[serde(default)]
+    pub ilu_residual: Option<f64>,
+    /// A first solve on the radius graph's whole pattern (the network's and uniform
+    /// weights'): what Auto factors, and ILU(0)-BiCGSTAB.
+    #[serde(default)]
+    pub dense_factor_ms: Option<f64>,
+    #[serde(default)]
+    pub dense_ilu_ms: Option<f64>,
+    #[serde(default)]
+    pub post_factor_ms: f64,
+    #[serde(default)]
+    pub post_ilu_ms: Option<f64>,
+    #[serde(default)]
+    pub post_ilu_residual: Option<f64>,
     /// Peak resident memory of the child process after the lpsp runs, MiB.
     pub peak_mib: f64,
 }
@@ -112,7 +139,7 @@ fn residual(system: &ParameterSystem, cloud: &Cloud, weights: &Weights, x: &[[f6
 }
 
 /// Measures one size in this process.
-pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
+pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow, String> {
     let radius = crate::pipeline::scaled_radius(interior);
     let s = bezier_cloud(
         &CloudSpec {
@@ -135,8 +162,10 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         reps
     } else if interior <= 5_000 {
         (reps / 10).max(5)
-    } else {
+    } else if interior <= 200_000 {
         3
+    } else {
+        1
     };
     let time_method = |method: Method| -> Result<(Vec<crate::pipeline::Timings>, usize), String> {
         let opts = Options {
@@ -154,25 +183,21 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
     // The peak of the lpsp pipeline alone, before the denser uniform/recd systems run.
     let peak_lpsp = peak_mib();
     let pick = |f: fn(&crate::pipeline::Timings) -> f64| median(lpsp.iter().map(f).collect());
-    let uniform_total = median(
-        time_method(Method::Closed(WeightMethod::Uniform))?
-            .0
-            .iter()
-            .map(|t| t.total)
-            .collect(),
-    );
-    let recd_total = median(
-        time_method(Method::Closed(WeightMethod::Recd))?
-            .0
-            .iter()
-            .map(|t| t.total)
-            .collect(),
-    );
+    let total_of = |method: WeightMethod| -> Result<Option<f64>, String> {
+        if lpsp_only {
+            return Ok(None);
+        }
+        let (t, _) = time_method(Method::Closed(method))?;
+        Ok(Some(median(t.iter().map(|t| t.total).collect())))
+    };
+    let uniform_total = total_of(WeightMethod::Uniform)?;
+    let recd_total = total_of(WeightMethod::Recd)?;
 
     // The two solvers on the first lpsp system.
     let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
     let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);
-    let solver_reps = if interior <= 1_000 { reps } else { 3 };
+    let solver_reps = reps.min(if interior <= 1_000 { reps } else { 3 });
+    let compare = !(lpsp_only && interior > 200_000);
     let time_solver = |solver: Solver| -> Result<(f64, f64), String> {
         let mut times = Vec::new();
         let mut last = Vec::new();
@@ -189,11 +214,70 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
     };
     let (lu_ms, lu_residual) = time_solver(Solver::Lu)?;
     let (faer_lu_ms, faer_lu_residual) = time_solver(Solver::FaerLu)?;
-    let (bicgstab_ms, bicgstab_residual) = time_solver(Solver::Bicgstab)?;
-    let auto = if ParameterSystem::new(&cloud, &weights).prefers_mmatrix_lu() {
-        "M-LU"
+    let (bicgstab_ms, bicgstab_residual) = if !compare {
+        (None, None)
     } else {
-        "faer LU"
+        let (t, r) = time_solver(Solver::Bicgstab)?;
+        (Some(t), Some(r))
+    };
+    // The post-processing system at the first solve's parameters, warm start or not.
+    let first =
+        crate::geometry::solve_params(&cloud, &weights, Solver::Auto).map_err(|e| e.to_string())?;
+    let post = crate::geometry::postprocess::postprocess_weights(&cloud, &first)
+        .map_err(|e| e.to_string())?;
+    let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| first[i as usize]).collect();
+    let time_post = |solver: Solver| -> Result<(f64, f64), String> {
+        let mut times = Vec::new();
+        let mut last = Vec::new();
+        for _ in 0..solver_reps {
+            let t = Instant::now();
+            let system = ParameterSystem::new(&cloud, &post);
+            last = system
+                .solve(&cloud, &post, solver, Some(&guess))
+                .map_err(|e| e.to_string())?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let system = ParameterSystem::new(&cloud, &post);
+        Ok((median(times), residual(&system, &cloud, &post, &last)))
+    };
+    let (post_factor_ms, _) = time_post(Solver::Auto)?;
+    let (post_ilu_ms, post_ilu_residual) = if compare {
+        let (t, r) = time_post(Solver::Ilu)?;
+        (Some(t), Some(r))
+    } else {
+        (None, None)
+    };
+    let (ilu_ms, ilu_residual) = if compare {
+        let (t, r) = time_solver(Solver::Ilu)?;
+        (Some(t), Some(r))
+    } else {
+        (None, None)
+    };
+    // The network's pattern: every edge of the radius graph (uniform weights on it).
+    let dense = Weights::compute(WeightMethod::Uniform, &cloud, &graph);
+    let time_dense = |solver: Solver| -> Result<f64, String> {
+        let mut times = Vec::new();
+        for _ in 0..solver_reps {
+            let t = Instant::now();
+            ParameterSystem::new(&cloud, &dense)
+                .solve(&cloud, &dense, solver, None)
+                .map_err(|e| e.to_string())?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(median(times))
+    };
+    let (dense_factor_ms, dense_ilu_ms) = if compare {
+        (
+            Some(time_dense(Solver::Auto)?),
+            Some(time_dense(Solver::Ilu)?),
+        )
+    } else {
+        (None, None)
+    };
+    let auto = match ParameterSystem::new(&cloud, &weights).auto_choice() {
+        Solver::Lu => "M-LU",
+        Solver::Ilu => "ILU(0)-BiCGSTAB",
+        _ => "faer LU",
     };
     Ok(SizeRow {
         interior,
@@ -216,6 +300,13 @@ pub fn measure(interior: usize, reps: usize) -> Result<SizeRow, String> {
         bicgstab_ms,
         bicgstab_residual,
         auto: auto.into(),
+        ilu_ms,
+        ilu_residual,
+        dense_factor_ms,
+        dense_ilu_ms,
+        post_factor_ms,
+        post_ilu_ms,
+        post_ilu_residual,
         peak_mib: peak_lpsp,
     })
 }
@@ -253,7 +344,7 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
         return network_main(args);
     }
     if let Some(n) = args.one {
-        let row = measure(n, args.reps.unwrap_or(200))?;
+        let row = measure(n, args.reps.unwrap_or(200), args.lpsp_only)?;
         println!(
             "{}",
             serde_json::to_string(&row).map_err(|e| e.to_string())?
@@ -261,7 +352,11 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
         return Ok(());
     }
     let reps = args.reps.unwrap_or(200).to_string();
-    let rows: Vec<SizeRow> = in_children(&args.sizes, &["--reps", &reps])?;
+    let mut extra = vec!["--reps", reps.as_str()];
+    if args.lpsp_only {
+        extra.push("--lpsp-only");
+    }
+    let rows: Vec<SizeRow> = in_children(&args.sizes, &extra)?;
     if args.json {
         println!(
             "{}",
@@ -269,6 +364,10 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
         );
         return Ok(());
     }
+    let or_dash = |x: Option<f64>, precision: usize| {
+        x.map_or("–".to_string(), |x| format!("{x:.precision$}"))
+    };
+    let or_dash_e = |x: Option<f64>| x.map_or("–".to_string(), |x| format!("{x:.2e}"));
     println!(
         "lpsp + post-processing + bicubic Bézier, median ms per stage (synthetic d = 3 cloud, r = 0.2·√(200/n))"
     );
@@ -290,7 +389,7 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     );
     for r in &rows {
         println!(
-            "{:>8} {:>8} {:>9} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>10.3} {:>10.3} {:>10.3} {:>9.1}",
+            "{:>8} {:>8} {:>9} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>10.3} {:>10} {:>10} {:>9.1}",
             r.interior,
             r.points,
             r.edges,
@@ -301,8 +400,8 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
             r.postprocess,
             r.fit,
             r.total,
-            r.uniform_total,
-            r.recd_total,
+            or_dash(r.uniform_total, 3),
+            or_dash(r.recd_total, 3),
             r.peak_mib
         );
     }
@@ -313,15 +412,44 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     );
     for r in &rows {
         println!(
-            "{:>8} {:>10.3} {:>10.2e} {:>11.3} {:>11.2e} {:>12.3} {:>12.2e}  {}",
+            "{:>8} {:>10.3} {:>10.2e} {:>11.3} {:>11.2e} {:>12} {:>12}  {}",
             r.interior,
             r.lu_ms,
             r.lu_residual,
             r.faer_lu_ms,
             r.faer_lu_residual,
-            r.bicgstab_ms,
-            r.bicgstab_residual,
+            or_dash(r.bicgstab_ms, 3),
+            or_dash_e(r.bicgstab_residual),
             r.auto
+        );
+    }
+    println!("\npost-processing solve (started from the first solve's parameters), median ms");
+    println!(
+        "{:>8} {:>14} {:>14} {:>12}",
+        "n", "Auto factor", "ILU(0) BiCG", "ILU res"
+    );
+    for r in &rows {
+        println!(
+            "{:>8} {:>14.3} {:>14} {:>12}",
+            r.interior,
+            r.post_factor_ms,
+            or_dash(r.post_ilu_ms, 3),
+            or_dash_e(r.post_ilu_residual)
+        );
+    }
+    println!("\nfirst solve with ILU(0)-BiCGSTAB from the right-hand side, median ms");
+    println!(
+        "{:>8} {:>12} {:>12} {:>18} {:>18}",
+        "n", "lpsp ILU", "ILU res", "radius graph Auto", "radius graph ILU"
+    );
+    for r in &rows {
+        println!(
+            "{:>8} {:>12} {:>12} {:>18} {:>18}",
+            r.interior,
+            or_dash(r.ilu_ms, 3),
+            or_dash_e(r.ilu_residual),
+            or_dash(r.dense_factor_ms, 3),
+            or_dash(r.dense_ilu_ms, 3)
         );
     }
     Ok(())

@@ -19,7 +19,11 @@ pub struct NetworkRow {
     pub interior: usize,
     pub edges: usize,
     pub reps: usize,
-    pub forward: f64,
+    /// The frozen CPU forward ([`crate::model::frozen`]): the logits, what `pargcn` runs.
+    #[serde(default)]
+    pub frozen: f64,
+    /// burn's forward (inference device); absent above 20k points.
+    pub forward: Option<f64>,
     /// Forward + backward on the autodiff device; absent above 20k points.
     pub forward_backward: Option<f64>,
     /// `pargcn` + post-processing + bicubic Bézier, end to end.
@@ -28,6 +32,7 @@ pub struct NetworkRow {
     pub stage_weights: f64,
     pub stage_solve: f64,
     pub stage_post: f64,
+    /// Peak resident memory after the frozen forward and the pipeline, before burn's forward.
     pub peak_mib: f64,
 }
 
@@ -59,19 +64,75 @@ pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, Strin
     let device = Device::flex();
     let config = PargcnConfig::new();
     let model = config.init(&device).valid();
-    let lg = LineGraph::of(&cloud, &graph, &device);
-    let features = edge_features(&cloud.points, &lg.edges, &device);
-    sync(model.forward(&lg, features.clone()));
-    let forward = median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
-                on_network_threads(lg.len(), || sync(model.forward(&lg, features.clone())));
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect(),
-    );
 
+    let checkpoint = Checkpoint {
+        info: ModelInfo {
+            parameter_count: model.parameter_count(),
+            ..ModelInfo::for_directory(
+                std::path::Path::new("bench/0"),
+                None,
+                None,
+                &config,
+                radius,
+                Default::default(),
+                crate::model::pargcn::PRIOR_FLOOR,
+            )
+        },
+        model,
+        device,
+        source: None,
+        frozen: Default::default(),
+    };
+    let options = Options {
+        method: Method::Pargcn,
+        radius,
+        closest: false,
+        ..Options::default()
+    };
+    let mut runs: Vec<(f64, [f64; 3])> = (0..reps.min(5))
+        .map(|_| {
+            let t = Instant::now();
+            let stages = run_with(&cloud, &options, Some(&checkpoint))
+                .map(|o| [o.timings.weights, o.timings.solve, o.timings.postprocess])
+                .unwrap_or([f64::NAN; 3]);
+            (t.elapsed().as_secs_f64() * 1e3, stages)
+        })
+        .collect();
+    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (pipeline, [stage_weights, stage_solve, stage_post]) = runs[runs.len() / 2];
+    // The frozen forward alone (the edge features and the incidence built once).
+    let frozen = {
+        let edges = LineGraph::edges_of(&cloud, &graph);
+        let (incidence, _) = crate::model::line_graph::incidence(cloud.len(), &edges);
+        let features = crate::model::pargcn::edge_feature_rows(&cloud.points, &edges);
+        let model = checkpoint.frozen();
+        let once = || {
+            let t = Instant::now();
+            on_network_threads(edges.len(), || {
+                model.logits(&incidence, features.clone(), &|| false)
+            });
+            t.elapsed().as_secs_f64() * 1e3
+        };
+        once();
+        median((0..reps).map(|_| once()).collect())
+    };
+    // burn's forward and backward after the peak is read: above 20k points they would set it.
+    let peak = peak_mib();
+    let forward = (interior <= 20_000).then(|| {
+        let (model, device) = (&checkpoint.model, &checkpoint.device);
+        let lg = LineGraph::of(&cloud, &graph, device);
+        let features = edge_features(&cloud.points, &lg.edges, device);
+        sync(model.forward(&lg, features.clone()));
+        median(
+            (0..reps)
+                .map(|_| {
+                    let t = Instant::now();
+                    on_network_threads(lg.len(), || sync(model.forward(&lg, features.clone())));
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .collect(),
+        )
+    });
     let forward_backward = (interior <= 20_000).then(|| {
         let ad = Device::flex().autodiff();
         let trainable = config.init(&ad);
@@ -94,51 +155,18 @@ pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, Strin
         median((0..reps).map(|_| step()).collect())
     });
 
-    let checkpoint = Checkpoint {
-        info: ModelInfo {
-            parameter_count: model.parameter_count(),
-            ..ModelInfo::for_directory(
-                std::path::Path::new("bench/0"),
-                None,
-                None,
-                &config,
-                radius,
-                Default::default(),
-                crate::model::pargcn::PRIOR_FLOOR,
-            )
-        },
-        model,
-        device,
-        source: None,
-    };
-    let options = Options {
-        method: Method::Pargcn,
-        radius,
-        closest: false,
-        ..Options::default()
-    };
-    let mut runs: Vec<(f64, [f64; 3])> = (0..reps.min(5))
-        .map(|_| {
-            let t = Instant::now();
-            let stages = run_with(&cloud, &options, Some(&checkpoint))
-                .map(|o| [o.timings.weights, o.timings.solve, o.timings.postprocess])
-                .unwrap_or([f64::NAN; 3]);
-            (t.elapsed().as_secs_f64() * 1e3, stages)
-        })
-        .collect();
-    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (pipeline, [stage_weights, stage_solve, stage_post]) = runs[runs.len() / 2];
     Ok(NetworkRow {
         interior,
         edges: graph.edge_count(),
         reps,
+        frozen,
         forward,
         forward_backward,
         pipeline,
         stage_weights,
         stage_solve,
         stage_post,
-        peak_mib: peak_mib(),
+        peak_mib: peak,
     })
 }
 
@@ -148,11 +176,12 @@ pub fn print(rows: &[NetworkRow]) {
         "PARGCN network (d = 2, untrained), median ms (synthetic d = 2 cloud, r = 0.2·√(200/n))"
     );
     println!(
-        "{:>8} {:>9} {:>6} {:>11} {:>15} {:>14} {:>10} {:>10} {:>10} {:>9}",
+        "{:>8} {:>9} {:>6} {:>9} {:>11} {:>15} {:>14} {:>10} {:>10} {:>10} {:>9}",
         "n",
         "edges",
         "reps",
-        "forward",
+        "frozen",
+        "burn fwd",
         "fwd+backward",
         "pargcn e2e",
         "⤷ weights",
@@ -165,11 +194,12 @@ pub fn print(rows: &[NetworkRow]) {
             .forward_backward
             .map_or("-".to_string(), |x| format!("{x:.1}"));
         println!(
-            "{:>8} {:>9} {:>6} {:>11.1} {:>15} {:>14.1} {:>10.1} {:>10.1} {:>10.1} {:>9.1}",
+            "{:>8} {:>9} {:>6} {:>9.1} {:>11} {:>15} {:>14.1} {:>10.1} {:>10.1} {:>10.1} {:>9.1}",
             r.interior,
             r.edges,
             r.reps,
-            r.forward,
+            r.frozen,
+            r.forward.map_or("-".to_string(), |x| format!("{x:.1}")),
             fb,
             r.pipeline,
             r.stage_weights,

@@ -6,6 +6,7 @@ pub mod boundary_detection;
 pub mod boundary_polygon;
 pub mod cloud;
 pub mod delaunay;
+pub mod ilu;
 pub mod least_squares_plane;
 pub mod mmatrix_lu;
 pub mod postprocess;

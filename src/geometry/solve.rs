@@ -3,13 +3,16 @@
 //!
 //! The matrix M = I − Λ_II is non-symmetric, has unit diagonal and is weakly diagonally
 //! dominant by rows; it is nonsingular when every interior point reaches the boundary
-//! (checked before solving). Three solvers:
+//! (checked before solving). Four solvers:
 //!
 //! - **M-matrix LU** ([`super::mmatrix_lu`]): no pivoting, AMD ordering, a cheap symbolic
 //!   analysis.
 //! - **faer's sparse LU** (COLAMD ordering, partial pivoting, supernodal when it pays).
 //! - **BiCGSTAB** (van der Vorst 1992), matrix-free over the weight rows, the two
 //!   right-hand sides on two threads, for comparison and as the last resort.
+//! - **ILU(0)-BiCGSTAB** ([`super::ilu`]): BiCGSTAB right-preconditioned by the incomplete
+//!   LU on M's own pattern (unknowns numbered breadth-first), started from a guess when there
+//!   is one. No fill: its memory is M's.
 //!
 //! Both LUs keep their symbolic analysis in [`ParameterSystem`], so weights on the same graph
 //! (uniform, recd, the network's, every training step's) refactor numerically only, and both
@@ -28,9 +31,24 @@
 //!
 //! (6 nonzeros a row: LPSP and post-processing systems; 37: the radius graph of uniform,
 //! recd and network weights.) BiCGSTAB's iterations grow with the graph's diameter and there
-//! is no cheap preconditioner (the Jacobi one is the identity here), so a factorization wins
-//! everywhere. The M-matrix LU's cheap analysis wins on small and sparse systems, faer's
-//! supernodal kernels on large or denser ones: [`Solver::Auto`] follows this table.
+//! is no cheap diagonal preconditioner (the Jacobi one is the identity here). The M-matrix
+//! LU's cheap analysis wins on small and sparse systems, faer's supernodal kernels on large
+//! or denser ones. ILU(0) measured later, on a slower day of the same machine
+//! (`pargcn bench --lpsp-only --sizes 2000 20000`; the factor columns are what Auto ran):
+//!
+//! | n      | system                         | factor | ILU(0)-BiCGSTAB |
+//! |--------|--------------------------------|--------|-----------------|
+//! | 2,000  | post-processing, warm start    | 5.1    | 17.7            |
+//! | 20,000 | post-processing, warm start    | 143    | 326             |
+//! | 2,000  | radius graph (37/row), cold    | 34     | 35              |
+//! | 20,000 | radius graph (37/row), cold    | 572    | 614             |
+//! | 100,000| network weights, in `pargcn`   | 13,354 (6.3 GB peak) | 9,250 (3.3 GB peak) |
+//!
+//! The warm start does not make up for ILU(0) on the sparse systems (the residual must
+//! still fall by ten orders of magnitude), so post-processing keeps factoring; on the
+//! radius graph's pattern the LU's fill costs what the iterations cost at 20k and more time
+//! and twice the memory at 100k. [`Solver::Auto`] follows these tables
+//! ([`ParameterSystem::auto_choice`]).
 
 use super::cloud::{Cloud, Role};
 use super::mmatrix_lu::{MLu, SymbolicMLu};
@@ -50,6 +68,10 @@ pub const AUTO_MLU_SMALL: usize = 5_000;
 /// ... and up to this many when rows are sparse (at most [`AUTO_MLU_SPARSE_ROW`] nonzeros).
 pub const AUTO_MLU_SPARSE: usize = 50_000;
 pub const AUTO_MLU_SPARSE_ROW: f64 = 12.0;
+/// From this many unknowns, systems denser than [`AUTO_MLU_SPARSE_ROW`] (the radius graph's
+/// whole pattern) take ILU(0)-BiCGSTAB: its cost grows with the nonzeros, an LU's with the
+/// fill, which the radius graph's 25–40 neighbours make large.
+pub const AUTO_ILU_DENSE: usize = 50_000;
 
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,6 +85,10 @@ pub enum Solver {
     FaerLu,
     /// BiCGSTAB.
     Bicgstab,
+    /// BiCGSTAB preconditioned by ILU(0) ([`super::ilu`]), started from the guess (the
+    /// post-processing solve starts from the first solve's answer); a factorization when the
+    /// incomplete one fails.
+    Ilu,
 }
 
 /// The pattern of M = I − Λ_II for one weight pattern (offsets/targets of a [`Weights`]),
@@ -170,8 +196,26 @@ impl ParameterSystem {
 
     /// Whether [`Solver::Auto`] picks the M-matrix LU for this pattern (module docs).
     pub fn prefers_mmatrix_lu(&self) -> bool {
-        let per_row = self.symbolic.row_idx().len() as f64 / self.n.max(1) as f64;
-        self.n <= AUTO_MLU_SMALL || (self.n <= AUTO_MLU_SPARSE && per_row <= AUTO_MLU_SPARSE_ROW)
+        self.n <= AUTO_MLU_SMALL
+            || (self.n <= AUTO_MLU_SPARSE && self.per_row() <= AUTO_MLU_SPARSE_ROW)
+    }
+
+    /// Nonzeros of M per row.
+    fn per_row(&self) -> f64 {
+        self.symbolic.row_idx().len() as f64 / self.n.max(1) as f64
+    }
+
+    /// The solver [`Solver::Auto`] runs on this pattern (module docs): the M-matrix LU on
+    /// small or sparse-and-medium systems, ILU(0)-BiCGSTAB on the radius graph's whole
+    /// pattern from [`AUTO_ILU_DENSE`] unknowns, faer's LU otherwise.
+    pub fn auto_choice(&self) -> Solver {
+        if self.n >= AUTO_ILU_DENSE && self.per_row() > AUTO_MLU_SPARSE_ROW {
+            Solver::Ilu
+        } else if self.prefers_mmatrix_lu() {
+            Solver::Lu
+        } else {
+            Solver::FaerLu
+        }
     }
 
     /// The number of unknowns n.
@@ -245,9 +289,12 @@ impl ParameterSystem {
         let _ = match solver {
             Solver::Lu => self.symbolic_mlu().map(drop),
             Solver::FaerLu => self.symbolic_faer().map(drop),
-            Solver::Auto if self.prefers_mmatrix_lu() => self.symbolic_mlu().map(drop),
-            Solver::Auto => self.symbolic_faer().map(drop),
-            Solver::Bicgstab => Ok(()),
+            Solver::Auto => match self.auto_choice() {
+                Solver::Lu => self.symbolic_mlu().map(drop),
+                Solver::FaerLu => self.symbolic_faer().map(drop),
+                _ => Ok(()),
+            },
+            Solver::Bicgstab | Solver::Ilu => Ok(()),
         };
     }
 
@@ -285,11 +332,15 @@ impl ParameterSystem {
             Solver::Lu => self.factor(weights)?.solve(&b),
             Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
+            Solver::Ilu => match self.ilu_bicgstab(weights, &b, guess) {
+                Some(x) => x,
+                None => return self.solve(cloud, weights, Solver::FaerLu, guess),
+            },
             Solver::Auto => {
-                let f = if self.prefers_mmatrix_lu() {
-                    self.factor(weights)
-                } else {
-                    self.factor_faer(weights)
+                let f = match self.auto_choice() {
+                    Solver::Ilu => return self.solve(cloud, weights, Solver::Ilu, guess),
+                    Solver::Lu => self.factor(weights),
+                    _ => self.factor_faer(weights),
                 };
                 match f {
                     Ok(f) => f.solve(&b),
@@ -345,6 +396,7 @@ impl ParameterSystem {
             };
             bicgstab(
                 |x, y| self.apply(weights, x, y),
+                |r, z| z.copy_from_slice(r),
                 &rhs,
                 x0,
                 BICGSTAB_TOLERANCE,
@@ -360,6 +412,48 @@ impl ParameterSystem {
         Ok(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
     }
 }
+
+impl ParameterSystem {
+    /// ILU(0)-preconditioned BiCGSTAB from `guess` (else from the right-hand side), the two
+    /// columns side by side; `None` when ILU(0) or the iteration fails.
+    fn ilu_bicgstab(
+        &self,
+        weights: &Weights,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Option<Mat<f64>> {
+        let n = self.n;
+        let ilu = super::ilu::Ilu0::new(weights, &self.slot, n)?;
+        let column = |c: usize| -> Option<Vec<f64>> {
+            let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
+            let x0: Vec<f64> = match guess {
+                Some(g) => g.iter().map(|u| u[c]).collect(),
+                None => rhs.clone(),
+            };
+            bicgstab(
+                |x, y| ilu.apply(x, y),
+                |r, z| ilu.precondition(r, z),
+                &ilu.to_rows(&rhs),
+                ilu.to_rows(&x0),
+                BICGSTAB_TOLERANCE,
+                ILU_ITERATIONS,
+            )
+            .ok()
+            .map(|x| ilu.from_rows(&x))
+        };
+        let (u, v) = if n < super::PARALLEL_ROWS {
+            (column(0), column(1))
+        } else {
+            rayon::join(|| column(0), || column(1))
+        };
+        let (u, v) = (u?, v?);
+        Some(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
+    }
+}
+
+/// The most iterations of the ILU(0)-preconditioned BiCGSTAB before it gives up for a
+/// factorization.
+pub const ILU_ITERATIONS: usize = 2_000;
 
 /// An LU factorization of M, for forward and transposed (adjoint) solves.
 pub enum Factorization {
@@ -407,10 +501,12 @@ fn by_columns(b: &Mat<f64>, f: impl Fn(&mut [f64], &mut Vec<f64>)) -> Mat<f64> {
     out
 }
 
-/// Unpreconditioned BiCGSTAB for A x = b with A given as `apply(x, y)`: y = A x.
-/// Stops at ‖r‖ ≤ tol·‖b‖; restarts once from the current iterate on breakdown.
+/// BiCGSTAB for A x = b with A given as `apply(x, y)`: y = A x, right-preconditioned by
+/// `precondition(r, z)`: z ≈ A⁻¹ r (a copy for none). Stops at ‖r‖ ≤ tol·‖b‖; restarts from
+/// the current iterate on breakdown, at most five times.
 fn bicgstab(
     apply: impl Fn(&[f64], &mut [f64]),
+    precondition: impl Fn(&[f64], &mut [f64]),
     b: &[f64],
     mut x: Vec<f64>,
     tol: f64,
@@ -427,6 +523,8 @@ fn bicgstab(
     let mut p = vec![0.0; n];
     let mut s = vec![0.0; n];
     let mut t = vec![0.0; n];
+    let mut p_hat = vec![0.0; n];
+    let mut s_hat = vec![0.0; n];
     let mut iters = 0;
     let mut restarts = 0;
     'restart: loop {
@@ -463,22 +561,24 @@ fn bicgstab(
             for k in 0..n {
                 p[k] = r[k] + beta * (p[k] - omega * v[k]);
             }
-            apply(&p, &mut v);
+            precondition(&p, &mut p_hat);
+            apply(&p_hat, &mut v);
             alpha = rho / dot(&r_hat, &v);
             for k in 0..n {
                 s[k] = r[k] - alpha * v[k];
             }
             if dot(&s, &s).sqrt() <= tol * bnorm {
                 for k in 0..n {
-                    x[k] += alpha * p[k];
+                    x[k] += alpha * p_hat[k];
                 }
                 return Ok(x);
             }
-            apply(&s, &mut t);
+            precondition(&s, &mut s_hat);
+            apply(&s_hat, &mut t);
             let tt = dot(&t, &t);
             omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
             for k in 0..n {
-                x[k] += alpha * p[k] + omega * s[k];
+                x[k] += alpha * p_hat[k] + omega * s_hat[k];
                 r[k] = s[k] - omega * t[k];
             }
         }

@@ -55,7 +55,7 @@ impl ChebConvConfig {
 }
 
 /// T_k(0): 1, 0, −1, 0, 1, … (the part of T_k(L̂)X that is X itself).
-fn chebyshev_at_zero(k: usize) -> f32 {
+pub(super) fn chebyshev_at_zero(k: usize) -> f32 {
     match k % 4 {
         0 => 1.0,
         2 => -1.0,

@@ -183,6 +183,16 @@ pub struct Checkpoint {
     pub device: Device,
     /// The directory it was loaded from (`None`: compiled into the binary, or built in memory).
     pub source: Option<PathBuf>,
+    /// `model` frozen for CPU inference, made on first use ([`Checkpoint::frozen`]).
+    pub frozen: std::sync::OnceLock<std::sync::Arc<super::frozen::Frozen>>,
+}
+
+impl Checkpoint {
+    /// The model frozen for CPU inference ([`super::frozen`]), made once.
+    pub fn frozen(&self) -> &super::frozen::Frozen {
+        self.frozen
+            .get_or_init(|| std::sync::Arc::new(super::frozen::Frozen::new(&self.model)))
+    }
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -285,6 +295,7 @@ pub fn from_parts(
         model: model.valid(),
         device: device.clone(),
         source: None,
+        frozen: Default::default(),
     })
 }
 

@@ -2,8 +2,9 @@
 //! the graph's edge order, through the one `Pargcn::forward` that training uses too.
 
 use super::checkpoint::Checkpoint;
-use super::line_graph::LineGraph;
-use super::pargcn::edge_features;
+use super::line_graph::{LineGraph, incidence};
+use super::line_graph_ops::runs_natively;
+use super::pargcn::{edge_feature_rows, edge_features};
 use crate::geometry::{Cloud, RadiusGraph, Weights};
 use burn::tensor::{Tensor, TensorData};
 
@@ -16,6 +17,20 @@ pub fn network_weights(checkpoint: &Checkpoint, cloud: &Cloud, graph: &RadiusGra
 
 /// [`network_weights`], giving up (`None`) when `stop` says so between two layers.
 pub fn network_weights_until(
+    checkpoint: &Checkpoint,
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<Weights> {
+    let device = &checkpoint.device;
+    if runs_natively(device) {
+        return frozen_weights_until(checkpoint, cloud, graph, stop);
+    }
+    burn_weights_until(checkpoint, cloud, graph, stop)
+}
+
+/// [`network_weights_until`] through burn's forward (the training graph), on any backend.
+pub fn burn_weights_until(
     checkpoint: &Checkpoint,
     cloud: &Cloud,
     graph: &RadiusGraph,
@@ -43,6 +58,56 @@ pub fn network_weights_until(
     #[cfg(feature = "allocator")]
     crate::allocator::release_cached();
     weights
+}
+
+/// [`network_weights_until`] through the frozen CPU forward of [`super::frozen`].
+pub fn frozen_weights_until(
+    checkpoint: &Checkpoint,
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<Weights> {
+    let edges = LineGraph::edges_of(cloud, graph);
+    let (incidence, _) = incidence(cloud.len(), &edges);
+    let features = edge_feature_rows(&cloud.points, &edges);
+    let frozen = checkpoint.frozen();
+    let logits = on_network_threads(edges.len(), || frozen.logits(&incidence, features, stop));
+    drop(incidence);
+    let mut logits = logits?;
+    let prior = checkpoint
+        .info
+        .prior
+        .logits(cloud, graph, checkpoint.info.prior_floor);
+    if let Some(prior) = prior {
+        logits.iter_mut().zip(prior).for_each(|(l, p)| *l += p);
+    }
+    let lambda = segment_softmax(&logits, &edges, cloud.len());
+    #[cfg(feature = "allocator")]
+    crate::allocator::release_cached();
+    Some(Weights::on_graph(graph, lambda))
+}
+
+/// Softmax of `logits` over the edges sharing a tail (each interior point's outgoing edges),
+/// the segment maximum subtracted: [`super::pargcn::segment_softmax`] on the host.
+fn segment_softmax(logits: &[f32], edges: &[(u32, u32)], points: usize) -> Vec<f64> {
+    let mut max = vec![f32::NEG_INFINITY; points];
+    for (&l, &(i, _)) in logits.iter().zip(edges) {
+        let m = &mut max[i as usize];
+        *m = m.max(l);
+    }
+    let exp: Vec<f64> = logits
+        .iter()
+        .zip(edges)
+        .map(|(&l, &(i, _))| f64::from(l - max[i as usize]).exp())
+        .collect();
+    let mut sum = vec![0f64; points];
+    for (&x, &(i, _)) in exp.iter().zip(edges) {
+        sum[i as usize] += x;
+    }
+    exp.iter()
+        .zip(edges)
+        .map(|(&x, &(i, _))| x / sum[i as usize])
+        .collect()
 }
 
 /// The network's f32 weights as the f64 values the geometry and the loss work in.

@@ -45,49 +45,37 @@ pub struct LineGraph {
 impl LineGraph {
     /// The line graph of the directed edges `edges` = (i, j) over `points` points.
     pub fn new(points: usize, edges: Vec<(u32, u32)>, device: &Device) -> LineGraph {
-        let mut outdeg = vec![0u32; points];
-        let mut indeg = vec![0u32; points];
-        for &(i, j) in &edges {
-            outdeg[i as usize] += 1;
-            indeg[j as usize] += 1;
-        }
-        let scale: Vec<f32> = edges
-            .iter()
-            .map(|&(i, j)| {
-                let d = outdeg[j as usize] + indeg[i as usize];
-                if d == 0 { 0.0 } else { 1.0 / (d as f32).sqrt() }
-            })
-            .collect();
+        let (incidence, relabeled) = incidence(points, &edges);
         let e = edges.len();
-        let label = breadth_first_labels(points, &edges);
-        let relabeled: Vec<(u32, u32)> = edges
-            .iter()
-            .map(|&(i, j)| (label[i as usize], label[j as usize]))
-            .collect();
-        let incidence = Arc::new(Incidence::new(points, &relabeled, scale.clone()));
         let src: Vec<i64> = relabeled.iter().map(|&(i, _)| i as i64).collect();
         let dst: Vec<i64> = relabeled.iter().map(|&(_, j)| j as i64).collect();
+        let scale = incidence.scale().to_vec();
         LineGraph {
             points,
             src: Tensor::from_data(TensorData::new(src, [e]), device),
             dst: Tensor::from_data(TensorData::new(dst, [e]), device),
             deg_inv_sqrt: Tensor::from_data(TensorData::new(scale, [e, 1]), device),
             edges,
-            incidence,
+            incidence: Arc::new(incidence),
             native: runs_natively(device),
         }
+    }
+
+    /// The directed edges (interior point, neighbour) of a radius graph in the graph's edge
+    /// order, global point indices: the line graph's vertices.
+    pub fn edges_of(cloud: &Cloud, graph: &RadiusGraph) -> Vec<(u32, u32)> {
+        cloud
+            .interior
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &i)| graph.neighbours(k).iter().map(move |&j| (i, j)))
+            .collect()
     }
 
     /// The line graph of a radius graph: edges (interior point, neighbour) in the graph's
     /// edge order, so that the network's output is indexed like [`RadiusGraph::targets`].
     pub fn of(cloud: &Cloud, graph: &RadiusGraph, device: &Device) -> LineGraph {
-        let edges = cloud
-            .interior
-            .iter()
-            .enumerate()
-            .flat_map(|(k, &i)| graph.neighbours(k).iter().map(move |&j| (i, j)))
-            .collect();
-        LineGraph::new(cloud.len(), edges, device)
+        LineGraph::new(cloud.len(), LineGraph::edges_of(cloud, graph), device)
     }
 
     /// The number of line-graph vertices |E|.
@@ -147,6 +135,31 @@ impl LineGraph {
     pub fn laplacian(&self, x: Tensor<2>) -> Tensor<2> {
         self.gather(self.scatter(x)).neg()
     }
+}
+
+/// The incidence of the line graph of `edges` over `points` points with its normalization
+/// d_e = (outdeg(j) + indeg(i))^-½ (0 for a vertex of degree 0), the points numbered
+/// breadth-first; also the relabeled edges.
+pub fn incidence(points: usize, edges: &[(u32, u32)]) -> (Incidence, Vec<(u32, u32)>) {
+    let mut outdeg = vec![0u32; points];
+    let mut indeg = vec![0u32; points];
+    for &(i, j) in edges {
+        outdeg[i as usize] += 1;
+        indeg[j as usize] += 1;
+    }
+    let scale: Vec<f32> = edges
+        .iter()
+        .map(|&(i, j)| {
+            let d = outdeg[j as usize] + indeg[i as usize];
+            if d == 0 { 0.0 } else { 1.0 / (d as f32).sqrt() }
+        })
+        .collect();
+    let label = breadth_first_labels(points, edges);
+    let relabeled: Vec<(u32, u32)> = edges
+        .iter()
+        .map(|&(i, j)| (label[i as usize], label[j as usize]))
+        .collect();
+    (Incidence::new(points, &relabeled, scale), relabeled)
 }
 
 /// A breadth-first numbering of the points over the (undirected) edges: neighbours get nearby

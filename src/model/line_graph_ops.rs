@@ -143,14 +143,18 @@ impl Incidence {
         let o = self.oriented(swap);
         let mut out = vec![0f32; self.tail.len() * f];
         par_rows(&mut out, f, |e, row| {
-            let d = self.scale[e];
-            let p = o.head[e] as usize * f;
-            let q = (m + o.tail[e] as usize) * f;
-            for ((y, a), b) in row.iter_mut().zip(&c[p..p + f]).zip(&c[q..q + f]) {
-                *y = d * (a + b);
-            }
+            gather_row(&o, m, &self.scale, c, f, e, row)
         });
         out
+    }
+
+    /// Adds G C to rows `first..first + out.len() / f` of an [E, F] signal (`out` holds
+    /// those rows): the inference forward's gather, fused with the term it adds to.
+    pub fn gather_add(&self, c: &[f32], f: usize, first: usize, out: &mut [f32]) {
+        let o = self.oriented(false);
+        for (i, row) in out.chunks_mut(f).enumerate() {
+            gather_row(&o, self.points, &self.scale, c, f, first + i, row);
+        }
     }
 
     /// O = −S∘G: [2m, F] → [2m, F], never holding the [E, F] signal in between.
@@ -177,6 +181,11 @@ impl Incidence {
         out
     }
 
+    /// d_e of each edge.
+    pub fn scale(&self) -> &[f32] {
+        &self.scale
+    }
+
     /// The number of points m.
     pub fn points(&self) -> usize {
         self.points
@@ -188,6 +197,26 @@ impl Incidence {
     }
 }
 
+/// Row e of G C added to `row`: d_e (C[head(e)] + C[m + tail(e)]).
+#[inline(always)]
+fn gather_row(
+    o: &Oriented,
+    m: usize,
+    scale: &[f32],
+    c: &[f32],
+    f: usize,
+    e: usize,
+    row: &mut [f32],
+) {
+    let d = scale[e];
+    let p = o.head[e] as usize * f;
+    let q = (m + o.tail[e] as usize) * f;
+    for ((y, a), b) in row.iter_mut().zip(&c[p..p + f]).zip(&c[q..q + f]) {
+        *y += d * (a + b);
+    }
+}
+
+#[inline(always)]
 fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += a * x;

@@ -5,6 +5,7 @@
 
 pub mod cheb_conv;
 pub mod checkpoint;
+pub mod frozen;
 pub mod inference;
 pub mod line_graph;
 pub mod line_graph_ops;

@@ -294,10 +294,16 @@ pub fn segment_softmax(logits: Tensor<1>, graph: &LineGraph) -> Tensor<1> {
 /// # Shapes
 /// - output: [E, 6]
 pub fn edge_features(points: &[[f64; 3]], edges: &[(u32, u32)], device: &Device) -> Tensor<2> {
+    let data = edge_feature_rows(points, edges);
+    Tensor::from_data(TensorData::new(data, [edges.len(), 6]), device)
+}
+
+/// [`edge_features`] on the host: E rows of 6, row-major.
+pub fn edge_feature_rows(points: &[[f64; 3]], edges: &[(u32, u32)]) -> Vec<f32> {
     let mut data = Vec::with_capacity(edges.len() * 6);
     for &(i, j) in edges {
         let (p, q) = (points[i as usize], points[j as usize]);
         data.extend([p[0], p[1], p[2], p[0] - q[0], p[1] - q[1], p[2] - q[2]].map(|x| x as f32));
     }
-    Tensor::from_data(TensorData::new(data, [edges.len(), 6]), device)
+    data
 }

@@ -11,8 +11,8 @@
 //! |---|---|
 //! | anything | 48 MiB + 1 KiB·m (the request, the cloud, the answer) |
 //! | lpsp, and every post-processing | 40 B·E + 1.5 KiB·m up to 50k unknowns (M-matrix LU), 6.5 KiB·m above (faer's supernodal LU) |
-//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m |
-//! | pargcn: the network | 4 KiB·E up to 1M edges (its blocks and the allocator's parked ones), then 0.45 KiB per further edge |
+//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m (an LU's fill) below 50k unknowns, 60 B·E + 1.5 KiB·m from there (ILU(0)-BiCGSTAB: M and its incomplete factors) |
+//! | pargcn: the network | 800 B·E (the frozen forward of `model::frozen`: two [E, 64] f32 blocks and per-edge vectors) |
 //! | a fit | 16 B·(d+1)²·m + 16 B·K² for K control points |
 
 use super::run::Method;
@@ -111,18 +111,19 @@ pub fn estimate(
                 6.5 * KIB * n
             }
     };
+    // The radius graph's whole pattern: an LU's fill, or ILU(0)'s copy of M from
+    // AUTO_ILU_DENSE unknowns (what Solver::Auto runs there).
+    let dense_solve = if interior >= crate::geometry::solve::AUTO_ILU_DENSE {
+        60.0 * e + 1.5 * KIB * n
+    } else {
+        300.0 * e + 8.0 * KIB * n
+    };
     let base = 48.0 * MIB + KIB * m;
     let weights_and_solve = match method {
         Method::Closed(WeightMethod::Lpsp) => sparse_solve(e),
-        Method::Closed(_) => 300.0 * e + 8.0 * KIB * n,
-        Method::Pargcn => {
-            let network = if e <= 1e6 {
-                4.0 * KIB * e
-            } else {
-                4.0 * KIB * 1e6 + 0.45 * KIB * (e - 1e6)
-            };
-            network + 300.0 * e + 8.0 * KIB * n
-        }
+        Method::Closed(_) => dense_solve,
+        // The frozen forward's two [E, 64] f32 blocks and its per-edge vectors.
+        Method::Pargcn => 800.0 * e + dense_solve,
     };
     // Post-processing runs after the first system is freed: the larger of the two counts.
     let post = sparse_solve(6.0 * n);
@@ -200,9 +201,9 @@ mod tests {
         for (method, m, n, e, peak) in [
             (lpsp, 2_184, 2_000, 73_774, 10.0),
             (lpsp, 101_272, 100_000, 3_738_689, 616.0),
-            (Method::Pargcn, 2_184, 2_000, 82_266, 340.0),
-            (Method::Pargcn, 20_572, 20_000, 831_771, 3_123.0),
-            (Method::Pargcn, 101_272, 100_000, 4_182_792, 5_517.0),
+            (Method::Pargcn, 2_184, 2_000, 82_266, 77.0),
+            (Method::Pargcn, 20_572, 20_000, 831_771, 951.0),
+            (Method::Pargcn, 101_272, 100_000, 4_182_792, 3_334.0),
         ] {
             let est = estimate(method, m, n, e, Some(&fit)) as f64 / MIB;
             assert!(
