@@ -87,9 +87,6 @@ pub struct SizeRow {
     pub bicgstab_residual: Option<f64>,
     /// The solver that `Solver::Auto` picks for this system.
     pub auto: String,
-    /// The post-processing solve (after the first lpsp solve), with what `Solver::Auto`
-    /// factors and with ILU(0)-BiCGSTAB started from the first solve's parameters: ms and
-    /// relative residual.
     /// The first lpsp solve with ILU(0)-BiCGSTAB from the right-hand side.
     #[serde(default)]
     pub ilu_ms: Option<f64>,
@@ -101,6 +98,9 @@ pub struct SizeRow {
     pub dense_factor_ms: Option<f64>,
     #[serde(default)]
     pub dense_ilu_ms: Option<f64>,
+    /// The post-processing solve (after the first lpsp solve), with what `Solver::Auto`
+    /// factors and with ILU(0)-BiCGSTAB started from the first solve's parameters: ms and
+    /// relative residual.
     #[serde(default)]
     pub post_factor_ms: f64,
     #[serde(default)]
@@ -198,82 +198,42 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
     let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);
     let solver_reps = reps.min(if interior <= 1_000 { reps } else { 3 });
     let compare = !(lpsp_only && interior > 200_000);
-    let time_solver = |solver: Solver| -> Result<(f64, f64), String> {
-        let mut times = Vec::new();
-        let mut last = Vec::new();
-        for _ in 0..solver_reps {
-            let t = Instant::now();
-            let system = ParameterSystem::new(&cloud, &weights);
-            last = system
-                .solve(&cloud, &weights, solver, None)
-                .map_err(|e| e.to_string())?;
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        let system = ParameterSystem::new(&cloud, &weights);
-        Ok((median(times), residual(&system, &cloud, &weights, &last)))
+    // One solve of the system of `w` with `solver` from `guess`, timed (system set-up
+    // included): the median ms and the relative residual of the last answer.
+    let time_solve =
+        |w: &Weights, solver: Solver, guess: Option<&[[f64; 2]]>| -> Result<(f64, f64), String> {
+            let mut times = Vec::new();
+            let mut last = Vec::new();
+            for _ in 0..solver_reps {
+                let t = Instant::now();
+                let system = ParameterSystem::new(&cloud, w);
+                last = system
+                    .solve(&cloud, w, solver, guess)
+                    .map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            let system = ParameterSystem::new(&cloud, w);
+            Ok((median(times), residual(&system, &cloud, w, &last)))
+        };
+    let (lu_ms, lu_residual) = time_solve(&weights, Solver::Lu, None)?;
+    let (faer_lu_ms, faer_lu_residual) = time_solve(&weights, Solver::FaerLu, None)?;
+    let compared = |solver: Solver, w: &Weights, guess: Option<&[[f64; 2]]>| {
+        compare.then(|| time_solve(w, solver, guess)).transpose()
     };
-    let (lu_ms, lu_residual) = time_solver(Solver::Lu)?;
-    let (faer_lu_ms, faer_lu_residual) = time_solver(Solver::FaerLu)?;
-    let (bicgstab_ms, bicgstab_residual) = if !compare {
-        (None, None)
-    } else {
-        let (t, r) = time_solver(Solver::Bicgstab)?;
-        (Some(t), Some(r))
-    };
+    let bicgstab = compared(Solver::Bicgstab, &weights, None)?;
+    let ilu = compared(Solver::Ilu, &weights, None)?;
     // The post-processing system at the first solve's parameters, warm start or not.
     let first =
         crate::geometry::solve_params(&cloud, &weights, Solver::Auto).map_err(|e| e.to_string())?;
     let post = crate::geometry::postprocess::postprocess_weights(&cloud, &first)
         .map_err(|e| e.to_string())?;
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| first[i as usize]).collect();
-    let time_post = |solver: Solver| -> Result<(f64, f64), String> {
-        let mut times = Vec::new();
-        let mut last = Vec::new();
-        for _ in 0..solver_reps {
-            let t = Instant::now();
-            let system = ParameterSystem::new(&cloud, &post);
-            last = system
-                .solve(&cloud, &post, solver, Some(&guess))
-                .map_err(|e| e.to_string())?;
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        let system = ParameterSystem::new(&cloud, &post);
-        Ok((median(times), residual(&system, &cloud, &post, &last)))
-    };
-    let (post_factor_ms, _) = time_post(Solver::Auto)?;
-    let (post_ilu_ms, post_ilu_residual) = if compare {
-        let (t, r) = time_post(Solver::Ilu)?;
-        (Some(t), Some(r))
-    } else {
-        (None, None)
-    };
-    let (ilu_ms, ilu_residual) = if compare {
-        let (t, r) = time_solver(Solver::Ilu)?;
-        (Some(t), Some(r))
-    } else {
-        (None, None)
-    };
+    let (post_factor_ms, _) = time_solve(&post, Solver::Auto, Some(&guess))?;
+    let post_ilu = compared(Solver::Ilu, &post, Some(&guess))?;
     // The network's pattern: every edge of the radius graph (uniform weights on it).
     let dense = Weights::compute(WeightMethod::Uniform, &cloud, &graph);
-    let time_dense = |solver: Solver| -> Result<f64, String> {
-        let mut times = Vec::new();
-        for _ in 0..solver_reps {
-            let t = Instant::now();
-            ParameterSystem::new(&cloud, &dense)
-                .solve(&cloud, &dense, solver, None)
-                .map_err(|e| e.to_string())?;
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        Ok(median(times))
-    };
-    let (dense_factor_ms, dense_ilu_ms) = if compare {
-        (
-            Some(time_dense(Solver::Auto)?),
-            Some(time_dense(Solver::Ilu)?),
-        )
-    } else {
-        (None, None)
-    };
+    let dense_factor = compared(Solver::Auto, &dense, None)?;
+    let dense_ilu = compared(Solver::Ilu, &dense, None)?;
     let auto = match ParameterSystem::new(&cloud, &weights).auto_choice() {
         Solver::Lu => "M-LU",
         Solver::Ilu => "ILU(0)-BiCGSTAB",
@@ -297,16 +257,16 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
         lu_residual,
         faer_lu_ms,
         faer_lu_residual,
-        bicgstab_ms,
-        bicgstab_residual,
+        bicgstab_ms: bicgstab.map(|b| b.0),
+        bicgstab_residual: bicgstab.map(|b| b.1),
         auto: auto.into(),
-        ilu_ms,
-        ilu_residual,
-        dense_factor_ms,
-        dense_ilu_ms,
+        ilu_ms: ilu.map(|i| i.0),
+        ilu_residual: ilu.map(|i| i.1),
+        dense_factor_ms: dense_factor.map(|d| d.0),
+        dense_ilu_ms: dense_ilu.map(|d| d.0),
         post_factor_ms,
-        post_ilu_ms,
-        post_ilu_residual,
+        post_ilu_ms: post_ilu.map(|p| p.0),
+        post_ilu_residual: post_ilu.map(|p| p.1),
         peak_mib: peak_lpsp,
     })
 }

@@ -332,18 +332,15 @@ impl ParameterSystem {
             Solver::Lu => self.factor(weights)?.solve(&b),
             Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
-            Solver::Ilu => match self.ilu_bicgstab(weights, &b, guess) {
-                Some(x) => x,
-                None => return self.solve(cloud, weights, Solver::FaerLu, guess),
-            },
+            Solver::Ilu => self.ilu_or_factor(weights, &b, guess)?,
             Solver::Auto => {
                 let f = match self.auto_choice() {
-                    Solver::Ilu => return self.solve(cloud, weights, Solver::Ilu, guess),
-                    Solver::Lu => self.factor(weights),
-                    _ => self.factor_faer(weights),
+                    Solver::Ilu => Ok(self.ilu_or_factor(weights, &b, guess)?),
+                    Solver::Lu => self.factor(weights).map(|f| f.solve(&b)),
+                    _ => self.factor_faer(weights).map(|f| f.solve(&b)),
                 };
                 match f {
-                    Ok(f) => f.solve(&b),
+                    Ok(x) => x,
                     Err(_) => self.bicgstab(weights, &b, guess)?,
                 }
             }
@@ -388,12 +385,7 @@ impl ParameterSystem {
         guess: Option<&[[f64; 2]]>,
     ) -> Result<Mat<f64>> {
         let n = self.n;
-        let column = |c: usize| -> Result<Vec<f64>> {
-            let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
-            let x0: Vec<f64> = match guess {
-                Some(g) => g.iter().map(|u| u[c]).collect(),
-                None => rhs.clone(),
-            };
+        self.by_columns_iterated(b, guess, |rhs, x0| {
             bicgstab(
                 |x, y| self.apply(weights, x, y),
                 |r, z| z.copy_from_slice(r),
@@ -402,18 +394,9 @@ impl ParameterSystem {
                 BICGSTAB_TOLERANCE,
                 20 * n.max(50),
             )
-        };
-        let (u, v) = if n < super::PARALLEL_ROWS {
-            (column(0), column(1))
-        } else {
-            rayon::join(|| column(0), || column(1))
-        };
-        let (u, v) = (u?, v?);
-        Ok(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
+        })
     }
-}
 
-impl ParameterSystem {
     /// ILU(0)-preconditioned BiCGSTAB from `guess` (else from the right-hand side), the two
     /// columns side by side; `None` when ILU(0) or the iteration fails.
     fn ilu_bicgstab(
@@ -422,14 +405,8 @@ impl ParameterSystem {
         b: &Mat<f64>,
         guess: Option<&[[f64; 2]]>,
     ) -> Option<Mat<f64>> {
-        let n = self.n;
-        let ilu = super::ilu::Ilu0::new(weights, &self.slot, n)?;
-        let column = |c: usize| -> Option<Vec<f64>> {
-            let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
-            let x0: Vec<f64> = match guess {
-                Some(g) => g.iter().map(|u| u[c]).collect(),
-                None => rhs.clone(),
-            };
+        let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n)?;
+        self.by_columns_iterated(b, guess, |rhs, x0| {
             bicgstab(
                 |x, y| ilu.apply(x, y),
                 |r, z| ilu.precondition(r, z),
@@ -438,8 +415,40 @@ impl ParameterSystem {
                 BICGSTAB_TOLERANCE,
                 ILU_ITERATIONS,
             )
-            .ok()
             .map(|x| ilu.from_rows(&x))
+        })
+        .ok()
+    }
+
+    /// ILU(0)-BiCGSTAB, or faer's LU where it fails.
+    fn ilu_or_factor(
+        &self,
+        weights: &Weights,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Result<Mat<f64>> {
+        match self.ilu_bicgstab(weights, b, guess) {
+            Some(x) => Ok(x),
+            None => Ok(self.factor_faer(weights)?.solve(b)),
+        }
+    }
+
+    /// `solve(rhs, x0)` on the u and v columns of `b`, each started from its column of
+    /// `guess` (else from the right-hand side), on two threads for large systems.
+    fn by_columns_iterated(
+        &self,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+        solve: impl Fn(Vec<f64>, Vec<f64>) -> Result<Vec<f64>> + Sync,
+    ) -> Result<Mat<f64>> {
+        let n = self.n;
+        let column = |c: usize| -> Result<Vec<f64>> {
+            let rhs: Vec<f64> = (0..n).map(|k| b[(k, c)]).collect();
+            let x0: Vec<f64> = match guess {
+                Some(g) => g.iter().map(|u| u[c]).collect(),
+                None => rhs.clone(),
+            };
+            solve(rhs, x0)
         };
         let (u, v) = if n < super::PARALLEL_ROWS {
             (column(0), column(1))
@@ -447,7 +456,7 @@ impl ParameterSystem {
             rayon::join(|| column(0), || column(1))
         };
         let (u, v) = (u?, v?);
-        Some(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
+        Ok(Mat::from_fn(n, 2, |k, c| if c == 0 { u[k] } else { v[k] }))
     }
 }
 

@@ -64,7 +64,7 @@ fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 impl Frozen {
     /// Freezes `model` (inference mode: BatchNorm's running statistics).
     pub fn new(model: &Pargcn) -> Frozen {
-        let convs = model
+        let convs: Vec<Conv> = model
             .convs
             .iter()
             .map(|conv| {
@@ -115,7 +115,7 @@ impl Frozen {
             .as_ref()
             .map_or(0.0, |b| host(b.val())[0]);
         Frozen {
-            features: width - convs_width(&model.convs),
+            features: convs.first().map_or(width, |c: &Conv| c.f_in),
             hidden,
             convs,
             mlp_in,
@@ -169,10 +169,6 @@ impl Frozen {
             });
         Some(logits)
     }
-}
-
-fn convs_width(convs: &[super::ChebConv]) -> usize {
-    convs.iter().map(|c| c.terms[0].weight.dims()[1]).sum()
 }
 
 impl Conv {

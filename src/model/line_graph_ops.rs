@@ -198,7 +198,6 @@ impl Incidence {
 }
 
 /// Row e of G C added to `row`: d_e (C[head(e)] + C[m + tail(e)]).
-#[inline(always)]
 fn gather_row(
     o: &Oriented,
     m: usize,
@@ -216,7 +215,6 @@ fn gather_row(
     }
 }
 
-#[inline(always)]
 fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += a * x;
