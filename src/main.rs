@@ -12,8 +12,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Large blocks cached and huge-paged (see `pargcn::allocator`): the network at scale.
+#[cfg(not(any(feature = "mimalloc", feature = "jemalloc")))]
 #[global_allocator]
 static ALLOCATOR: pargcn::allocator::LargeBlocks = pargcn::allocator::LargeBlocks;
+#[cfg(feature = "mimalloc")]
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[cfg(all(feature = "jemalloc", not(feature = "mimalloc")))]
+#[global_allocator]
+static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 
 #[derive(Parser)]
 #[command(

@@ -258,6 +258,30 @@ fn bench_prints_its_table() {
             "{residual}: {rows}"
         );
     }
+    // --correction: both real clouds, both fits, each correction kept and improving.
+    let cases = format!("{}/../shared/cases/real", env!("CARGO_MANIFEST_DIR"));
+    let out = run_ok(&[
+        "bench",
+        "--correction",
+        "--cases",
+        &cases,
+        "--reps",
+        "1",
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4, "{rows}");
+    for row in rows.as_array().unwrap() {
+        let (first, last) = (
+            row["first_mse"].as_f64().unwrap(),
+            row["final_mse"].as_f64().unwrap(),
+        );
+        assert!(row["iterations"].as_u64().unwrap() >= 1, "{row}");
+        assert!(
+            last <= first && last > 0.0 && row["correction_ms"].as_f64().unwrap() > 0.0,
+            "{row}"
+        );
+    }
 }
 
 #[test]

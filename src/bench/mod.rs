@@ -12,6 +12,7 @@ use crate::pipeline::{Method, Options, run};
 use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
 
+pub mod correction;
 pub mod load;
 pub mod network;
 pub mod soak;
@@ -24,7 +25,7 @@ pub struct BenchArgs {
     #[arg(long, num_args = 1.., default_values_t = [200usize, 2_000, 20_000, 100_000])]
     pub sizes: Vec<usize>,
     /// Repetitions at up to 1,000 interior points (larger sizes scale this down); default 200
-    /// end to end, 20 with --network.
+    /// end to end, 20 with --network, 10 with --correction.
     #[arg(long)]
     pub reps: Option<usize>,
     /// Print JSON instead of tables.
@@ -48,7 +49,11 @@ pub struct BenchArgs {
     /// mixed: requests/s, p50/p99, statuses, any 5xx, the server's RSS over time.
     #[arg(long)]
     pub soak: Option<f64>,
-    /// The directory of the case files, for --soak.
+    /// Time 20 parameter corrections (sliding boundary) of the 4 × 4 and 19 × 19 fits on the
+    /// real clouds of --cases instead.
+    #[arg(long)]
+    pub correction: bool,
+    /// The directory of the case files, for --soak and --correction.
     #[arg(long, default_value = "../shared/cases/real")]
     pub cases: PathBuf,
     /// Only the lpsp pipeline and the first-solve comparison: skips the uniform and recd
@@ -302,6 +307,18 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     }
     if args.network {
         return network_main(args);
+    }
+    if args.correction {
+        let rows = correction::run(&args.cases, args.reps.unwrap_or(10))?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+            );
+        } else {
+            correction::print(&rows);
+        }
+        return Ok(());
     }
     if let Some(n) = args.one {
         let row = measure(n, args.reps.unwrap_or(200), args.lpsp_only)?;

@@ -143,11 +143,27 @@ impl KnotVector {
         nd: usize,
         ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
     ) -> usize {
+        // The triangle table sized for the degree: for the usual cubics, zeroing a 16 × 16
+        // table cost more than the recurrence itself (projection calls this at every step).
+        if self.degree < 4 {
+            self.derivatives_in::<4>(t, nd, ders)
+        } else {
+            self.derivatives_in::<16>(t, nd, ders)
+        }
+    }
+
+    /// [`KnotVector::derivatives`] with tables of N ≥ degree + 1 entries a side.
+    fn derivatives_in<const N: usize>(
+        &self,
+        t: f64,
+        nd: usize,
+        ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
+    ) -> usize {
         let p = self.degree;
         let s = self.span(t);
-        let mut ndu = [[0.0f64; 16]; 16];
-        let mut left = [0.0; 16];
-        let mut right = [0.0; 16];
+        let mut ndu = [[0.0f64; N]; N];
+        let mut left = [0.0; N];
+        let mut right = [0.0; N];
         ndu[0][0] = 1.0;
         for j in 1..=p {
             left[j] = t - self.knots[s + 1 - j];
@@ -167,7 +183,7 @@ impl KnotVector {
         for row in ders.iter_mut().skip(1) {
             row.iter_mut().for_each(|x| *x = 0.0);
         }
-        let mut a = [[0.0f64; 16]; 2];
+        let mut a = [[0.0f64; N]; 2];
         for r in 0..=p {
             let (mut s1, mut s2) = (0usize, 1usize);
             a[0][0] = 1.0;
@@ -234,8 +250,15 @@ mod tests {
 
     #[test]
     fn derivatives_match_finite_differences() {
-        let kv = KnotVector::uniform(3, 4);
+        // Degree 3 takes the small table, degree 5 the large one.
+        for kv in [KnotVector::uniform(3, 4), KnotVector::uniform(5, 3)] {
+            derivatives_match_finite_differences_of(&kv);
+        }
+    }
+
+    fn derivatives_match_finite_differences_of(kv: &KnotVector) {
         let h = 1e-5;
+        let p = kv.degree;
         for &t in &[0.1, 0.3, 0.62, 0.9] {
             let mut d = [[0.0; 16]; 3];
             let first = kv.derivatives(t, 2, &mut d);
@@ -243,10 +266,10 @@ mod tests {
             assert_eq!(kv.values(t - h, &mut lo), first);
             kv.values(t, &mut mid);
             kv.values(t + h, &mut hi);
-            for r in 0..4 {
+            for r in 0..=p {
                 assert!((d[0][r] - mid[r]).abs() < 1e-14);
                 assert!((d[1][r] - (hi[r] - lo[r]) / (2.0 * h)).abs() < 1e-6);
-                assert!((d[2][r] - (hi[r] - 2.0 * mid[r] + lo[r]) / (h * h)).abs() < 1e-3);
+                assert!((d[2][r] - (hi[r] - 2.0 * mid[r] + lo[r]) / (h * h)).abs() < 2e-3);
             }
         }
     }

@@ -131,10 +131,10 @@ pub fn correct(
         let small = ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS;
         let plain = fit(points, &moved, spec)?;
         if let Some(gn) = &gauss_newton {
+            let linearization = Linearization::new(points, &moved, freedom, &plain, gn);
             for mu in DAMPING {
                 cancel.check()?;
-                let Some(stepped) = gauss_newton_params(points, &moved, freedom, &plain, gn, mu)
-                else {
+                let Some(stepped) = linearization.step(&moved, gn, mu) else {
                     continue;
                 };
                 if let Ok(surface) = fit(points, &stepped, spec) {
@@ -274,6 +274,28 @@ impl BlockPattern {
         BlockPattern::window_of(j, [self.nu, self.nv], self.degree)
     }
 
+    /// For every pair (a, b) of `cols`, where the 3 × 3 block of control points i = cols[a],
+    /// j = cols[b] lies: entry (3i + c, 3j + c2) is at `bases[a · cols.len() + b][c2] + c`.
+    /// Two divisions per column instead of per entry: this is the assembly's inner loop.
+    fn block_bases(&self, cols: &[(usize, f64)], bases: &mut Vec<[usize; 3]>) {
+        let nc = cols.len();
+        bases.clear();
+        bases.resize(nc * nc, [0; 3]);
+        let grid: Vec<(usize, usize)> = cols
+            .iter()
+            .map(|&(i, _)| (i % self.nu, i / self.nu))
+            .collect();
+        let ptr = self.symbolic.col_ptr();
+        for (b, &(j, _)) in cols.iter().enumerate() {
+            let (u0, u1, v0, _) = self.window(j);
+            let width = u1 - u0 + 1;
+            for (a, &(iu, iv)) in grid.iter().enumerate() {
+                let offset = 3 * ((iv - v0) * width + (iu - u0));
+                bases[a * nc + b] = std::array::from_fn(|c2| ptr[3 * j + c2] + offset);
+            }
+        }
+    }
+
     /// Where entry (3i + c, 3j + c2) lies in the values.
     fn at(&self, i: usize, j: usize, c: usize, c2: usize) -> usize {
         let (u0, u1, v0, _) = self.window(j);
@@ -321,164 +343,220 @@ impl GaussNewton {
 /// Levenberg–Marquardt damping factors μ tried in turn for the Gauss–Newton step.
 const DAMPING: [f64; 3] = [1e-8, 1e-3, 1e-1];
 
-/// One damped Gauss–Newton step for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖² (+ ½ λ cᵀEc
-/// with the fit's `smoothing` matrix λE), at the least-squares surface `surface` = c*(u) for
-/// `params` = u (variable projection with
-/// Kaufman's Jacobian J = (I − A A⁺) ∂(A c)/∂u).
+/// What one point contributes to the Gauss–Newton step: its basis (column, value) pairs, its
+/// tangents T_k = [S_u, S_v] (zeroed where `freedom` holds a coordinate), D_k⁻¹ of the undamped
+/// D_k = T_kᵀ T_k, and the gradient g_k = T_kᵀ r_k.
+struct PointRow {
+    cols: Vec<(usize, f64)>,
+    t: [[f64; 3]; 2],
+    dinv: [[f64; 2]; 2],
+    g: [f64; 2],
+}
+
+/// The Gauss–Newton system for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖² (+ ½ λ cᵀEc with
+/// the fit's smoothing matrix λE) at the least-squares surface c*(u), by variable projection
+/// with Kaufman's Jacobian J = (I − A A⁺) ∂(A c)/∂u.
 ///
-/// With T_k = [S_u, S_v] at u_k (3 × 2), D = blockdiag(T_kᵀ T_k) and Ĝ = Aᵀ ∂(A c)/∂u, the
-/// normal matrix is H = D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ; with damping (1 + μ) D instead of D, Woodbury's
-/// identity reduces the 2n × 2n solve to a 3K × 3K one. Parameters that `freedom` holds do not
-/// move; a sliding one moves along its edge. Returns the stepped parameters, clamped to
-/// [0, 1]², or `None` if the damped system is not positive definite.
-fn gauss_newton_params(
-    points: &[[f64; 3]],
-    params: &[[f64; 2]],
-    freedom: &[Freedom],
-    surface: &Surface,
-    gn: &GaussNewton,
-    mu: f64,
-) -> Option<Vec<[f64; 2]>> {
-    let (ku, kv) = (&surface.u, &surface.v);
-    let k = ku.len() * kv.len();
-    let n3 = 3 * k;
-    let pattern = &gn.pattern;
-    // W = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ, index 3·i + c, and y = Ĝ D⁻¹ g.
-    let mut w = vec![0.0; pattern.len()];
-    let mut y = Mat::<f64>::zeros(n3, 1);
-    if let Some(e) = &gn.smoothing {
-        for j in 0..k {
-            let (u0, u1, v0, v1) = pattern.window(j);
-            for iv in v0..=v1 {
-                for iu in u0..=u1 {
-                    let i = iu + iv * ku.len();
-                    for c in 0..3 {
-                        w[pattern.at(i, j, c, c)] += e[(i, j)];
+/// With D = blockdiag(T_kᵀ T_k) and Ĝ = Aᵀ ∂(A c)/∂u, the normal matrix is
+/// H = D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ; Levenberg–Marquardt damps it to (1 + μ) D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ, and
+/// Woodbury's identity reduces the 2n × 2n solve to a 3K × 3K one in
+/// W(μ) = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ / (1 + μ). The two terms are summed once per iteration
+/// ([`Linearization::new`]), so each damping tried costs a factorization, not an assembly: on
+/// car-1132 with 4 × 4 poles the assembly was nine tenths of the correction's time.
+struct Linearization {
+    /// (AᵀA + λE) ⊗ I₃ on the pattern, index 3·i + c: its lower triangle (the upper stays 0).
+    normal: Vec<f64>,
+    /// Ĝ D⁻¹ Ĝᵀ (undamped D) on the pattern, lower triangle.
+    coupling: Vec<f64>,
+    /// Ĝ D⁻¹ g (undamped D).
+    y: Mat<f64>,
+    /// `None` for a point whose parameter does not move.
+    rows: Vec<Option<PointRow>>,
+}
+
+impl Linearization {
+    /// The system at `params` for `surface`, the least-squares fit there. Parameters that
+    /// `freedom` holds do not move; a sliding one moves along its edge.
+    fn new(
+        points: &[[f64; 3]],
+        params: &[[f64; 2]],
+        freedom: &[Freedom],
+        surface: &Surface,
+        gn: &GaussNewton,
+    ) -> Linearization {
+        let (ku, kv) = (&surface.u, &surface.v);
+        let n3 = 3 * ku.len() * kv.len();
+        let pattern = &gn.pattern;
+        let mut normal = vec![0.0; pattern.len()];
+        let mut coupling = vec![0.0; pattern.len()];
+        let mut y = Mat::<f64>::zeros(n3, 1);
+        if let Some(e) = &gn.smoothing {
+            for j in 0..ku.len() * kv.len() {
+                let (u0, u1, v0, v1) = pattern.window(j);
+                for iv in v0..=v1 {
+                    for iu in u0..=u1 {
+                        let i = iu + iv * ku.len();
+                        if i < j {
+                            continue;
+                        }
+                        for c in 0..3 {
+                            normal[pattern.at(i, j, c, c)] += e[(i, j)];
+                        }
                     }
                 }
             }
         }
-    }
-    // Per point: basis (column, value) pairs, tangents, D_k⁻¹ (damped) and gradient g_k.
-    struct Row {
-        cols: Vec<(usize, f64)>,
-        t: [[f64; 3]; 2],
-        dinv: [[f64; 2]; 2],
-        g: [f64; 2],
-    }
-    let mut rows: Vec<Option<Row>> = Vec::with_capacity(points.len());
-    for (idx, (p, &uv)) in points.iter().zip(params).enumerate() {
-        let mut cols = Vec::with_capacity(36);
-        for_each_basis(ku, kv, uv, |c, w| cols.push((c, w)));
-        for &(i, wi) in &cols {
-            for &(j, wj) in &cols {
-                for c in 0..3 {
-                    w[pattern.at(i, j, c, c)] += wi * wj;
+        let mut bases = Vec::new();
+        // The first control point of the last point's basis: points in the same knot span
+        // share their columns, and so the places of their blocks.
+        let mut span = usize::MAX;
+        let mut rows = Vec::with_capacity(points.len());
+        for (idx, (p, &uv)) in points.iter().zip(params).enumerate() {
+            let mut cols = Vec::with_capacity(16);
+            for_each_basis(ku, kv, uv, |c, w| cols.push((c, w)));
+            if cols[0].0 != span {
+                span = cols[0].0;
+                pattern.block_bases(&cols, &mut bases);
+            }
+            let nc = cols.len();
+            // Only the lower triangle (control point i ≥ j: `cols` is in increasing order):
+            // the Cholesky factorization reads no other, and it halves the assembly.
+            for (a, &(_, wi)) in cols.iter().enumerate() {
+                for (b, &(_, wj)) in cols[..=a].iter().enumerate() {
+                    let at = bases[a * nc + b];
+                    for c in 0..3 {
+                        normal[at[c] + c] += wi * wj;
+                    }
                 }
             }
-        }
-        let active: [bool; 2] = match freedom[idx] {
-            Freedom::Free => [true, true],
-            Freedom::Fixed => [false, false],
-            Freedom::Slide { axis } => [axis != 0, axis != 1],
-        };
-        if !active[0] && !active[1] {
-            rows.push(None);
-            continue;
-        }
-        let j = surface.jet(uv);
-        let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
-        let mut t = [j.su, j.sv];
-        for a in 0..2 {
-            if !active[a] {
-                t[a] = [0.0; 3];
-            }
-        }
-        let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
-        let scale = 1.0 + mu;
-        let d = [
-            [scale * dot(t[0], t[0]), scale * dot(t[0], t[1])],
-            [scale * dot(t[1], t[0]), scale * dot(t[1], t[1])],
-        ];
-        let dinv = match active {
-            [true, true] => {
-                let det = d[0][0] * d[1][1] - d[0][1] * d[1][0];
-                if !(det > 1e-300) {
-                    rows.push(None);
-                    continue;
-                }
-                [
-                    [d[1][1] / det, -d[0][1] / det],
-                    [-d[1][0] / det, d[0][0] / det],
-                ]
-            }
-            [true, false] if d[0][0] > 0.0 => [[1.0 / d[0][0], 0.0], [0.0, 0.0]],
-            [false, true] if d[1][1] > 0.0 => [[0.0, 0.0], [0.0, 1.0 / d[1][1]]],
-            _ => {
+            let Some(row) = point_row(p, uv, freedom[idx], surface, cols) else {
                 rows.push(None);
                 continue;
-            }
-        };
-        rows.push(Some(Row {
-            cols,
-            t,
-            dinv,
-            g: [dot(t[0], r), dot(t[1], r)],
-        }));
-    }
-    for row in rows.iter().flatten() {
-        // u_a = Σ_b D⁻¹_ab t_b (a 3-vector per a), so that Ĝ D⁻¹ Ĝᵀ adds A_ki A_kj Σ_a t_a ⊗ u_a.
-        let u: [[f64; 3]; 2] = std::array::from_fn(|a| {
-            std::array::from_fn(|c| row.dinv[a][0] * row.t[0][c] + row.dinv[a][1] * row.t[1][c])
-        });
-        let mut outer = [[0.0; 3]; 3];
-        for a in 0..2 {
-            for c in 0..3 {
-                for c2 in 0..3 {
-                    outer[c][c2] += row.t[a][c] * u[a][c2];
-                }
-            }
-        }
-        let dg = [
-            row.dinv[0][0] * row.g[0] + row.dinv[0][1] * row.g[1],
-            row.dinv[1][0] * row.g[0] + row.dinv[1][1] * row.g[1],
-        ];
-        for &(i, wi) in &row.cols {
-            for &(j, wj) in &row.cols {
-                let f = wi * wj;
+            };
+            // u_a = Σ_b D⁻¹_ab t_b (a 3-vector per a), so that Ĝ D⁻¹ Ĝᵀ adds
+            // A_ki A_kj Σ_a t_a ⊗ u_a.
+            let u: [[f64; 3]; 2] = std::array::from_fn(|a| {
+                std::array::from_fn(|c| row.dinv[a][0] * row.t[0][c] + row.dinv[a][1] * row.t[1][c])
+            });
+            let mut outer = [[0.0; 3]; 3];
+            for a in 0..2 {
                 for c in 0..3 {
                     for c2 in 0..3 {
-                        w[pattern.at(i, j, c, c2)] -= f * outer[c][c2];
+                        outer[c][c2] += row.t[a][c] * u[a][c2];
                     }
                 }
             }
-            for c in 0..3 {
-                y[(3 * i + c, 0)] += wi * (row.t[0][c] * dg[0] + row.t[1][c] * dg[1]);
-            }
-        }
-    }
-    let w = SparseColMat::new(pattern.symbolic.clone(), w);
-    let llt = Llt::try_new_with_symbolic(gn.symbolic.clone(), w.as_ref(), Side::Lower).ok()?;
-    let z = llt.solve(&y);
-    // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z).
-    let mut out = params.to_vec();
-    for (row, uv) in rows.iter().zip(out.iter_mut()) {
-        let Some(row) = row else { continue };
-        let mut gz = [0.0; 2];
-        for &(i, wi) in &row.cols {
-            for a in 0..2 {
+            let dg = [
+                row.dinv[0][0] * row.g[0] + row.dinv[0][1] * row.g[1],
+                row.dinv[1][0] * row.g[0] + row.dinv[1][1] * row.g[1],
+            ];
+            for (a, &(i, wi)) in row.cols.iter().enumerate() {
+                for (b, &(_, wj)) in row.cols[..=a].iter().enumerate() {
+                    let f = wi * wj;
+                    let at = bases[a * nc + b];
+                    for c2 in 0..3 {
+                        for c in 0..3 {
+                            coupling[at[c2] + c] += f * outer[c][c2];
+                        }
+                    }
+                }
                 for c in 0..3 {
-                    gz[a] += wi * row.t[a][c] * z[(3 * i + c, 0)];
+                    y[(3 * i + c, 0)] += wi * (row.t[0][c] * dg[0] + row.t[1][c] * dg[1]);
                 }
             }
+            rows.push(Some(row));
         }
-        let h = [row.g[0] + gz[0], row.g[1] + gz[1]];
-        let delta = [
-            -(row.dinv[0][0] * h[0] + row.dinv[0][1] * h[1]),
-            -(row.dinv[1][0] * h[0] + row.dinv[1][1] * h[1]),
-        ];
-        uv[0] = (uv[0] + delta[0]).clamp(0.0, 1.0);
-        uv[1] = (uv[1] + delta[1]).clamp(0.0, 1.0);
+        Linearization {
+            normal,
+            coupling,
+            y,
+            rows,
+        }
     }
-    Some(out)
+
+    /// The parameters after the step damped by μ, clamped to [0, 1]², or `None` if W(μ) is not
+    /// positive definite.
+    fn step(&self, params: &[[f64; 2]], gn: &GaussNewton, mu: f64) -> Option<Vec<[f64; 2]>> {
+        let s = 1.0 / (1.0 + mu);
+        let w: Vec<f64> = self
+            .normal
+            .iter()
+            .zip(&self.coupling)
+            .map(|(n, c)| n - s * c)
+            .collect();
+        let w = SparseColMat::new(gn.pattern.symbolic.clone(), w);
+        let llt = Llt::try_new_with_symbolic(gn.symbolic.clone(), w.as_ref(), Side::Lower).ok()?;
+        let z = llt.solve(&self.y * s);
+        // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z) with the damped D⁻¹ = s · D₀⁻¹.
+        let mut out = params.to_vec();
+        for (row, uv) in self.rows.iter().zip(out.iter_mut()) {
+            let Some(row) = row else { continue };
+            let mut gz = [0.0; 2];
+            for &(i, wi) in &row.cols {
+                for a in 0..2 {
+                    for c in 0..3 {
+                        gz[a] += wi * row.t[a][c] * z[(3 * i + c, 0)];
+                    }
+                }
+            }
+            let h = [row.g[0] + gz[0], row.g[1] + gz[1]];
+            let delta = [
+                -s * (row.dinv[0][0] * h[0] + row.dinv[0][1] * h[1]),
+                -s * (row.dinv[1][0] * h[0] + row.dinv[1][1] * h[1]),
+            ];
+            uv[0] = (uv[0] + delta[0]).clamp(0.0, 1.0);
+            uv[1] = (uv[1] + delta[1]).clamp(0.0, 1.0);
+        }
+        Some(out)
+    }
+}
+
+/// Point `p`'s row at `uv`, or `None` when its parameter cannot move (held by `freedom`, or
+/// the surface is degenerate there along the free directions).
+fn point_row(
+    p: &[f64; 3],
+    uv: [f64; 2],
+    freedom: Freedom,
+    surface: &Surface,
+    cols: Vec<(usize, f64)>,
+) -> Option<PointRow> {
+    let active: [bool; 2] = match freedom {
+        Freedom::Free => [true, true],
+        Freedom::Fixed => return None,
+        Freedom::Slide { axis } => [axis != 0, axis != 1],
+    };
+    let j = surface.jet(uv);
+    let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
+    let mut t = [j.su, j.sv];
+    for a in 0..2 {
+        if !active[a] {
+            t[a] = [0.0; 3];
+        }
+    }
+    let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let d = [
+        [dot(t[0], t[0]), dot(t[0], t[1])],
+        [dot(t[1], t[0]), dot(t[1], t[1])],
+    ];
+    let dinv = match active {
+        [true, true] => {
+            let det = d[0][0] * d[1][1] - d[0][1] * d[1][0];
+            if !(det > 1e-300) {
+                return None;
+            }
+            [
+                [d[1][1] / det, -d[0][1] / det],
+                [-d[1][0] / det, d[0][0] / det],
+            ]
+        }
+        [true, false] if d[0][0] > 0.0 => [[1.0 / d[0][0], 0.0], [0.0, 0.0]],
+        [false, true] if d[1][1] > 0.0 => [[0.0, 0.0], [0.0, 1.0 / d[1][1]]],
+        _ => return None,
+    };
+    Some(PointRow {
+        cols,
+        t,
+        dinv,
+        g: [dot(t[0], r), dot(t[1], r)],
+    })
 }

@@ -29,6 +29,12 @@ pub struct Projection {
 
 const MAX_ITERATIONS: usize = 30;
 
+/// Newton stops once a step moves the parameter less than this. At 1e-12 the distance is
+/// exact to about 1e-12·‖S_u‖, far below any error reported; iterating towards 1e-15, as
+/// before, spent most iterations wandering in f's rounding noise: in parameter correction
+/// on car-1132 it took half the loop's time.
+const STEP_TOLERANCE: f64 = 1e-12;
+
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
@@ -83,12 +89,20 @@ pub fn project(surface: &Surface, p: [f64; 3], start: [f64; 2], freedom: Freedom
                 (uv[0] + t * delta[0]).clamp(0.0, 1.0),
                 (uv[1] + t * delta[1]).clamp(0.0, 1.0),
             ];
+            let moved = ((trial[0] - uv[0]).powi(2) + (trial[1] - uv[1]).powi(2)).sqrt();
+            if !(moved > 0.0) {
+                break;
+            }
             let ft = residual(surface, p, trial);
             if ft < f {
-                let moved = ((trial[0] - uv[0]).powi(2) + (trial[1] - uv[1]).powi(2)).sqrt();
                 uv = trial;
                 f = ft;
-                improved = moved > 1e-15;
+                improved = moved > STEP_TOLERANCE;
+                break;
+            }
+            // A step this short that does not descend means the foot is reached, so a point
+            // already there costs a jet and an evaluation, not thirty halvings.
+            if moved <= STEP_TOLERANCE {
                 break;
             }
             t *= 0.5;
@@ -127,10 +141,15 @@ fn newton_step(h: &[[f64; 2]; 2], g: &[f64; 2], active: [bool; 2]) -> Option<[f6
     }
 }
 
+/// A projection takes about 5 µs (four Newton steps on a bicubic): from this many points on,
+/// splitting the work across threads costs less than it saves.
+pub const PARALLEL_POINTS: usize = 512;
+
 /// Closest-point errors of `points` with projections started at `params`, every point free:
 /// (the projected parameters, MSE per coordinate (1/3m)·Σ d², the largest distance).
 ///
-/// Large clouds project in parallel (each projection is independent).
+/// From [`PARALLEL_POINTS`] points on, the projections run in parallel (each is independent,
+/// and the sums are taken in order afterwards, so the result does not depend on the threads).
 pub fn closest_points(
     surface: &Surface,
     points: &[[f64; 3]],
@@ -138,13 +157,13 @@ pub fn closest_points(
 ) -> (Vec<Projection>, f64, f64) {
     use rayon::prelude::*;
     let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(surface, p, uv, Freedom::Free);
-    let projections: Vec<Projection> = if points.len() < 2048 {
+    let projections: Vec<Projection> = if points.len() < PARALLEL_POINTS {
         points.iter().zip(params).map(one).collect()
     } else {
         points
             .par_iter()
             .zip(params.par_iter())
-            .with_min_len(256)
+            .with_min_len(PARALLEL_POINTS / 2)
             .map(one)
             .collect()
     };
