@@ -12,6 +12,8 @@ WORKDIR /src
 # 1. Dependencies only (this layer is rebuilt only when Cargo.toml/Cargo.lock change): a dummy
 #    crate with the real manifest, build script and protobuf schema.
 COPY Cargo.toml Cargo.lock build.rs ./
+# jemalloc's compiled-in options (src/allocator.rs).
+COPY .cargo .cargo
 COPY proto proto
 RUN mkdir -p src && echo 'fn main() {}' > src/main.rs && echo '' > src/lib.rs \
     && cargo build --release --locked --bin pargcn \

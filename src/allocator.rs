@@ -1,222 +1,66 @@
-//! A global allocator that keeps freed large blocks for the next allocation of the same size,
-//! backed by transparent huge pages.
-//!
-//! Why: the network on a large cloud allocates and frees one [E, 64] f32 matrix after another
-//! (1 GiB each at 100k points). The system allocator returns each to the kernel at once, so
-//! every new one is faulted in again 4 KiB at a time and zeroed: measured on the 20k-point
-//! network bench, 9.8 million page faults and 25 s of system time against 40 s of user time.
-//! Blocks of at least [`LARGE`] bytes are therefore mapped directly, advised as huge pages
-//! (512× fewer faults where the kernel grants them), and on free parked in a small cache that
-//! the next allocation of the same rounded size takes, until [`release_cached`] returns them
-//! (the network calls it when a forward pass ends, so an idle server holds nothing).
+//! The binary's global allocator, jemalloc (tikv-jemallocator), and what it holds.
 //!
 //! The binary installs it (`#[global_allocator]` in `main.rs`); the library never does, so a
-//! program linking pargcn keeps its own allocator. Everywhere but Linux this is the system
-//! allocator.
+//! program linking pargcn keeps its own allocator. Its options are compiled in from
+//! `.cargo/config.toml` (`JEMALLOC_SYS_WITH_MALLOC_CONF`), and `_RJEM_MALLOC_CONF` overrides
+//! them at run time:
+//! - `thp:always`, `metadata_thp:auto`: transparent huge pages for its mappings. The network
+//!   on a large cloud allocates and frees blocks of hundreds of MiB, and 4 KiB pages made each
+//!   one fault in 512 times more often;
+//! - `background_thread:true`, `dirty_decay_ms:1000`, `muzzy_decay_ms:1000`: freed pages go
+//!   back to the kernel from a background thread within about two seconds, so a server that
+//!   served one large cloud returns to its idle size on its own, with no call from the
+//!   pipeline (`tests/lifecycle.rs` checks it through `/metrics`).
 //!
-//! This is the crate's only unsafe code (the `[lints]` table denies it everywhere else): each
-//! unsafe block says what it relies on.
+//! Why jemalloc (issue 15). It replaced a hand-written allocator: the system allocator below
+//! 8 MiB, and above it huge-page mappings parked in a cache for the next allocation of the same
+//! size, emptied when a forward pass ended. The issue kept that one only if it won by more than
+//! 10 %. On `pargcn bench --network`, one child process per size, two rounds each, back to back
+//! on the 2-core machine (ms and MiB, PARGCN end to end / peak resident set):
+//!
+//! | allocator | 20k points | 100k points |
+//! |---|---|---|
+//! | hand-written cache | 5,840, 5,924 / 947 | 30,562, 30,888 / 3,342 |
+//! | jemalloc, tuned as above | 5,337, 5,214 / 642–693 | 29,939, 30,829 / 2,724 |
+//! | mimalloc | 5,306, 5,573 / 682–754 | 28,206, 32,327 / 2,800 |
+//! | mimalloc, large OS pages | 5,487, 5,803 / 649–696 | 27,464, 32,877 / 2,800 |
+//!
+//! The times agree within the machine's noise (±8 % between rounds), so the hand-written cache
+//! did not win, and it held 19–32 % more memory at the peak (the blocks it parked). Between the
+//! other two, jemalloc had the lowest peak and tells what it holds through a safe interface
+//! ([`held`]), and with it the crate has no unsafe code at all. The mimalloc build stays
+//! available to rerun the comparison (`--features mimalloc`).
 
-#![allow(unsafe_code)]
+/// The allocator `main.rs` installs.
+pub use tikv_jemallocator::Jemalloc;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-
-/// Blocks this large or larger go through the cache.
-pub const LARGE: usize = 8 << 20;
-
-/// At most this many bytes stay parked: enough for the two or three [E, 64] matrices a
-/// convolution frees and takes again at 100k points, and a bound on what the cache adds to
-/// the peak.
-pub const CAP: usize = 3 << 30;
-
-/// The allocator: [`System`] below [`LARGE`], cached huge-page mappings above.
-pub struct LargeBlocks;
-
-#[cfg(target_os = "linux")]
-mod cache {
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
-
-    /// Huge page size: mapped sizes are rounded up to it.
-    const GRAIN: usize = 2 << 20;
-    const SLOTS: usize = 32;
-
-    /// Parked blocks as (address, mapped size); 0 marks an empty slot. A fixed array, because
-    /// the allocator must not allocate while holding its own lock.
-    static PARKED: Mutex<[(usize, usize); SLOTS]> = Mutex::new([(0, 0); SLOTS]);
-    /// Bytes parked now (for [`parked_bytes`]).
-    static BYTES: AtomicUsize = AtomicUsize::new(0);
-
-    pub fn rounded(size: usize) -> usize {
-        size.div_ceil(GRAIN) * GRAIN
-    }
-
-    /// A parked block of exactly `size` mapped bytes, if any.
-    pub fn take(size: usize) -> Option<*mut u8> {
-        let mut parked = PARKED.lock().ok()?;
-        let slot = parked.iter_mut().find(|(a, s)| *a != 0 && *s == size)?;
-        let address = slot.0;
-        *slot = (0, 0);
-        BYTES.fetch_sub(size, Ordering::Relaxed);
-        Some(address as *mut u8)
-    }
-
-    /// Parks a block; unmaps it when every slot is taken or the cache would exceed
-    /// [`super::CAP`].
-    pub fn park(address: *mut u8, size: usize) {
-        if let Ok(mut parked) = PARKED.lock()
-            && BYTES.load(Ordering::Relaxed) + size <= super::CAP
-            && let Some(slot) = parked.iter_mut().find(|(a, _)| *a == 0)
-        {
-            *slot = (address as usize, size);
-            BYTES.fetch_add(size, Ordering::Relaxed);
-            return;
-        }
-        unmap(address, size);
-    }
-
-    /// Unmaps every parked block.
-    pub fn release() {
-        let blocks = match PARKED.lock() {
-            Ok(mut parked) => std::mem::replace(&mut *parked, [(0, 0); SLOTS]),
-            Err(_) => return,
-        };
-        for (address, size) in blocks {
-            if address != 0 {
-                BYTES.fetch_sub(size, Ordering::Relaxed);
-                unmap(address as *mut u8, size);
-            }
-        }
-    }
-
-    pub fn parked_bytes() -> usize {
-        BYTES.load(Ordering::Relaxed)
-    }
-
-    /// A fresh mapping of `size` bytes (zeroed by the kernel), or null.
-    pub fn map(size: usize) -> *mut u8 {
-        // SAFETY: an anonymous private mapping with no address hint; the result is checked.
-        let p = unsafe {
-            libc::mmap(
-                std::ptr::null_mut(),
-                size,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_PRIVATE | libc::MAP_ANONYMOUS,
-                -1,
-                0,
-            )
-        };
-        if p == libc::MAP_FAILED {
-            return std::ptr::null_mut();
-        }
-        // SAFETY: advice on the range just mapped; failure only means small pages.
-        unsafe {
-            libc::madvise(p, size, libc::MADV_HUGEPAGE);
-        }
-        p.cast()
-    }
-
-    pub fn unmap(address: *mut u8, size: usize) {
-        // SAFETY: `address` and `size` are exactly a mapping made by `map`.
-        unsafe {
-            libc::munmap(address.cast(), size);
-        }
-    }
+/// What the allocator holds, bytes (jemalloc's `stats.*`, refreshed by each call).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Held {
+    /// Allocated by the program and not yet freed.
+    pub allocated: u64,
+    /// In pages the allocator has in use (allocations and the free space between them).
+    pub active: u64,
+    /// Resident in physical memory: active pages, its metadata, and freed pages not yet
+    /// returned to the kernel.
+    pub resident: u64,
+    /// Address space kept mapped for reuse but not resident.
+    pub retained: u64,
 }
 
-/// Returns every parked block to the kernel.
-pub fn release_cached() {
-    #[cfg(target_os = "linux")]
-    cache::release();
-}
-
-/// What an idle process should give back: every parked block, and the C allocator's free heap
-/// memory (glibc keeps freed chunks below its dynamic mmap threshold, up to 32 MiB each, in
-/// its arenas: without a trim a server that once served a large cloud stays that large).
-/// The server calls it when its last running job ends.
-pub fn release_idle() {
-    release_cached();
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: malloc_trim only returns free memory of the C allocator to the kernel.
-    unsafe {
-        libc::malloc_trim(0);
+/// The allocator's statistics now, or `None` where they cannot be read or the binary runs
+/// on mimalloc.
+pub fn held() -> Option<Held> {
+    use tikv_jemalloc_ctl::{epoch, stats};
+    if cfg!(feature = "mimalloc") {
+        return None;
     }
-}
-
-/// Bytes parked in the cache now.
-pub fn parked_bytes() -> usize {
-    #[cfg(target_os = "linux")]
-    return cache::parked_bytes();
-    #[cfg(not(target_os = "linux"))]
-    0
-}
-
-fn cached(layout: &Layout) -> bool {
-    cfg!(target_os = "linux") && layout.size() >= LARGE && layout.align() <= 4096
-}
-
-// SAFETY: small layouts are the system allocator's; large ones are whole page-aligned
-// mappings (alignment ≤ 4096 is checked), each owned by one caller between alloc and dealloc.
-unsafe impl GlobalAlloc for LargeBlocks {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        #[cfg(target_os = "linux")]
-        if cached(&layout) {
-            let size = cache::rounded(layout.size());
-            return cache::take(size).unwrap_or_else(|| cache::map(size));
-        }
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        #[cfg(target_os = "linux")]
-        if cached(&layout) {
-            let size = cache::rounded(layout.size());
-            return match cache::take(size) {
-                Some(p) => {
-                    // SAFETY: a parked block of at least `layout.size()` bytes, ours now.
-                    unsafe { std::ptr::write_bytes(p, 0, layout.size()) };
-                    p
-                }
-                None => cache::map(size),
-            };
-        }
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        #[cfg(target_os = "linux")]
-        if cached(&layout) {
-            cache::park(ptr, cache::rounded(layout.size()));
-            return;
-        }
-        // SAFETY: forwarded unchanged.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        // SAFETY: the caller's contract is GlobalAlloc::realloc's.
-        let new_layout = unsafe { Layout::from_size_align_unchecked(new_size, layout.align()) };
-        if !cached(&layout) && !cached(&new_layout) {
-            // SAFETY: both sides are the system allocator's.
-            return unsafe { System.realloc(ptr, layout, new_size) };
-        }
-        #[cfg(target_os = "linux")]
-        if cached(&layout)
-            && cached(&new_layout)
-            && cache::rounded(layout.size()) == cache::rounded(new_size)
-        {
-            return ptr;
-        }
-        // SAFETY: a fresh block for the new layout, the old contents copied, the old freed.
-        unsafe {
-            let new = self.alloc(new_layout);
-            if !new.is_null() {
-                std::ptr::copy_nonoverlapping(ptr, new, layout.size().min(new_size));
-                self.dealloc(ptr, layout);
-            }
-            new
-        }
-    }
+    epoch::advance().ok()?;
+    let held = Held {
+        allocated: stats::allocated::read().ok()? as u64,
+        active: stats::active::read().ok()? as u64,
+        resident: stats::resident::read().ok()? as u64,
+        retained: stats::retained::read().ok()? as u64,
+    };
+    (held.resident > 0).then_some(held)
 }

@@ -37,7 +37,7 @@
 //! assert!(response.mse.unwrap() < 1e-4);
 //! ```
 
-#![cfg_attr(not(feature = "allocator"), forbid(unsafe_code))]
+#![forbid(unsafe_code)]
 
 #[cfg(feature = "allocator")]
 pub mod allocator;

@@ -11,16 +11,14 @@ use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Large blocks cached and huge-paged (see `pargcn::allocator`): the network at scale.
-#[cfg(not(any(feature = "mimalloc", feature = "jemalloc")))]
+/// jemalloc, tuned in .cargo/config.toml (see `pargcn::allocator` for why and how).
+#[cfg(not(feature = "mimalloc"))]
 #[global_allocator]
-static ALLOCATOR: pargcn::allocator::LargeBlocks = pargcn::allocator::LargeBlocks;
+static ALLOCATOR: pargcn::allocator::Jemalloc = pargcn::allocator::Jemalloc;
+/// mimalloc instead, only to rerun the allocator comparison.
 #[cfg(feature = "mimalloc")]
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-#[cfg(all(feature = "jemalloc", not(feature = "mimalloc")))]
-#[global_allocator]
-static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 
 #[derive(Parser)]
 #[command(

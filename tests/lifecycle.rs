@@ -182,3 +182,63 @@ fn slow_headers_and_slow_bodies_are_cut_off() {
     // And the server serves the next one.
     assert_eq!(server.get("/healthz").status, 200);
 }
+
+/// A scanned patch of `side`² points with no boundary given (the server detects it): a jittered
+/// grid on a gently curved surface.
+fn scan_request(side: usize) -> String {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut jitter = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let h = 1.0 / side as f64;
+    let mut points = Vec::with_capacity(side * side);
+    for i in 0..side {
+        for j in 0..side {
+            let x = (i as f64 + 0.5 + 0.6 * jitter()) * h;
+            let y = (j as f64 + 0.5 + 0.6 * jitter()) * h;
+            points.push([x, y, 0.2 * (x * y + 0.5 * x * x)]);
+        }
+    }
+    serde_json::json!({"points": points, "method": "lpsp"}).to_string()
+}
+
+#[test]
+fn memory_goes_back_after_a_large_request_and_metrics_show_it() {
+    let server = Server::start(&[]);
+    assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
+    let resident = |s: &Server| metric(s, "pargcn_process_resident_bytes ").unwrap();
+    let idle = resident(&server);
+    // 62,500 points: about 150 MB more while it runs.
+    let answer = server.post_json(&scan_request(250));
+    assert_eq!(answer.status, 200, "{}", answer.text());
+    let peak = std::fs::read_to_string(format!("/proc/{}/status", server.child.id()))
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("VmHWM:"))?.to_string();
+            line.split_whitespace().nth(1)?.parse::<f64>().ok()
+        })
+        .map(|kib| kib * 1024.0);
+    if let Some(peak) = peak {
+        assert!(
+            peak > idle + 96e6,
+            "the request peaked at {peak} B only (idle {idle} B)"
+        );
+    }
+    // The allocator's background thread returns the freed pages within its decay time
+    // (about 2 s), with no request to help.
+    wait_for(
+        "the resident set to shrink back",
+        Duration::from_secs(15),
+        || resident(&server) < idle + 48e6,
+    );
+    let text = server.get("/metrics").text();
+    for kind in ["allocated", "active", "resident", "retained"] {
+        assert!(
+            text.contains(&format!("pargcn_allocator_bytes{{kind=\"{kind}\"}}")),
+            "{text}"
+        );
+    }
+}

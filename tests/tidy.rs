@@ -321,7 +321,7 @@ fn ci_runs_the_readme_test_command() {
 }
 
 #[test]
-fn unsafe_code_is_the_allocators_and_only_the_binary_installs_it() {
+fn no_unsafe_code_and_only_the_binary_installs_the_allocator() {
     // The library's and the binary's sources (tests/allocator.rs installs it for its own test).
     let mut files = Vec::new();
     rust_files(&root().join("src"), &mut files);
@@ -337,12 +337,12 @@ fn unsafe_code_is_the_allocators_and_only_the_binary_installs_it() {
             .lines()
             .filter(|l| !l.trim_start().starts_with("//"))
             .collect();
-        if name != "src/allocator.rs" {
-            assert!(
-                !code.iter().any(|l| l.contains("unsafe ")),
-                "{name} has unsafe code"
-            );
-        }
+        assert!(
+            !code
+                .iter()
+                .any(|l| l.contains("unsafe ") || l.contains("unsafe(")),
+            "{name} has unsafe code"
+        );
         if name != "src/main.rs" {
             assert!(
                 !code.iter().any(|l| l.contains("#[global_allocator]")),

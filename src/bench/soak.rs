@@ -155,6 +155,9 @@ pub struct SoakReport {
     /// (kind, expected, got, count) for every answer that was not the expected status.
     pub unexpected: Vec<(String, u16, u16, usize)>,
     pub server_errors: usize,
+    /// What the client saw of the first requests that got no answer (status 0), so a lost
+    /// request can be told from a refused connection.
+    pub transport_errors: Vec<String>,
     /// The server's resident set, MiB, once a second.
     pub rss_mib: Vec<f64>,
 }
@@ -197,12 +200,14 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
     let latencies = Mutex::new(Vec::<f64>::new());
     let statuses = Mutex::new(std::collections::BTreeMap::<u16, usize>::new());
     let unexpected = Mutex::new(std::collections::BTreeMap::<(String, u16, u16), usize>::new());
+    let transport = Mutex::new(Vec::<String>::new());
     let mut rss = Vec::new();
     let started = Instant::now();
     std::thread::scope(|s| {
         for c in 0..clients {
             let (kinds, base) = (&kinds, &base);
             let (latencies, statuses, unexpected) = (&latencies, &statuses, &unexpected);
+            let transport = &transport;
             s.spawn(move || {
                 let agent: ureq::Agent = ureq::Agent::config_builder()
                     .http_status_as_error(false)
@@ -224,7 +229,13 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
                             let _ = answer.body_mut().read_to_vec();
                             answer.status().as_u16()
                         }
-                        Err(_) => 0,
+                        Err(e) => {
+                            let mut seen = transport.lock().unwrap();
+                            if seen.len() < 10 {
+                                seen.push(format!("{}: {e}", kind.name));
+                            }
+                            0
+                        }
                     };
                     let ms = t.elapsed().as_secs_f64() * 1e3;
                     latencies.lock().unwrap().push(ms);
@@ -270,6 +281,7 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
             .into_iter()
             .map(|((k, e, g), n)| (k, e, g, n))
             .collect(),
+        transport_errors: transport.into_inner().unwrap(),
         rss_mib: rss,
     })
 }
@@ -287,6 +299,9 @@ pub fn print(r: &SoakReport) {
         .collect();
     println!("statuses (0: no answer): {}", statuses.join(", "));
     println!("5xx or no answer: {}", r.server_errors);
+    for e in &r.transport_errors {
+        println!("no answer: {e}");
+    }
     for (kind, expected, got, n) in &r.unexpected {
         println!("unexpected: {kind}: expected {expected}, got {got} ({n} times)");
     }

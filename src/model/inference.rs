@@ -52,12 +52,7 @@ pub fn burn_weights_until(
             .model
             .forward_with_prior_until(&line_graph, features, prior, stop)
     });
-    let weights = lambda.map(|l| Weights::on_graph(graph, to_f64(l)));
-    // Everything large is freed before the cache is emptied, or it would stay parked.
-    drop(line_graph);
-    #[cfg(feature = "allocator")]
-    crate::allocator::release_cached();
-    weights
+    lambda.map(|l| Weights::on_graph(graph, to_f64(l)))
 }
 
 /// [`network_weights_until`] through the frozen CPU forward of [`super::frozen`].
@@ -82,8 +77,6 @@ pub fn frozen_weights_until(
         logits.iter_mut().zip(prior).for_each(|(l, p)| *l += p);
     }
     let lambda = segment_softmax(&logits, &edges, cloud.len());
-    #[cfg(feature = "allocator")]
-    crate::allocator::release_cached();
     Some(Weights::on_graph(graph, lambda))
 }
 

@@ -3,9 +3,10 @@
 //! reason (413) instead of taking the process down or swapping it to a crawl.
 //!
 //! The model is linear in the points m and the directed edges E, per method, fitted to the
-//! peaks `pargcn bench` and `pargcn bench --network` measured (2 cores, this crate's
-//! allocator; lpsp at m = 2k/20k/100k and 1M, the network at E = 82k/832k/4.2M) and rounded
-//! up; it errs on the large side by up to about a third:
+//! peaks `pargcn bench` and `pargcn bench --network` measured (2 cores, the hand-written
+//! allocator jemalloc replaced; lpsp at m = 2k/20k/100k and 1M, the network at
+//! E = 82k/832k/4.2M) and rounded up; it errs on the large side by up to about a third, more
+//! with jemalloc, whose network peaks are 19–32 % lower:
 //!
 //! | stage | bytes |
 //! |---|---|

@@ -1,7 +1,10 @@
 //! The server's Prometheus metrics, kept with `prometheus-client` and written in the text
 //! exposition format 0.0.4 (label values escaped by the crate): request counts by route and
 //! status, request durations by route and the duration of each pipeline stage as histograms,
-//! in-flight requests, rejections, time-outs, the loaded and broken models, and reloads.
+//! in-flight requests, rejections, time-outs, the loaded and broken models, reloads, and the
+//! memory the process holds: its resident set, and what the allocator has allocated, in use,
+//! resident and retained (read when /metrics is scraped), so an operator sees memory return
+//! after a large request.
 
 use prometheus_client::encoding::EncodeLabelSet;
 use prometheus_client::metrics::counter::Counter;
@@ -37,6 +40,11 @@ struct Stage {
 }
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct Held {
+    kind: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct Outcome {
     result: String,
 }
@@ -61,6 +69,9 @@ pub struct Metrics {
     pub models_loaded: Gauge,
     /// Checkpoint directories that failed to load at the last reload.
     pub models_broken: Gauge,
+    /// The process's resident set and the allocator's figures, set at each render.
+    resident: Gauge,
+    allocator: Family<Held, Gauge>,
 }
 
 impl Default for Metrics {
@@ -73,6 +84,7 @@ impl Default for Metrics {
         let (in_flight, rejected, timeouts) =
             (Gauge::default(), Counter::default(), Counter::default());
         let (models_loaded, models_broken) = (Gauge::default(), Gauge::default());
+        let (resident, allocator) = (Gauge::default(), Family::<Held, Gauge>::default());
         // Counters are registered without `_total`: the encoder appends it.
         registry.register(
             "pargcn_http_requests",
@@ -119,6 +131,16 @@ impl Default for Metrics {
             "Registry reloads, by result.",
             reloads.clone(),
         );
+        registry.register(
+            "pargcn_process_resident_bytes",
+            "Resident set size of the server process.",
+            resident.clone(),
+        );
+        registry.register(
+            "pargcn_allocator_bytes",
+            "What the global allocator holds: allocated (by the program), active (its pages in use), resident (in memory, freed pages not yet returned included), retained (mapped, not resident).",
+            allocator.clone(),
+        );
         Metrics {
             registry,
             requests,
@@ -130,6 +152,8 @@ impl Default for Metrics {
             timeouts,
             models_loaded,
             models_broken,
+            resident,
+            allocator,
         }
     }
 }
@@ -170,11 +194,36 @@ impl Metrics {
 
     /// The exposition text (Prometheus text format 0.0.4).
     pub fn render(&self) -> String {
+        if let Some(bytes) = resident_bytes() {
+            self.resident.set(bytes);
+        }
+        #[cfg(feature = "allocator")]
+        if let Some(held) = crate::allocator::held() {
+            for (kind, bytes) in [
+                ("allocated", held.allocated),
+                ("active", held.active),
+                ("resident", held.resident),
+                ("retained", held.retained),
+            ] {
+                self.allocator
+                    .get_or_create(&Held { kind })
+                    .set(i64::try_from(bytes).unwrap_or(i64::MAX));
+            }
+        }
         let mut out = String::new();
         // Writing into a String cannot fail.
         let _ = prometheus_client::encoding::prometheus_text::encode(&mut out, &self.registry);
         out
     }
+}
+
+/// The resident set, VmRSS of /proc/self/status (Linux; elsewhere `None`, and the gauge
+/// stays 0).
+fn resident_bytes() -> Option<i64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: i64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 #[cfg(test)]

@@ -343,9 +343,6 @@ pub async fn accept_loop(
     }
 }
 
-/// How often an idle server returns freed memory to the kernel.
-const IDLE_RELEASE: Duration = Duration::from_secs(2);
-
 /// After the drain bound, how long aborted requests have to send their 503.
 const ABORT_GRACE: Duration = Duration::from_secs(2);
 
@@ -371,7 +368,6 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
         .local_addr()
         .map_err(|e| format!("reading the bound address: {e}"))?;
     spawn_reloaders(state.clone(), args.reload_interval);
-    state.pool.release_when_idle(IDLE_RELEASE);
     state.ready.store(true, Ordering::Relaxed);
     // The first line on stdout says where to connect (tests and scripts read it).
     println!("pargcn listening on http://{local}");

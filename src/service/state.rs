@@ -7,7 +7,7 @@ use crate::cancel::{Cancel, CancelOnDrop};
 use crate::model::Models;
 use axum::http::StatusCode;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, SystemTime};
 use tokio::sync::Semaphore;
@@ -159,9 +159,6 @@ pub struct WorkPool {
     /// The parent of every job's token: set to abort the jobs still running at shutdown.
     abort: Cancel,
     closing: tokio::sync::watch::Sender<bool>,
-    /// Jobs running now and jobs ended so far, for [`WorkPool::release_when_idle`].
-    active: Arc<std::sync::atomic::AtomicUsize>,
-    finished: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl WorkPool {
@@ -177,31 +174,7 @@ impl WorkPool {
             timeout,
             abort: Cancel::new(),
             closing: tokio::sync::watch::Sender::new(false),
-            active: Default::default(),
-            finished: Default::default(),
         }
-    }
-
-    /// Every `interval`, if no job runs and one has run since the last look, returns idle
-    /// memory to the kernel ([`crate::allocator::release_idle`]): a server that served one
-    /// large cloud goes back to its idle size within seconds, at no cost under load.
-    pub fn release_when_idle(&self, interval: Duration) -> tokio::task::JoinHandle<()> {
-        let active = self.active.clone();
-        let finished = self.finished.clone();
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(interval);
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            let mut seen = 0u64;
-            loop {
-                tick.tick().await;
-                let done = finished.load(Ordering::SeqCst);
-                if done != seen && active.load(Ordering::SeqCst) == 0 {
-                    seen = done;
-                    #[cfg(feature = "allocator")]
-                    let _ = tokio::task::spawn_blocking(crate::allocator::release_idle).await;
-                }
-            }
-        })
     }
 
     /// Shutdown begins: jobs waiting for a worker, and any new one, are answered 503.
@@ -236,7 +209,6 @@ impl WorkPool {
         let running = self.running.clone();
         let threads = self.threads.as_ref();
         let job_token = token.clone();
-        let (active, finished) = (self.active.clone(), self.finished.clone());
         let job = async move {
             let permit = tokio::select! {
                 biased;
@@ -245,13 +217,8 @@ impl WorkPool {
             };
             let work = move || {
                 let _held = (admission, permit);
-                active.fetch_add(1, Ordering::SeqCst);
-                let result =
-                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
-                        .map_err(|_| JobEnd::Failed("panicked".into()));
-                active.fetch_sub(1, Ordering::SeqCst);
-                finished.fetch_add(1, Ordering::SeqCst);
-                result
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
+                    .map_err(|_| JobEnd::Failed("panicked".into()))
             };
             match threads {
                 Some(pool) => {
