@@ -26,7 +26,7 @@
 //! their edge of [0, 1]² ([`Freedom`]).
 
 use super::least_squares::{
-    FitSpec, MAX_TANGENT_DISTANCE_UNKNOWNS, fit, fit_tangent_distance, for_each_basis,
+    FitSpec, MAX_TANGENT_DISTANCE_UNKNOWNS, fit_smoothed, fit_tangent_distance, for_each_basis,
 };
 use super::projection::{Freedom, closest_points};
 use super::surface::Surface;
@@ -95,8 +95,13 @@ pub fn correct(
     cancel: &Cancel,
 ) -> Result<Corrected> {
     correction.validate()?;
+    let (ku, kv) = spec.knots();
+    // The fit's smoothing term λE, built once for every refit and Gauss–Newton step.
+    let smoothing = (correction.iterations > 0 && spec.smoothing() > 0.0)
+        .then(|| smoothing_matrix(&ku, &kv, spec.smoothing()));
+    let fit = |params: &[[f64; 2]]| fit_smoothed(points, params, spec, smoothing.as_ref());
     let gauss_newton = (correction.iterations > 0)
-        .then(|| GaussNewton::new(spec))
+        .then(|| GaussNewton::new(spec, smoothing.as_ref()))
         .flatten();
     let (mut projections, mut error, mut max) = closest_points(&surface, points, params);
     let mut current = Corrected {
@@ -126,10 +131,9 @@ pub fn correct(
             .collect();
         // A tangent-distance step where the coupled system is small enough, else (or if it
         // does not improve) the plain point-distance refit.
-        let (ku, kv) = spec.knots();
         let mut step = None;
         let small = ku.len() * kv.len() <= MAX_TANGENT_DISTANCE_UNKNOWNS;
-        let plain = fit(points, &moved, spec)?;
+        let plain = fit(&moved)?;
         if let Some(gn) = &gauss_newton {
             let linearization = Linearization::new(points, &moved, freedom, &plain, gn);
             for mu in DAMPING {
@@ -137,7 +141,7 @@ pub fn correct(
                 let Some(stepped) = linearization.step(&moved, gn, mu) else {
                     continue;
                 };
-                if let Ok(surface) = fit(points, &stepped, spec) {
+                if let Ok(surface) = fit(&stepped) {
                     let (p, e, m) = closest_points(&surface, points, &stepped);
                     if e < error {
                         step = Some((surface, p, e, m, stepped));
@@ -313,16 +317,17 @@ pub const MAX_GAUSS_NEWTON_ENTRIES: usize = 2_000_000;
 /// What every Gauss–Newton step of one correction shares: the matrix's pattern, its symbolic
 /// Cholesky (ordering and elimination tree, computed once), and the fit's smoothing term λE,
 /// which enters the matrix as it enters the fit.
-struct GaussNewton {
+struct GaussNewton<'a> {
     pattern: BlockPattern,
     symbolic: SymbolicLlt<usize>,
-    smoothing: Option<Mat<f64>>,
+    smoothing: Option<&'a Mat<f64>>,
 }
 
-impl GaussNewton {
+impl<'a> GaussNewton<'a> {
     /// `None` when the matrix would be too large ([`MAX_GAUSS_NEWTON_ENTRIES`]) or its
-    /// pattern cannot be analysed: then correction goes on without the step.
-    fn new(spec: &FitSpec) -> Option<GaussNewton> {
+    /// pattern cannot be analysed: then correction goes on without the step. `smoothing` is
+    /// the fit's λE, if it has one.
+    fn new(spec: &FitSpec, smoothing: Option<&'a Mat<f64>>) -> Option<GaussNewton<'a>> {
         let (ku, kv) = spec.knots();
         let window = (2 * ku.degree + 1).min(ku.len()) * (2 * kv.degree + 1).min(kv.len());
         if 9 * ku.len() * kv.len() * window > MAX_GAUSS_NEWTON_ENTRIES {
@@ -330,8 +335,6 @@ impl GaussNewton {
         }
         let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
         let symbolic = SymbolicLlt::try_new(pattern.symbolic.as_ref(), Side::Lower).ok()?;
-        let smoothing =
-            (spec.smoothing() > 0.0).then(|| smoothing_matrix(&ku, &kv, spec.smoothing()));
         Some(GaussNewton {
             pattern,
             symbolic,
@@ -390,7 +393,7 @@ impl Linearization {
         let mut normal = vec![0.0; pattern.len()];
         let mut coupling = vec![0.0; pattern.len()];
         let mut y = Mat::<f64>::zeros(n3, 1);
-        if let Some(e) = &gn.smoothing {
+        if let Some(e) = gn.smoothing {
             for j in 0..ku.len() * kv.len() {
                 let (u0, u1, v0, v1) = pattern.window(j);
                 for iv in v0..=v1 {

@@ -165,6 +165,19 @@ impl FitSpec {
 
 /// Fits `points` (unit-cube frame) at `params`; see the module docs.
 pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<Surface> {
+    fit_smoothed(points, params, spec, None)
+}
+
+/// [`fit`] with the smoothing term λE of `spec` already computed (`smoothing_matrix(u, v, λ)`
+/// of its knots), for callers that refit many times on the same knots: parameter correction
+/// refits several times an iteration, and at 19 × 19 poles building E took a third of each
+/// refit.
+pub fn fit_smoothed(
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    spec: &FitSpec,
+    smoothing_term: Option<&Mat<f64>>,
+) -> Result<Surface> {
     spec.validate()?;
     let (ku, kv) = spec.knots();
     let unknowns = ku.len() * kv.len();
@@ -178,7 +191,7 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
     let control = match spec {
         FitSpec::Bezier { .. } => fit_qr(points, params, &ku, &kv)?,
         FitSpec::BSpline { .. } | FitSpec::Knots { .. } => {
-            fit_normal_equations(points, params, &ku, &kv, smoothing)?
+            fit_normal_equations(points, params, &ku, &kv, smoothing, smoothing_term)?
         }
     };
     let kind = spec.kind();
@@ -286,12 +299,13 @@ fn fit_normal_equations(
     ku: &KnotVector,
     kv: &KnotVector,
     smoothing: f64,
+    smoothing_term: Option<&Mat<f64>>,
 ) -> Result<Vec<[f64; 3]>> {
     let k = ku.len() * kv.len();
-    let mut normal = if smoothing > 0.0 {
-        smoothing_matrix(ku, kv, smoothing)
-    } else {
-        Mat::<f64>::zeros(k, k)
+    let mut normal = match smoothing_term {
+        Some(term) if smoothing > 0.0 => term.clone(),
+        _ if smoothing > 0.0 => smoothing_matrix(ku, kv, smoothing),
+        _ => Mat::<f64>::zeros(k, k),
     };
     let mut rhs = Mat::<f64>::zeros(k, 3);
     let mut cols = Vec::with_capacity(64);

@@ -98,17 +98,26 @@ impl Surface {
         let fv = self.v.derivatives(uv[1], 2, &mut dv);
         let nu = self.u.len();
         let mut j = SurfaceJet::default();
+        // Contracted over u first (row[k] = Σ_a N_a^(k) c_ab, k = 0..2), then over v: 9 + 18
+        // products per control point row instead of 18 per control point. Projection calls
+        // this at every Newton step.
         for b in 0..=self.v.degree {
+            let mut row = [[0.0; 3]; 3];
             for a in 0..=self.u.degree {
                 let c = self.control[(fu + a) + (fv + b) * nu];
-                for x in 0..3 {
-                    j.s[x] += du[0][a] * dv[0][b] * c[x];
-                    j.su[x] += du[1][a] * dv[0][b] * c[x];
-                    j.sv[x] += du[0][a] * dv[1][b] * c[x];
-                    j.suu[x] += du[2][a] * dv[0][b] * c[x];
-                    j.suv[x] += du[1][a] * dv[1][b] * c[x];
-                    j.svv[x] += du[0][a] * dv[2][b] * c[x];
+                for (k, r) in row.iter_mut().enumerate() {
+                    for x in 0..3 {
+                        r[x] += du[k][a] * c[x];
+                    }
                 }
+            }
+            for x in 0..3 {
+                j.s[x] += dv[0][b] * row[0][x];
+                j.su[x] += dv[0][b] * row[1][x];
+                j.suu[x] += dv[0][b] * row[2][x];
+                j.sv[x] += dv[1][b] * row[0][x];
+                j.suv[x] += dv[1][b] * row[1][x];
+                j.svv[x] += dv[2][b] * row[0][x];
             }
         }
         j

@@ -21,6 +21,7 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::flex::FlexTensor;
 use burn::backend::{Autodiff, Backend, Dispatch, Flex, backend_extension, tensor::FloatTensor};
 use burn::tensor::{Tensor, TensorData};
+use pulp::{Arch, Simd, WithSimd};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -120,64 +121,39 @@ impl Incidence {
 
     /// S: [E, F] → [2m, F].
     pub fn scatter(&self, x: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let m = self.points;
-        let o = self.oriented(swap);
-        let mut out = vec![0f32; 2 * m * f];
-        par_rows(&mut out, f, |r, row| {
-            let group = if r < m {
-                o.by_tail.of(r)
-            } else {
-                o.by_head.of(r - m)
-            };
-            for &e in group {
-                let e = e as usize;
-                axpy(row, self.scale[e], &x[e * f..(e + 1) * f]);
-            }
-        });
+        let mut out = vec![0f32; 2 * self.points * f];
+        self.par_rows(Map::Scatter, swap, x, f, &mut out);
         out
     }
 
     /// G: [2m, F] → [E, F].
     pub fn gather(&self, c: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let m = self.points;
-        let o = self.oriented(swap);
         let mut out = vec![0f32; self.tail.len() * f];
-        par_rows(&mut out, f, |e, row| {
-            gather_row(&o, m, &self.scale, c, f, e, row)
-        });
+        self.par_rows(Map::Gather, swap, c, f, &mut out);
         out
     }
 
     /// Adds G C to rows `first..first + out.len() / f` of an [E, F] signal (`out` holds
     /// those rows): the inference forward's gather, fused with the term it adds to.
     pub fn gather_add(&self, c: &[f32], f: usize, first: usize, out: &mut [f32]) {
-        let o = self.oriented(false);
-        for (i, row) in out.chunks_mut(f).enumerate() {
-            gather_row(&o, self.points, &self.scale, c, f, first + i, row);
+        if f == 0 {
+            return;
         }
+        Arch::new().dispatch(Block {
+            map: Map::Gather,
+            incidence: self,
+            o: &self.oriented(false),
+            input: c,
+            f,
+            first,
+            out,
+        });
     }
 
     /// O = −S∘G: [2m, F] → [2m, F], never holding the [E, F] signal in between.
     pub fn point_laplacian(&self, c: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let m = self.points;
-        let o = self.oriented(swap);
-        let mut out = vec![0f32; 2 * m * f];
-        par_rows(&mut out, f, |r, row| {
-            // Row v of P' sums C[head(e)] over the edges leaving v and C[m+v] once per edge;
-            // row v of Q' likewise with the roles of the halves exchanged.
-            let (groups, v, own, other_half, far) = if r < m {
-                (o.by_tail, r, m + r, 0, o.head)
-            } else {
-                (o.by_head, r - m, r - m, m, o.tail)
-            };
-            for &e in groups.of(v) {
-                let e = e as usize;
-                let d = self.scale[e];
-                let k = (other_half + far[e] as usize) * f;
-                axpy(row, -d * d, &c[k..k + f]);
-            }
-            axpy(row, -groups.scale_sq[v], &c[own * f..(own + 1) * f]);
-        });
+        let mut out = vec![0f32; 2 * self.points * f];
+        self.par_rows(Map::PointLaplacian, swap, c, f, &mut out);
         out
     }
 
@@ -195,46 +171,142 @@ impl Incidence {
     pub fn edges(&self) -> usize {
         self.tail.len()
     }
-}
 
-/// Row e of G C added to `row`: d_e (C[head(e)] + C[m + tail(e)]).
-fn gather_row(
-    o: &Oriented,
-    m: usize,
-    scale: &[f32],
-    c: &[f32],
-    f: usize,
-    e: usize,
-    row: &mut [f32],
-) {
-    let d = scale[e];
-    let p = o.head[e] as usize * f;
-    let q = (m + o.tail[e] as usize) * f;
-    for ((y, a), b) in row.iter_mut().zip(&c[p..p + f]).zip(&c[q..q + f]) {
-        *y += d * (a + b);
+    /// Fills the rows (width `f`) of `out` with `map` of `input`, in parallel blocks of 256
+    /// rows, so that an output of one block is one task and costs no wake-ups.
+    fn par_rows(&self, map: Map, swap: bool, input: &[f32], f: usize, out: &mut [f32]) {
+        if f == 0 {
+            return;
+        }
+        const BLOCK: usize = 256;
+        let o = self.oriented(swap);
+        let arch = Arch::new();
+        out.par_chunks_mut(f * BLOCK)
+            .enumerate()
+            .for_each(|(b, block)| {
+                arch.dispatch(Block {
+                    map,
+                    incidence: self,
+                    o: &o,
+                    input,
+                    f,
+                    first: b * BLOCK,
+                    out: block,
+                })
+            });
     }
 }
 
-fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
-    for (y, x) in y.iter_mut().zip(x) {
+/// Which map a [`Block`] computes.
+#[derive(Debug, Clone, Copy)]
+enum Map {
+    Scatter,
+    Gather,
+    PointLaplacian,
+}
+
+/// Rows `first..` of a map's output (`out`, width `f`), computed at the widest SIMD this CPU
+/// has: pulp picks AVX2 or SSE at run time, where the portable build could only assume SSE2.
+/// The rows are 64-wide axpys over gathered rows, half of a small cloud's forward. Each lane
+/// does what the scalar loop did (a product, then a sum: no fused multiply-add), so the
+/// results do not depend on the CPU.
+struct Block<'a> {
+    map: Map,
+    incidence: &'a Incidence,
+    o: &'a Oriented<'a>,
+    input: &'a [f32],
+    f: usize,
+    first: usize,
+    out: &'a mut [f32],
+}
+
+impl WithSimd for Block<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let Block {
+            map,
+            incidence,
+            o,
+            input,
+            f,
+            first,
+            out,
+        } = self;
+        let (m, scale) = (incidence.points, &incidence.scale[..]);
+        for (i, row) in out.chunks_mut(f).enumerate() {
+            let r = first + i;
+            match map {
+                Map::Scatter => {
+                    let group = if r < m {
+                        o.by_tail.of(r)
+                    } else {
+                        o.by_head.of(r - m)
+                    };
+                    for &e in group {
+                        let e = e as usize;
+                        axpy(simd, row, scale[e], &input[e * f..(e + 1) * f]);
+                    }
+                }
+                Map::Gather => {
+                    let d = scale[r];
+                    let p = o.head[r] as usize * f;
+                    let q = (m + o.tail[r] as usize) * f;
+                    add_scaled_sum(simd, row, d, &input[p..p + f], &input[q..q + f]);
+                }
+                Map::PointLaplacian => {
+                    // Row v of P' sums C[head(e)] over the edges leaving v and C[m+v] once per
+                    // edge; row v of Q' likewise with the roles of the halves exchanged.
+                    let (groups, v, own, other_half, far) = if r < m {
+                        (o.by_tail, r, m + r, 0, o.head)
+                    } else {
+                        (o.by_head, r - m, r - m, m, o.tail)
+                    };
+                    for &e in groups.of(v) {
+                        let e = e as usize;
+                        let d = scale[e];
+                        let k = (other_half + far[e] as usize) * f;
+                        axpy(simd, row, -d * d, &input[k..k + f]);
+                    }
+                    axpy(
+                        simd,
+                        row,
+                        -groups.scale_sq[v],
+                        &input[own * f..(own + 1) * f],
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// y += a·x.
+#[inline(always)]
+fn axpy<S: Simd>(simd: S, y: &mut [f32], a: f32, x: &[f32]) {
+    let (yv, yt) = S::as_mut_simd_f32s(y);
+    let (xv, xt) = S::as_simd_f32s(x);
+    let av = simd.splat_f32s(a);
+    for (y, &x) in yv.iter_mut().zip(xv) {
+        *y = simd.add_f32s(*y, simd.mul_f32s(av, x));
+    }
+    for (y, x) in yt.iter_mut().zip(xt) {
         *y += a * x;
     }
 }
 
-/// Fills the rows (width `f`) of `out` in parallel blocks of 256 rows, so that an output of
-/// one block is one task and costs no wake-ups.
-fn par_rows(out: &mut [f32], f: usize, fill: impl Fn(usize, &mut [f32]) + Sync) {
-    if f == 0 {
-        return;
+/// y += d·(a + b).
+#[inline(always)]
+fn add_scaled_sum<S: Simd>(simd: S, y: &mut [f32], d: f32, a: &[f32], b: &[f32]) {
+    let (yv, yt) = S::as_mut_simd_f32s(y);
+    let ((av, at), (bv, bt)) = (S::as_simd_f32s(a), S::as_simd_f32s(b));
+    let dv = simd.splat_f32s(d);
+    for ((y, &a), &b) in yv.iter_mut().zip(av).zip(bv) {
+        *y = simd.add_f32s(*y, simd.mul_f32s(dv, simd.add_f32s(a, b)));
     }
-    const BLOCK: usize = 256;
-    out.par_chunks_mut(f * BLOCK)
-        .enumerate()
-        .for_each(|(b, block)| {
-            for (i, row) in block.chunks_mut(f).enumerate() {
-                fill(b * BLOCK + i, row);
-            }
-        });
+    for ((y, a), b) in yt.iter_mut().zip(at).zip(bt) {
+        *y += d * (a + b);
+    }
 }
 
 /// Which of the three maps.
