@@ -276,17 +276,23 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
     })
 }
 
+/// Prints `rows` as pretty JSON with --json, else as `table` prints them.
+fn show<T: Serialize + ?Sized>(json: bool, rows: &T, table: impl FnOnce(&T)) -> Result<(), String> {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(rows).map_err(|e| e.to_string())?
+        );
+    } else {
+        table(rows);
+    }
+    Ok(())
+}
+
 pub fn main(args: &BenchArgs) -> Result<(), String> {
     if let Some(seconds) = args.soak {
         let report = soak::run(seconds, &args.cases)?;
-        if args.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
-            );
-        } else {
-            soak::print(&report);
-        }
+        show(args.json, &report, soak::print)?;
         return if report.server_errors == 0 && report.unexpected.is_empty() {
             Ok(())
         } else {
@@ -295,30 +301,14 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     }
     if let Some(case) = &args.load {
         let rows = load::run(case, args.requests)?;
-        if args.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-            );
-        } else {
-            load::print(&rows, case);
-        }
-        return Ok(());
+        return show(args.json, &rows, |rows| load::print(rows, case));
     }
     if args.network {
         return network_main(args);
     }
     if args.correction {
         let rows = correction::run(&args.cases, args.reps.unwrap_or(10))?;
-        if args.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-            );
-        } else {
-            correction::print(&rows);
-        }
-        return Ok(());
+        return show(args.json, &rows, |rows| correction::print(rows));
     }
     if let Some(n) = args.one {
         let row = measure(n, args.reps.unwrap_or(200), args.lpsp_only)?;
@@ -443,15 +433,7 @@ fn network_main(args: &BenchArgs) -> Result<(), String> {
     }
     let reps = args.reps.unwrap_or(20).to_string();
     let rows: Vec<network::NetworkRow> = in_children(&args.sizes, &["--network", "--reps", &reps])?;
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-        );
-    } else {
-        network::print(&rows);
-    }
-    Ok(())
+    show(args.json, &rows, |rows| network::print(rows))
 }
 
 /// Runs `pargcn bench --one N <extra>` in a child process for each size and parses the JSON
