@@ -144,7 +144,8 @@ impl KnotVector {
         ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
     ) -> usize {
         // The triangle table sized for the degree: for the usual cubics, zeroing a 16 × 16
-        // table cost more than the recurrence itself (projection calls this at every step).
+        // table (2 KiB) at every call showed in the profile of parameter correction, which
+        // calls this at every Newton step of every projection.
         if self.degree < 4 {
             self.derivatives_in::<4>(t, nd, ders)
         } else {

@@ -170,8 +170,8 @@ pub fn fit(points: &[[f64; 3]], params: &[[f64; 2]], spec: &FitSpec) -> Result<S
 
 /// [`fit`] with the smoothing term λE of `spec` already computed (`smoothing_matrix(u, v, λ)`
 /// of its knots), for callers that refit many times on the same knots: parameter correction
-/// refits several times an iteration, and at 19 × 19 poles building E took a third of each
-/// refit.
+/// refits several times an iteration, and at 19 × 19 poles building E was a seventh of the
+/// whole correction's profile.
 pub fn fit_smoothed(
     points: &[[f64; 3]],
     params: &[[f64; 2]],

@@ -31,8 +31,7 @@ const MAX_ITERATIONS: usize = 30;
 
 /// Newton stops once a step moves the parameter less than this. At 1e-12 the distance is
 /// exact to about 1e-12·‖S_u‖, far below any error reported; iterating towards 1e-15, as
-/// before, spent most iterations wandering in f's rounding noise: in parameter correction
-/// on car-1132 it took half the loop's time.
+/// before, spent its last iterations wandering in f's rounding noise.
 const STEP_TOLERANCE: f64 = 1e-12;
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
