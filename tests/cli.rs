@@ -282,6 +282,31 @@ fn bench_prints_its_table() {
             "{row}"
         );
     }
+    // --kernels: every choice a code comment justifies, timed against its alternative; the
+    // two answers agree (the SIMD kernels bit for bit), so a faster wrong kernel fails here.
+    let out = run_ok(&["bench", "--kernels", "--reps", "1", "--json"]);
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    for code in [
+        "model/line_graph_ops.rs",
+        "model/inference.rs",
+        "main.rs",
+        "geometry/postprocess.rs",
+        "fit/projection.rs",
+    ] {
+        assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
+    }
+    for row in rows {
+        assert!(
+            row["chosen_ms"].as_f64().unwrap() > 0.0
+                && row["alternative_ms"].as_f64().unwrap() > 0.0,
+            "{row}"
+        );
+        if let Some(d) = row["difference"].as_f64() {
+            let exact = row["code"] == "model/line_graph_ops.rs";
+            assert!(if exact { d == 0.0 } else { d < 1e-9 }, "{row}");
+        }
+    }
 }
 
 #[test]

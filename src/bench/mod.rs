@@ -13,6 +13,7 @@ use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
 
 pub mod correction;
+pub mod kernels;
 pub mod load;
 pub mod network;
 pub mod soak;
@@ -25,7 +26,7 @@ pub struct BenchArgs {
     #[arg(long, num_args = 1.., default_values_t = [200usize, 2_000, 20_000, 100_000])]
     pub sizes: Vec<usize>,
     /// Repetitions at up to 1,000 interior points (larger sizes scale this down); default 200
-    /// end to end, 20 with --network, 10 with --correction.
+    /// end to end, 20 with --network, 10 with --correction and --kernels.
     #[arg(long)]
     pub reps: Option<usize>,
     /// Print JSON instead of tables.
@@ -53,6 +54,10 @@ pub struct BenchArgs {
     /// real clouds of --cases instead.
     #[arg(long)]
     pub correction: bool,
+    /// Time the choices that code comments justify (the SIMD line-graph kernels,
+    /// thread pools, orderings), each against the alternative its comment names.
+    #[arg(long)]
+    pub kernels: bool,
     /// The directory of the case files, for --soak and --correction.
     #[arg(long, default_value = "../shared/cases/real")]
     pub cases: PathBuf,
@@ -122,16 +127,8 @@ pub(crate) fn median(mut v: Vec<f64>) -> f64 {
 }
 
 pub(crate) fn peak_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|k| k.parse::<f64>().ok())
-            })
-        })
-        .map_or(f64::NAN, |kib| kib / 1024.0)
+    crate::service::metrics::proc_status_kib("self", "VmHWM")
+        .map_or(f64::NAN, |kib| kib as f64 / 1024.0)
 }
 
 /// Relative residual of the parameter system for `x` (n × 2).
@@ -305,6 +302,10 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     }
     if args.network {
         return network_main(args);
+    }
+    if args.kernels {
+        let rows = kernels::run(args.reps.unwrap_or(10))?;
+        return show(args.json, &rows, |rows| kernels::print(rows));
     }
     if args.correction {
         let rows = correction::run(&args.cases, args.reps.unwrap_or(10))?;

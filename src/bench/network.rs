@@ -3,7 +3,7 @@
 //! pipeline with an untrained model, with the peak memory of each size.
 
 use super::{median, peak_mib};
-use crate::geometry::RadiusGraph;
+use crate::geometry::{Cloud, RadiusGraph};
 use crate::model::checkpoint::{Checkpoint, ModelInfo};
 use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
 use crate::pipeline::{Method, Options, run_with};
@@ -36,6 +36,30 @@ pub struct NetworkRow {
     pub peak_mib: f64,
 }
 
+/// An untrained PARGCN network of `config` on the flex device, as a checkpoint for `pargcn`.
+pub(crate) fn untrained(config: &PargcnConfig, radius: f64) -> Checkpoint {
+    let device = Device::flex();
+    let model = config.init(&device).valid();
+    Checkpoint {
+        info: ModelInfo {
+            parameter_count: model.parameter_count(),
+            ..ModelInfo::for_directory(
+                std::path::Path::new("bench/0"),
+                None,
+                None,
+                config,
+                radius,
+                Default::default(),
+                crate::model::pargcn::PRIOR_FLOOR,
+            )
+        },
+        model,
+        device,
+        source: None,
+        frozen: Default::default(),
+    }
+}
+
 fn sync(t: Tensor<1>) -> f32 {
     t.sum().into_scalar::<f32>()
 }
@@ -61,28 +85,8 @@ pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, Strin
     } else {
         1
     };
-    let device = Device::flex();
     let config = PargcnConfig::new();
-    let model = config.init(&device).valid();
-
-    let checkpoint = Checkpoint {
-        info: ModelInfo {
-            parameter_count: model.parameter_count(),
-            ..ModelInfo::for_directory(
-                std::path::Path::new("bench/0"),
-                None,
-                None,
-                &config,
-                radius,
-                Default::default(),
-                crate::model::pargcn::PRIOR_FLOOR,
-            )
-        },
-        model,
-        device,
-        source: None,
-        frozen: Default::default(),
-    };
+    let checkpoint = untrained(&config, radius);
     let options = Options {
         method: Method::Pargcn,
         radius,
@@ -100,60 +104,13 @@ pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, Strin
         .collect();
     runs.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (pipeline, [stage_weights, stage_solve, stage_post]) = runs[runs.len() / 2];
-    // The frozen forward alone (the edge features and the incidence built once).
-    let frozen = {
-        let edges = LineGraph::edges_of(&cloud, &graph);
-        let (incidence, _) = crate::model::line_graph::incidence(cloud.len(), &edges);
-        let features = crate::model::pargcn::edge_feature_rows(&cloud.points, &edges);
-        let model = checkpoint.frozen();
-        let once = || {
-            let t = Instant::now();
-            on_network_threads(edges.len(), || {
-                model.logits(&incidence, features.clone(), &|| false)
-            });
-            t.elapsed().as_secs_f64() * 1e3
-        };
-        once();
-        median((0..reps).map(|_| once()).collect())
-    };
+    let frozen = frozen_ms(&cloud, &graph, &checkpoint, reps, Threads::Network);
     // burn's forward and backward after the peak is read: above 20k points they would set it.
     let peak = peak_mib();
-    let forward = (interior <= 20_000).then(|| {
-        let (model, device) = (&checkpoint.model, &checkpoint.device);
-        let lg = LineGraph::of(&cloud, &graph, device);
-        let features = edge_features(&cloud.points, &lg.edges, device);
-        sync(model.forward(&lg, features.clone()));
-        median(
-            (0..reps)
-                .map(|_| {
-                    let t = Instant::now();
-                    on_network_threads(lg.len(), || sync(model.forward(&lg, features.clone())));
-                    t.elapsed().as_secs_f64() * 1e3
-                })
-                .collect(),
-        )
-    });
-    let forward_backward = (interior <= 20_000).then(|| {
-        let ad = Device::flex().autodiff();
-        let trainable = config.init(&ad);
-        let lg = LineGraph::of(&cloud, &graph, &ad);
-        let features = edge_features(&cloud.points, &lg.edges, &ad);
-        let g: Vec<f32> = (0..lg.len())
-            .map(|e| ((e * 7919) % 13) as f32 / 13.0 - 0.5)
-            .collect();
-        let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &ad);
-        let step = || {
-            let t = Instant::now();
-            let lambda = trainable.forward(&lg, features.clone());
-            let grads = (lambda * g.clone()).sum().backward();
-            let w = trainable.mlp_out.weight.val();
-            let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
-            t.elapsed().as_secs_f64() * 1e3
-        };
-        let step = || on_network_threads(lg.len(), step);
-        step();
-        median((0..reps).map(|_| step()).collect())
-    });
+    let forward = (interior <= 20_000)
+        .then(|| burn_forward_ms(&cloud, &graph, &checkpoint, reps, Threads::Network));
+    let forward_backward = (interior <= 20_000)
+        .then(|| forward_backward_ms(&cloud, &graph, &config, reps, Threads::Network));
 
     Ok(NetworkRow {
         interior,
@@ -168,6 +125,112 @@ pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, Strin
         stage_post,
         peak_mib: peak,
     })
+}
+
+/// Where the network's work runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Threads {
+    /// [`on_network_threads`], as the pipeline runs it.
+    Network,
+    /// A one-thread pool.
+    One,
+    /// rayon's global pool, every op split across the cores.
+    Global,
+}
+
+impl Threads {
+    pub(crate) fn run<T: Send>(self, edges: usize, f: impl FnOnce() -> T + Send) -> T {
+        match self {
+            Threads::Network => on_network_threads(edges, f),
+            Threads::One => {
+                static ONE: std::sync::OnceLock<Option<rayon::ThreadPool>> =
+                    std::sync::OnceLock::new();
+                match ONE
+                    .get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok())
+                {
+                    Some(pool) => pool.install(f),
+                    None => f(),
+                }
+            }
+            Threads::Global => f(),
+        }
+    }
+}
+
+/// The frozen forward alone, median ms (the edge features and the incidence built once).
+pub(crate) fn frozen_ms(
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    checkpoint: &Checkpoint,
+    reps: usize,
+    threads: Threads,
+) -> f64 {
+    let edges = LineGraph::edges_of(cloud, graph);
+    let (incidence, _) = crate::model::line_graph::incidence(cloud.len(), &edges);
+    let features = crate::model::pargcn::edge_feature_rows(&cloud.points, &edges);
+    let model = checkpoint.frozen();
+    let once = || {
+        let t = Instant::now();
+        threads.run(edges.len(), || {
+            model.logits(&incidence, features.clone(), &|| false)
+        });
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    once();
+    median((0..reps).map(|_| once()).collect())
+}
+
+/// burn's forward on the inference device, median ms.
+pub(crate) fn burn_forward_ms(
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    checkpoint: &Checkpoint,
+    reps: usize,
+    threads: Threads,
+) -> f64 {
+    let (model, device) = (&checkpoint.model, &checkpoint.device);
+    let lg = LineGraph::of(cloud, graph, device);
+    let features = edge_features(&cloud.points, &lg.edges, device);
+    sync(model.forward(&lg, features.clone()));
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                threads.run(lg.len(), || sync(model.forward(&lg, features.clone())));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
+/// One training step's forward + backward (through the surrogate Σ λ·g) on a fresh network of
+/// `config` on the autodiff device, median ms.
+pub(crate) fn forward_backward_ms(
+    cloud: &Cloud,
+    graph: &RadiusGraph,
+    config: &PargcnConfig,
+    reps: usize,
+    threads: Threads,
+) -> f64 {
+    let ad = Device::flex().autodiff();
+    let trainable = config.init(&ad);
+    let lg = LineGraph::of(cloud, graph, &ad);
+    let features = edge_features(&cloud.points, &lg.edges, &ad);
+    let g: Vec<f32> = (0..lg.len())
+        .map(|e| ((e * 7919) % 13) as f32 / 13.0 - 0.5)
+        .collect();
+    let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &ad);
+    let step = || {
+        let t = Instant::now();
+        let lambda = trainable.forward(&lg, features.clone());
+        let grads = (lambda * g.clone()).sum().backward();
+        let w = trainable.mlp_out.weight.val();
+        let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let step = || threads.run(lg.len(), step);
+    step();
+    median((0..reps).map(|_| step()).collect())
 }
 
 /// Prints the network table.

@@ -163,15 +163,8 @@ pub struct SoakReport {
 }
 
 fn rss_mib(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kib: f64 = status
-        .lines()
-        .find(|l| l.starts_with("VmRSS:"))?
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()?;
-    Some(kib / 1024.0)
+    crate::service::metrics::proc_status_kib(&pid.to_string(), "VmRSS")
+        .map(|kib| kib as f64 / 1024.0)
 }
 
 /// Runs the soak for `seconds` against a fresh server; `cases` holds the case files.

@@ -316,18 +316,19 @@ pub const MAX_GAUSS_NEWTON_ENTRIES: usize = 2_000_000;
 
 /// What every Gauss–Newton step of one correction shares: the matrix's pattern, its symbolic
 /// Cholesky (ordering and elimination tree, computed once), and the fit's smoothing term λE,
-/// which enters the matrix as it enters the fit.
-struct GaussNewton<'a> {
+/// which enters the matrix as it enters the fit, laid out on the pattern once.
+struct GaussNewton {
     pattern: BlockPattern,
     symbolic: SymbolicLlt<usize>,
-    smoothing: Option<&'a Mat<f64>>,
+    /// λE ⊗ I₃ on the pattern's values (lower triangle), or `None` without smoothing.
+    smoothing: Option<Vec<f64>>,
 }
 
-impl<'a> GaussNewton<'a> {
+impl GaussNewton {
     /// `None` when the matrix would be too large ([`MAX_GAUSS_NEWTON_ENTRIES`]) or its
     /// pattern cannot be analysed: then correction goes on without the step. `smoothing` is
     /// the fit's λE, if it has one.
-    fn new(spec: &FitSpec, smoothing: Option<&'a Mat<f64>>) -> Option<GaussNewton<'a>> {
+    fn new(spec: &FitSpec, smoothing: Option<&Mat<f64>>) -> Option<GaussNewton> {
         let (ku, kv) = spec.knots();
         let window = (2 * ku.degree + 1).min(ku.len()) * (2 * kv.degree + 1).min(kv.len());
         if 9 * ku.len() * kv.len() * window > MAX_GAUSS_NEWTON_ENTRIES {
@@ -335,6 +336,24 @@ impl<'a> GaussNewton<'a> {
         }
         let pattern = BlockPattern::new(ku.len(), kv.len(), ku.degree, kv.degree);
         let symbolic = SymbolicLlt::try_new(pattern.symbolic.as_ref(), Side::Lower).ok()?;
+        let smoothing = smoothing.map(|e| {
+            let mut values = vec![0.0; pattern.len()];
+            for j in 0..ku.len() * kv.len() {
+                let (u0, u1, v0, v1) = pattern.window(j);
+                for iv in v0..=v1 {
+                    for iu in u0..=u1 {
+                        let i = iu + iv * ku.len();
+                        if i < j {
+                            continue;
+                        }
+                        for c in 0..3 {
+                            values[pattern.at(i, j, c, c)] += e[(i, j)];
+                        }
+                    }
+                }
+            }
+            values
+        });
         Some(GaussNewton {
             pattern,
             symbolic,
@@ -391,25 +410,12 @@ impl Linearization {
         let (ku, kv) = (&surface.u, &surface.v);
         let n3 = 3 * ku.len() * kv.len();
         let pattern = &gn.pattern;
-        let mut normal = vec![0.0; pattern.len()];
+        let mut normal = gn
+            .smoothing
+            .clone()
+            .unwrap_or_else(|| vec![0.0; pattern.len()]);
         let mut coupling = vec![0.0; pattern.len()];
         let mut y = Mat::<f64>::zeros(n3, 1);
-        if let Some(e) = gn.smoothing {
-            for j in 0..ku.len() * kv.len() {
-                let (u0, u1, v0, v1) = pattern.window(j);
-                for iv in v0..=v1 {
-                    for iu in u0..=u1 {
-                        let i = iu + iv * ku.len();
-                        if i < j {
-                            continue;
-                        }
-                        for c in 0..3 {
-                            normal[pattern.at(i, j, c, c)] += e[(i, j)];
-                        }
-                    }
-                }
-            }
-        }
         let mut bases = Vec::new();
         // The first control point of the last point's basis: points in the same knot span
         // share their columns, and so the places of their blocks.

@@ -121,16 +121,12 @@ impl Incidence {
 
     /// S: [E, F] → [2m, F].
     pub fn scatter(&self, x: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let mut out = vec![0f32; 2 * self.points * f];
-        self.par_rows(Map::Scatter, swap, x, f, &mut out);
-        out
+        self.apply(LineGraphMap::Scatter, x, f, swap)
     }
 
     /// G: [2m, F] → [E, F].
     pub fn gather(&self, c: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let mut out = vec![0f32; self.tail.len() * f];
-        self.par_rows(Map::Gather, swap, c, f, &mut out);
-        out
+        self.apply(LineGraphMap::Gather, c, f, swap)
     }
 
     /// Adds G C to rows `first..first + out.len() / f` of an [E, F] signal (`out` holds
@@ -140,7 +136,7 @@ impl Incidence {
             return;
         }
         Arch::new().dispatch(Block {
-            map: Map::Gather,
+            map: LineGraphMap::Gather,
             incidence: self,
             o: &self.oriented(false),
             input: c,
@@ -152,8 +148,33 @@ impl Incidence {
 
     /// O = −S∘G: [2m, F] → [2m, F], never holding the [E, F] signal in between.
     pub fn point_laplacian(&self, c: &[f32], f: usize, swap: bool) -> Vec<f32> {
-        let mut out = vec![0f32; 2 * self.points * f];
-        self.par_rows(Map::PointLaplacian, swap, c, f, &mut out);
+        self.apply(LineGraphMap::PointLaplacian, c, f, swap)
+    }
+
+    /// `map` (swapped or not) of a host matrix of width `f`.
+    pub fn apply(&self, map: LineGraphMap, x: &[f32], f: usize, swap: bool) -> Vec<f32> {
+        let mut out = vec![0f32; map.rows(self) * f];
+        self.par_rows(map, swap, x, f, &mut out);
+        out
+    }
+
+    /// `map` computed one lane at a time on this thread: the baseline that
+    /// `pargcn bench --kernels` times the SIMD kernels against, and that they must equal bit
+    /// for bit.
+    pub fn apply_scalar(&self, map: LineGraphMap, x: &[f32], f: usize, swap: bool) -> Vec<f32> {
+        let mut out = vec![0f32; map.rows(self) * f];
+        if f > 0 {
+            Block {
+                map,
+                incidence: self,
+                o: &self.oriented(swap),
+                input: x,
+                f,
+                first: 0,
+                out: &mut out,
+            }
+            .with_simd(pulp::Scalar::new());
+        }
         out
     }
 
@@ -174,7 +195,7 @@ impl Incidence {
 
     /// Fills the rows (width `f`) of `out` with `map` of `input`, in parallel blocks of 256
     /// rows, so that an output of one block is one task and costs no wake-ups.
-    fn par_rows(&self, map: Map, swap: bool, input: &[f32], f: usize, out: &mut [f32]) {
+    fn par_rows(&self, map: LineGraphMap, swap: bool, input: &[f32], f: usize, out: &mut [f32]) {
         if f == 0 {
             return;
         }
@@ -197,21 +218,13 @@ impl Incidence {
     }
 }
 
-/// Which map a [`Block`] computes.
-#[derive(Debug, Clone, Copy)]
-enum Map {
-    Scatter,
-    Gather,
-    PointLaplacian,
-}
-
 /// Rows `first..` of a map's output (`out`, width `f`), computed at the widest SIMD this CPU
 /// has: pulp picks AVX2 or SSE at run time, where the portable build could only assume SSE2.
-/// The rows are 64-wide axpys over gathered rows, half of a small cloud's forward. Each lane
-/// does what the scalar loop did (a product, then a sum: no fused multiply-add), so the
-/// results do not depend on the CPU.
+/// The rows are 64-wide axpys over gathered rows (`pargcn bench --kernels` times them against
+/// the one-lane loop). Each lane does what the scalar loop did (a product, then a sum: no
+/// fused multiply-add), so the results do not depend on the CPU.
 struct Block<'a> {
-    map: Map,
+    map: LineGraphMap,
     incidence: &'a Incidence,
     o: &'a Oriented<'a>,
     input: &'a [f32],
@@ -238,7 +251,7 @@ impl WithSimd for Block<'_> {
         for (i, row) in out.chunks_mut(f).enumerate() {
             let r = first + i;
             match map {
-                Map::Scatter => {
+                LineGraphMap::Scatter => {
                     let group = if r < m {
                         o.by_tail.of(r)
                     } else {
@@ -249,13 +262,13 @@ impl WithSimd for Block<'_> {
                         axpy(simd, row, scale[e], &input[e * f..(e + 1) * f]);
                     }
                 }
-                Map::Gather => {
+                LineGraphMap::Gather => {
                     let d = scale[r];
                     let p = o.head[r] as usize * f;
                     let q = (m + o.tail[r] as usize) * f;
                     add_scaled_sum(simd, row, d, &input[p..p + f], &input[q..q + f]);
                 }
-                Map::PointLaplacian => {
+                LineGraphMap::PointLaplacian => {
                     // Row v of P' sums C[head(e)] over the edges leaving v and C[m+v] once per
                     // edge; row v of Q' likewise with the roles of the halves exchanged.
                     let (groups, v, own, other_half, far) = if r < m {
@@ -335,15 +348,6 @@ impl LineGraphMap {
     }
 }
 
-/// A map applied to a host matrix of width `f`.
-fn apply(map: LineGraphMap, incidence: &Incidence, x: &[f32], f: usize, swap: bool) -> Vec<f32> {
-    match map {
-        LineGraphMap::Scatter => incidence.scatter(x, f, swap),
-        LineGraphMap::Gather => incidence.gather(x, f, swap),
-        LineGraphMap::PointLaplacian => incidence.point_laplacian(x, f, swap),
-    }
-}
-
 /// The operation as a burn backend extension: flex runs the kernels above, autodiff adds the
 /// transposes as backward.
 #[backend_extension(Flex, Autodiff)]
@@ -368,14 +372,14 @@ impl LineGraphOps for Flex {
         let rows = map.rows(&incidence);
         let x = x.to_contiguous();
         let out = match x.as_slice::<f32>() {
-            Some(xs) => apply(map, &incidence, xs, f, swap),
+            Some(xs) => incidence.apply(map, xs, f, swap),
             None => {
                 let xs = x
                     .into_data()
                     .convert::<f32>()
                     .try_to_vec::<f32>()
                     .unwrap_or_default();
-                apply(map, &incidence, &xs, f, swap)
+                incidence.apply(map, &xs, f, swap)
             }
         };
         FlexTensor::from_data(TensorData::new(out, [rows, f]))
@@ -439,4 +443,56 @@ pub fn runs_natively(device: &burn::tensor::Device) -> bool {
         device.clone().inner().as_dispatch(),
         burn::backend::DispatchDevice::Flex(_)
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The SIMD kernels equal the one-lane loop bit for bit, at a width that fills whole
+    /// vectors and at one that leaves a tail, both orientations, over several row blocks.
+    #[test]
+    fn the_simd_kernels_equal_the_scalar_loop_bit_for_bit() {
+        let points = 300;
+        let mut state = 12_345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            (state >> 33) as u32
+        };
+        let edges: Vec<(u32, u32)> = (0..4_000)
+            .filter_map(|_| {
+                let (i, j) = (next() % points, next() % points);
+                (i != j).then_some((i, j))
+            })
+            .collect();
+        let (incidence, _) = super::super::line_graph::incidence(points as usize, &edges);
+        for f in [64, 13] {
+            for map in [
+                LineGraphMap::Scatter,
+                LineGraphMap::Gather,
+                LineGraphMap::PointLaplacian,
+            ] {
+                let input_rows = match map {
+                    LineGraphMap::Scatter => incidence.edges(),
+                    _ => 2 * incidence.points(),
+                };
+                let x: Vec<f32> = (0..input_rows * f)
+                    .map(|_| next() as f32 / u32::MAX as f32 - 0.25)
+                    .collect();
+                for swap in [false, true] {
+                    let simd = incidence.apply(map, &x, f, swap);
+                    let scalar = incidence.apply_scalar(map, &x, f, swap);
+                    assert_eq!(simd.len(), scalar.len());
+                    let differ = simd
+                        .iter()
+                        .zip(&scalar)
+                        .position(|(a, b)| a.to_bits() != b.to_bits());
+                    assert_eq!(differ, None, "{map:?} swap {swap} width {f}");
+                    assert!(simd.iter().any(|&v| v != 0.0), "{map:?} is all zeros");
+                }
+            }
+        }
+    }
 }

@@ -220,10 +220,18 @@ impl Metrics {
 /// The resident set, VmRSS of /proc/self/status (Linux; elsewhere `None`, and the gauge
 /// stays 0).
 fn resident_bytes() -> Option<i64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kib: i64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
+    proc_status_kib("self", "VmRSS").map(|kib| kib as i64 * 1024)
+}
+
+/// A KiB field (`VmRSS`, `VmHWM`, ...) of /proc/`process`/status, `process` a pid or "self";
+/// `None` where there is no such file (not Linux) or field.
+pub(crate) fn proc_status_kib(process: &str, field: &str) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{process}/status")).ok()?;
+    let line = status.lines().find(|l| {
+        l.strip_prefix(field)
+            .is_some_and(|rest| rest.starts_with(':'))
+    })?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 #[cfg(test)]

@@ -1,0 +1,340 @@
+//! `pargcn bench --kernels`: the measurements behind the code comments that justify a
+//! hand-written kernel or a tuning choice, each timed against the alternative the comment
+//! names, so that a comment's claim can be checked on any machine and after any change:
+//!
+//! - the SIMD line-graph kernels of `model/line_graph_ops.rs` against their one-lane loop;
+//! - the network on both cores when it runs alone (`model/inference.rs`) against one thread;
+//! - faer on one thread (`main.rs`) against two, on the sparse LU;
+//! - post-processing's reuse of the first ordering (`geometry/postprocess.rs`) against a
+//!   fresh one, below and above the limit;
+//! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`).
+//!
+//! Each row also says how far the two answers differ, so that a faster wrong kernel shows.
+//! The M-matrix LU against faer's LU is `pargcn bench --lpsp-only`'s table. Nothing here
+//! asserts a time. (A hand-written Householder QR for the Bézier fits was timed here against
+//! faer's until faer's won, and replaced it.)
+
+use super::median;
+use super::network::{Threads, burn_forward_ms, forward_backward_ms, frozen_ms, untrained};
+use crate::fit::projection::PARALLEL_POINTS;
+use crate::fit::{FitSpec, Freedom, fit, project};
+use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
+use crate::geometry::{
+    ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve_params_with_ordering,
+};
+use crate::model::line_graph::incidence;
+use crate::model::line_graph_ops::LineGraphMap;
+use crate::model::{LineGraph, PargcnConfig};
+use crate::synth::{CloudSpec, bezier_cloud};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// One claim: the chosen way and its alternative on one case, median ms of each.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct KernelRow {
+    /// The file that makes the choice.
+    pub code: String,
+    pub case: String,
+    pub chosen: String,
+    pub chosen_ms: f64,
+    pub alternative: String,
+    pub alternative_ms: f64,
+    /// The largest absolute difference between the two answers; `None` where they are not
+    /// compared (timings of the same computation on other threads).
+    pub difference: Option<f64>,
+}
+
+/// Median ms of `reps` runs of `f` after one warm-up, and the last run's value.
+fn timed<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut last = f();
+    let mut times = Vec::with_capacity(reps);
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        last = f();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    (median(times), last)
+}
+
+fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Runs every comparison with `reps` repetitions at the small sizes (fewer at the large).
+pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let mut rows = line_graph_kernels(reps)?;
+    rows.extend(network_threads(reps)?);
+    rows.extend(faer_threads(reps)?);
+    rows.extend(ordering_reuse(reps)?);
+    rows.extend(parallel_projection(reps)?);
+    Ok(rows)
+}
+
+/// The synthetic d = 2 cloud of `pargcn bench --network` and its radius graph.
+fn network_cloud(interior: usize) -> Result<(crate::geometry::Cloud, RadiusGraph, f64), String> {
+    let radius = crate::pipeline::scaled_radius(interior);
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 2,
+            interior,
+            noise: 0.0,
+        },
+        42,
+    );
+    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
+    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
+    Ok((cloud, graph, radius))
+}
+
+fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> {
+    const WIDTH: usize = 64;
+    let simd = if pulp::x86::V3::try_new().is_some() {
+        "SIMD (AVX2)"
+    } else {
+        "SIMD (SSE2)"
+    };
+    let mut rows = Vec::new();
+    for interior in [200, 2_000] {
+        let (cloud, graph, _) = network_cloud(interior)?;
+        let edges = LineGraph::edges_of(&cloud, &graph);
+        let (incidence, _) = incidence(cloud.len(), &edges);
+        let reps = if interior <= 1_000 {
+            reps
+        } else {
+            reps.div_ceil(4)
+        };
+        for map in [
+            LineGraphMap::Scatter,
+            LineGraphMap::Gather,
+            LineGraphMap::PointLaplacian,
+        ] {
+            let input_rows = match map {
+                LineGraphMap::Scatter => incidence.edges(),
+                _ => 2 * incidence.points(),
+            };
+            let x: Vec<f32> = (0..input_rows * WIDTH)
+                .map(|i| ((i * 7919) % 251) as f32 / 251.0 - 0.5)
+                .collect();
+            // Both on one thread: the kernels alone, not the threading.
+            let (chosen_ms, ours) = timed(reps, || {
+                Threads::One.run(0, || incidence.apply(map, &x, WIDTH, false))
+            });
+            let (alternative_ms, theirs) =
+                timed(reps, || incidence.apply_scalar(map, &x, WIDTH, false));
+            rows.push(KernelRow {
+                code: "model/line_graph_ops.rs".into(),
+                case: format!("{map:?}, {} edges × {WIDTH}, one thread", incidence.edges()),
+                chosen: simd.into(),
+                chosen_ms,
+                alternative: "one lane".into(),
+                alternative_ms,
+                difference: Some(max_difference(
+                    ours.iter().map(|&v| f64::from(v)),
+                    theirs.iter().map(|&v| f64::from(v)),
+                )),
+            });
+        }
+    }
+    Ok(rows)
+}
+
+fn network_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let config = PargcnConfig::new();
+    let mut rows = Vec::new();
+    for interior in [200, 2_000] {
+        let (cloud, graph, radius) = network_cloud(interior)?;
+        let checkpoint = untrained(&config, radius);
+        let reps = if interior <= 1_000 {
+            reps
+        } else {
+            reps.div_ceil(4)
+        };
+        let edges = graph.edge_count();
+        let row = |what: &str, ms: &dyn Fn(Threads) -> f64| KernelRow {
+            code: "model/inference.rs".into(),
+            case: format!("{what}, {edges} edges"),
+            chosen: "both cores".into(),
+            chosen_ms: ms(Threads::Global),
+            alternative: "one thread".into(),
+            alternative_ms: ms(Threads::One),
+            difference: None,
+        };
+        rows.push(row("frozen forward", &|t| {
+            frozen_ms(&cloud, &graph, &checkpoint, reps, t)
+        }));
+        rows.push(row("burn forward", &|t| {
+            burn_forward_ms(&cloud, &graph, &checkpoint, reps, t)
+        }));
+        rows.push(row("forward + backward", &|t| {
+            forward_backward_ms(&cloud, &graph, &config, reps, t)
+        }));
+    }
+    Ok(rows)
+}
+
+/// The first lpsp system of the `pargcn bench` cloud with `interior` interior points.
+fn lpsp_system(interior: usize) -> Result<(crate::geometry::Cloud, Weights), String> {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior,
+            noise: 0.0,
+        },
+        42,
+    );
+    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
+    let graph = RadiusGraph::build(&cloud, crate::pipeline::scaled_radius(interior))
+        .map_err(|e| e.to_string())?;
+    let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);
+    Ok((cloud, weights))
+}
+
+fn faer_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let (cloud, weights) = lpsp_system(20_000)?;
+    let solve = |par: faer::Par| {
+        faer::set_global_parallelism(par);
+        let out = timed(reps.div_ceil(4), || {
+            ParameterSystem::new(&cloud, &weights).solve(&cloud, &weights, Solver::FaerLu, None)
+        });
+        faer::set_global_parallelism(faer::Par::Seq);
+        (out.0, out.1.map_err(|e| e.to_string()))
+    };
+    let (chosen_ms, ours) = solve(faer::Par::Seq);
+    let (alternative_ms, theirs) = solve(faer::Par::rayon(2));
+    let (ours, theirs) = (ours?, theirs?);
+    Ok(vec![KernelRow {
+        code: "main.rs".into(),
+        case: format!("faer's sparse LU, lpsp, {} unknowns", ours.len()),
+        chosen: "one thread".into(),
+        chosen_ms,
+        alternative: "two threads".into(),
+        alternative_ms,
+        difference: Some(max_difference(
+            ours.iter().flatten().copied(),
+            theirs.iter().flatten().copied(),
+        )),
+    }])
+}
+
+fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let mut rows = Vec::new();
+    for interior in [200, 20_000] {
+        let (cloud, weights) = lpsp_system(interior)?;
+        let (params, ordering) =
+            solve_params_with_ordering(&cloud, &weights, Solver::Lu).map_err(|e| e.to_string())?;
+        let post = postprocess_weights(&cloud, &params).map_err(|e| e.to_string())?;
+        let reps = if interior <= 1_000 {
+            reps
+        } else {
+            reps.div_ceil(4)
+        };
+        // The whole second solve, its ordering step included.
+        let solve = |ordering: Option<Vec<usize>>| {
+            let (ms, x) = timed(reps, || {
+                ParameterSystem::new(&cloud, &post)
+                    .with_ordering(ordering.clone())
+                    .solve(&cloud, &post, Solver::Lu, None)
+            });
+            x.map(|x| (ms, x)).map_err(|e| e.to_string())
+        };
+        let (reused_ms, reused) = solve(ordering)?;
+        let (fresh_ms, fresh) = solve(None)?;
+        let reuse = interior <= REUSE_ORDERING_LIMIT;
+        let (chosen, chosen_ms, alternative, alternative_ms) = if reuse {
+            ("first ordering", reused_ms, "fresh AMD", fresh_ms)
+        } else {
+            ("fresh AMD", fresh_ms, "first ordering", reused_ms)
+        };
+        rows.push(KernelRow {
+            code: "geometry/postprocess.rs".into(),
+            case: format!("post-processing solve (M-LU), {interior} unknowns"),
+            chosen: chosen.into(),
+            chosen_ms,
+            alternative: alternative.into(),
+            alternative_ms,
+            difference: Some(max_difference(
+                reused.iter().flatten().copied(),
+                fresh.iter().flatten().copied(),
+            )),
+        });
+    }
+    Ok(rows)
+}
+
+fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior: 4_000,
+            noise: 1e-3,
+        },
+        9,
+    );
+    let surface = fit(&s.points, &s.params, &FitSpec::Bezier { degree: [3, 3] })
+        .map_err(|e| e.to_string())?;
+    let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(&surface, p, uv, Freedom::Free).uv;
+    let mut rows = Vec::new();
+    for m in [PARALLEL_POINTS / 4, PARALLEL_POINTS, 4 * PARALLEL_POINTS] {
+        let (points, params) = (&s.points[..m], &s.params[..m]);
+        let (serial_ms, serial) = timed(reps, || {
+            points.iter().zip(params).map(one).collect::<Vec<_>>()
+        });
+        let (parallel_ms, parallel) = timed(reps, || {
+            points
+                .par_iter()
+                .zip(params.par_iter())
+                .with_min_len(PARALLEL_POINTS / 2)
+                .map(one)
+                .collect::<Vec<_>>()
+        });
+        let (chosen, chosen_ms, alternative, alternative_ms) = if m < PARALLEL_POINTS {
+            ("serial", serial_ms, "parallel", parallel_ms)
+        } else {
+            ("parallel", parallel_ms, "serial", serial_ms)
+        };
+        rows.push(KernelRow {
+            code: "fit/projection.rs".into(),
+            case: format!(
+                "{m} projections, bicubic ({:.1} µs each serially)",
+                serial_ms * 1e3 / m as f64
+            ),
+            chosen: chosen.into(),
+            chosen_ms,
+            alternative: alternative.into(),
+            alternative_ms,
+            difference: Some(max_difference(
+                serial.iter().flatten().copied(),
+                parallel.iter().flatten().copied(),
+            )),
+        });
+    }
+    Ok(rows)
+}
+
+/// Prints the table: alternative / chosen > 1 where the choice wins.
+pub fn print(rows: &[KernelRow]) {
+    println!(
+        "The choices the code comments justify, median ms (alternative / chosen > 1: the choice wins)"
+    );
+    println!(
+        "{:<24} {:<52} {:<16} {:>10} {:<16} {:>10} {:>7} {:>9}",
+        "code", "case", "chosen", "ms", "alternative", "ms", "ratio", "max diff"
+    );
+    for r in rows {
+        println!(
+            "{:<24} {:<52} {:<16} {:>10.3} {:<16} {:>10.3} {:>7.2} {:>9}",
+            r.code,
+            r.case,
+            r.chosen,
+            r.chosen_ms,
+            r.alternative,
+            r.alternative_ms,
+            r.alternative_ms / r.chosen_ms,
+            r.difference.map_or("–".to_string(), |d| format!("{d:.1e}"))
+        );
+    }
+}
