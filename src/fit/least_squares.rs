@@ -3,9 +3,8 @@
 //! - Bézier of bidegree (d1, d2): min Σ_k ‖S(u_k) − p_k‖², solved by a dense Householder QR of
 //!   the m × (d1+1)(d2+1) collocation matrix. QR, not normal equations: the Bernstein Gram
 //!   matrix of degree 5 has a condition number near 1e10, and squaring it would lose the
-//!   exactness at true parameters. The QR is a plain unblocked one over contiguous columns:
-//!   for these tall, narrow matrices (16 to 36 columns) it took a quarter of faer's time,
-//!   whose blocking pays only for wide ones.
+//!   exactness at true parameters. faer's QR: a hand-written unblocked one tied with it at
+//!   264 × 16 and took 1.2–1.5× its time at 36 columns or 20k rows, so it went.
 //! - B-spline of bidegree (d1, d2) with clamped uniform knots, 2^L intervals per direction,
 //!   minimizing Σ_k ‖S(u_k) − p_k‖² + λ·E(S) with the thin-plate energy E. The data term is a
 //!   plain sum of squares (as G+Smo's `gsFitting`, where the real test clouds come from), so
@@ -22,8 +21,10 @@ use super::basis::KnotVector;
 use super::surface::{Surface, SurfaceKind};
 use super::thin_plate::{smoothing_matrix, thin_plate_matrix};
 use crate::error::{Error, Result};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::qr::no_pivoting as qr;
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Mat, Par, Side};
 
 /// The largest degree per direction accepted.
 pub const MAX_DEGREE: usize = 10;
@@ -221,6 +222,9 @@ pub(crate) fn for_each_basis(
     }
 }
 
+/// The least-squares control points at `params`: faer's Householder QR of the collocation
+/// matrix A (m × k), refused as [`Error::SingularFit`] when A is numerically rank-deficient
+/// (|R_jj| ≤ 1e-13 · max |R_ii|).
 fn fit_qr(
     points: &[[f64; 3]],
     params: &[[f64; 2]],
@@ -228,69 +232,39 @@ fn fit_qr(
     kv: &KnotVector,
 ) -> Result<Vec<[f64; 3]>> {
     let (m, k) = (points.len(), ku.len() * kv.len());
-    // Column-major collocation matrix A (m × k) and right-hand sides B (m × 3).
-    let mut a = vec![0.0; m * k];
+    let mut a = Mat::<f64>::zeros(m, k);
     for (row, &uv) in params.iter().enumerate() {
-        for_each_basis(ku, kv, uv, |col, w| a[col * m + row] = w);
+        for_each_basis(ku, kv, uv, |col, w| a[(row, col)] = w);
     }
-    let mut b: Vec<f64> = (0..3)
-        .flat_map(|c| points.iter().map(move |p| p[c]))
-        .collect();
-    householder_least_squares(&mut a, m, k, &mut b, 3).ok_or(Error::SingularFit { unknowns: k })?;
-    Ok((0..k).map(|i| [b[i], b[m + i], b[2 * m + i]]).collect())
-}
-
-/// Solves min ‖A x − B‖ for column-major A (m × k, m ≥ k) and B (m × r) by Householder QR,
-/// overwriting the first k rows of each column of B with x. `None` when A is numerically
-/// rank-deficient (|R_jj| ≤ 1e-13 · max |R_ii|).
-fn householder_least_squares(
-    a: &mut [f64],
-    m: usize,
-    k: usize,
-    b: &mut [f64],
-    r: usize,
-) -> Option<()> {
-    let mut diag = vec![0.0; k];
-    for j in 0..k {
-        let (done, rest) = a.split_at_mut((j + 1) * m);
-        let col = &mut done[j * m..];
-        let norm = col[j..].iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm == 0.0 {
-            return None;
-        }
-        let alpha = if col[j] > 0.0 { -norm } else { norm };
-        col[j] -= alpha;
-        let vnorm2 = col[j..].iter().map(|x| x * x).sum::<f64>();
-        diag[j] = alpha;
-        let v = &col[j..];
-        let reflect = |target: &mut [f64]| {
-            let t = &mut target[j..m];
-            let dot: f64 = v.iter().zip(t.iter()).map(|(x, y)| x * y).sum();
-            let s = 2.0 * dot / vnorm2;
-            t.iter_mut().zip(v).for_each(|(y, x)| *y -= s * x);
-        };
-        for c in 0..k - j - 1 {
-            reflect(&mut rest[c * m..(c + 1) * m]);
-        }
-        for c in 0..r {
-            reflect(&mut b[c * m..(c + 1) * m]);
-        }
+    if m < k {
+        return Err(Error::SingularFit { unknowns: k });
     }
-    let largest = diag.iter().fold(0.0f64, |acc, d| acc.max(d.abs()));
-    if diag.iter().any(|d| !(d.abs() > 1e-13 * largest)) {
-        return None;
+    // On one thread whatever faer's global setting: the server sets it to one thread and a
+    // library caller may not, and the same request must give the same answer bit for bit.
+    let par = Par::Seq;
+    let block = qr::factor::recommended_block_size::<f64>(m, k);
+    let mut coeff = Mat::<f64>::zeros(block, k);
+    let scratch = qr::factor::qr_in_place_scratch::<f64>(m, k, block, par, Default::default()).or(
+        qr::solve::solve_lstsq_in_place_scratch::<f64>(m, k, block, 3, par),
+    );
+    let mut buffer = MemBuffer::new(scratch);
+    let stack = MemStack::new(&mut buffer);
+    qr::factor::qr_in_place(a.as_mut(), coeff.as_mut(), par, stack, Default::default());
+    // `a` now holds R on and above its diagonal and the Householder basis below it.
+    let largest = (0..k).fold(0.0f64, |acc, j| acc.max(a[(j, j)].abs()));
+    if (0..k).any(|j| !(a[(j, j)].abs() > 1e-13 * largest)) {
+        return Err(Error::SingularFit { unknowns: k });
     }
-    for c in 0..r {
-        let x = &mut b[c * m..c * m + k];
-        for i in (0..k).rev() {
-            let mut s = x[i];
-            for j in i + 1..k {
-                s -= a[j * m + i] * x[j];
-            }
-            x[i] = s / diag[i];
-        }
-    }
-    Some(())
+    let mut x = Mat::from_fn(m, 3, |i, c| points[i][c]);
+    qr::solve::solve_lstsq_in_place(
+        a.as_ref(),
+        coeff.as_ref(),
+        a.as_ref(),
+        x.as_mut(),
+        par,
+        stack,
+    );
+    Ok((0..k).map(|i| [x[(i, 0)], x[(i, 1)], x[(i, 2)]]).collect())
 }
 
 fn fit_normal_equations(
