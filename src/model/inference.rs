@@ -115,20 +115,47 @@ pub fn to_f64(lambda: Tensor<1>) -> Vec<f64> {
         .collect()
 }
 
-/// Up to this many edges the network runs on one thread.
+/// Up to this many edges a network job that runs beside another runs on one thread.
 pub const SINGLE_THREAD_EDGES: usize = 200_000;
 
-/// Runs `f` (network work on `edges` edges) on a one-thread rayon pool for small graphs: burn's
-/// flex backend splits every small op across threads, and the wake-ups cost more than they
-/// save (measured at m = 264, ~8k edges: forward 59 → 48 ms, forward + backward 204 → 155 ms;
-/// at 82k edges no difference). Larger graphs use the global pool.
+/// Parameterizations running now in this process ([`Job`]).
+static RUNNING: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// One parameterization in progress, counted while it lives, so that
+/// [`on_network_threads`] knows whether the network has the cores to itself. The pipeline
+/// holds one for its whole run, not only the network's part: a job in its solve still keeps
+/// a core busy.
+pub struct Job(());
+
+impl Job {
+    pub fn start() -> Job {
+        RUNNING.fetch_add(1, std::sync::atomic::Ordering::AcqRel);
+        Job(())
+    }
+}
+
+impl Drop for Job {
+    fn drop(&mut self) {
+        RUNNING.fetch_sub(1, std::sync::atomic::Ordering::AcqRel);
+    }
+}
+
+/// Runs `f` (network work on `edges` edges) on the threads that suit it. A large job, or one
+/// with the process to itself (at most one [`Job`], its own), uses the whole current pool:
+/// `pargcn bench --kernels` measured the frozen forward 1.2× faster on two threads than on one
+/// at 8k edges, 1.7× at 82k. A small job beside another runs on a one-thread pool: two
+/// requests on two cores then each keep a core instead of splitting every small op across
+/// both, and the server's throughput is that of one thread per worker. Against the older rule
+/// (one thread for every job under the edge limit), `pargcn bench --server` on the ship hull,
+/// five interleaved rounds, medians: library 31.3 → 21.6 ms, p50 33.6 → 25.7 ms, p99 45.7 →
+/// 37.9 ms, 40 requests/s with two clients either way (41.6 before, 40.2 after, within noise).
 ///
-/// Each concurrent caller (a server worker, say) checks out a pool of its own from a free
-/// list, so that small requests run side by side instead of queueing on one thread; the list
-/// grows to the largest number of concurrent callers and no further.
+/// Each such caller (a server worker, say) checks out a pool of its own from a free list, so
+/// that small requests run side by side instead of queueing on one thread; the list grows to
+/// the largest number of concurrent callers and no further.
 pub fn on_network_threads<T: Send>(edges: usize, f: impl FnOnce() -> T + Send) -> T {
     static FREE: std::sync::Mutex<Vec<rayon::ThreadPool>> = std::sync::Mutex::new(Vec::new());
-    if edges > SINGLE_THREAD_EDGES {
+    if edges > SINGLE_THREAD_EDGES || RUNNING.load(std::sync::atomic::Ordering::Acquire) <= 1 {
         return f();
     }
     let pool = FREE

@@ -308,6 +308,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     if let Some(c) = &options.correction {
         c.validate()?;
     }
+    let _job = crate::model::inference::Job::start();
     let start = Instant::now();
     let rule = weight_rule(options.method, model)?;
     let mut timings = Timings::default();
