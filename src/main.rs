@@ -141,8 +141,8 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     // The pipeline parallelizes over points itself; faer's own threads would only add their
-    // wake-up latency to the small dense fits and did not speed up the sparse LU (measured
-    // at 20k unknowns: 99 ms on one thread, 142 ms on two).
+    // wake-up latency to the small dense fits and did not speed up the sparse LU (`pargcn
+    // bench --kernels`, 20k unknowns: one thread 1.2–1.6× faster than two).
     faer::set_global_parallelism(faer::Par::Seq);
     let result = match cli.command {
         Command::Parameterize {

@@ -45,16 +45,25 @@ pub struct KernelRow {
     pub difference: Option<f64>,
 }
 
-/// Median ms of `reps` runs of `f` after one warm-up, and the last run's value.
-fn timed<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut last = f();
-    let mut times = Vec::with_capacity(reps);
+/// Median ms of `reps` runs each of `chosen` and `alternative`, after one warm-up each, the
+/// two alternating run by run so that the machine's drift (2× between days here, and
+/// tens of percent within a minute) falls on both alike; and each one's last value.
+fn paired<A, B>(
+    reps: usize,
+    mut chosen: impl FnMut() -> A,
+    mut alternative: impl FnMut() -> B,
+) -> ((f64, A), (f64, B)) {
+    let (mut a, mut b) = (chosen(), alternative());
+    let (mut ta, mut tb) = (Vec::with_capacity(reps), Vec::with_capacity(reps));
     for _ in 0..reps.max(1) {
         let t = Instant::now();
-        last = f();
-        times.push(t.elapsed().as_secs_f64() * 1e3);
+        a = chosen();
+        ta.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        b = alternative();
+        tb.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    (median(times), last)
+    ((median(ta), a), (median(tb), b))
 }
 
 fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
@@ -120,11 +129,11 @@ fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> {
                 .map(|i| ((i * 7919) % 251) as f32 / 251.0 - 0.5)
                 .collect();
             // Both on one thread: the kernels alone, not the threading.
-            let (chosen_ms, ours) = timed(reps, || {
-                Threads::One.run(0, || incidence.apply(map, &x, WIDTH, false))
-            });
-            let (alternative_ms, theirs) =
-                timed(reps, || incidence.apply_scalar(map, &x, WIDTH, false));
+            let ((chosen_ms, ours), (alternative_ms, theirs)) = paired(
+                reps,
+                || Threads::One.run(0, || incidence.apply(map, &x, WIDTH, false)),
+                || incidence.apply_scalar(map, &x, WIDTH, false),
+            );
             rows.push(KernelRow {
                 code: "model/line_graph_ops.rs".into(),
                 case: format!("{map:?}, {} edges × {WIDTH}, one thread", incidence.edges()),
@@ -154,22 +163,32 @@ fn network_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
             reps.div_ceil(4)
         };
         let edges = graph.edge_count();
-        let row = |what: &str, ms: &dyn Fn(Threads) -> f64| KernelRow {
-            code: "model/inference.rs".into(),
-            case: format!("{what}, {edges} edges"),
-            chosen: "both cores".into(),
-            chosen_ms: ms(Threads::Global),
-            alternative: "one thread".into(),
-            alternative_ms: ms(Threads::One),
-            difference: None,
+        // Three alternating rounds, each a median of its own: each timing function sets
+        // up its case once, so the alternation is by round rather than by run.
+        let per_round = reps.div_ceil(3);
+        let row = |what: &str, ms: &dyn Fn(Threads, usize) -> f64| {
+            let (mut both, mut one) = (Vec::new(), Vec::new());
+            for _ in 0..3 {
+                both.push(ms(Threads::Global, per_round));
+                one.push(ms(Threads::One, per_round));
+            }
+            KernelRow {
+                code: "model/inference.rs".into(),
+                case: format!("{what}, {edges} edges"),
+                chosen: "both cores".into(),
+                chosen_ms: median(both),
+                alternative: "one thread".into(),
+                alternative_ms: median(one),
+                difference: None,
+            }
         };
-        rows.push(row("frozen forward", &|t| {
+        rows.push(row("frozen forward", &|t, reps| {
             frozen_ms(&cloud, &graph, &checkpoint, reps, t)
         }));
-        rows.push(row("burn forward", &|t| {
+        rows.push(row("burn forward", &|t, reps| {
             burn_forward_ms(&cloud, &graph, &checkpoint, reps, t)
         }));
-        rows.push(row("forward + backward", &|t| {
+        rows.push(row("forward + backward", &|t, reps| {
             forward_backward_ms(&cloud, &graph, &config, reps, t)
         }));
     }
@@ -197,14 +216,16 @@ fn faer_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
     let (cloud, weights) = lpsp_system(20_000)?;
     let solve = |par: faer::Par| {
         faer::set_global_parallelism(par);
-        let out = timed(reps.div_ceil(4), || {
-            ParameterSystem::new(&cloud, &weights).solve(&cloud, &weights, Solver::FaerLu, None)
-        });
+        let x =
+            ParameterSystem::new(&cloud, &weights).solve(&cloud, &weights, Solver::FaerLu, None);
         faer::set_global_parallelism(faer::Par::Seq);
-        (out.0, out.1.map_err(|e| e.to_string()))
+        x.map_err(|e| e.to_string())
     };
-    let (chosen_ms, ours) = solve(faer::Par::Seq);
-    let (alternative_ms, theirs) = solve(faer::Par::rayon(2));
+    let ((chosen_ms, ours), (alternative_ms, theirs)) = paired(
+        reps.div_ceil(4),
+        || solve(faer::Par::Seq),
+        || solve(faer::Par::rayon(2)),
+    );
     let (ours, theirs) = (ours?, theirs?);
     Ok(vec![KernelRow {
         code: "main.rs".into(),
@@ -234,15 +255,14 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         };
         // The whole second solve, its ordering step included.
         let solve = |ordering: Option<Vec<usize>>| {
-            let (ms, x) = timed(reps, || {
-                ParameterSystem::new(&cloud, &post)
-                    .with_ordering(ordering.clone())
-                    .solve(&cloud, &post, Solver::Lu, None)
-            });
-            x.map(|x| (ms, x)).map_err(|e| e.to_string())
+            ParameterSystem::new(&cloud, &post)
+                .with_ordering(ordering)
+                .solve(&cloud, &post, Solver::Lu, None)
+                .map_err(|e| e.to_string())
         };
-        let (reused_ms, reused) = solve(ordering)?;
-        let (fresh_ms, fresh) = solve(None)?;
+        let ((reused_ms, reused), (fresh_ms, fresh)) =
+            paired(reps, || solve(ordering.clone()), || solve(None));
+        let (reused, fresh) = (reused?, fresh?);
         let reuse = interior <= REUSE_ORDERING_LIMIT;
         let (chosen, chosen_ms, alternative, alternative_ms) = if reuse {
             ("first ordering", reused_ms, "fresh AMD", fresh_ms)
@@ -280,17 +300,18 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
     let mut rows = Vec::new();
     for m in [PARALLEL_POINTS / 4, PARALLEL_POINTS, 4 * PARALLEL_POINTS] {
         let (points, params) = (&s.points[..m], &s.params[..m]);
-        let (serial_ms, serial) = timed(reps, || {
-            points.iter().zip(params).map(one).collect::<Vec<_>>()
-        });
-        let (parallel_ms, parallel) = timed(reps, || {
-            points
-                .par_iter()
-                .zip(params.par_iter())
-                .with_min_len(PARALLEL_POINTS / 2)
-                .map(one)
-                .collect::<Vec<_>>()
-        });
+        let ((serial_ms, serial), (parallel_ms, parallel)) = paired(
+            reps,
+            || points.iter().zip(params).map(one).collect::<Vec<_>>(),
+            || {
+                points
+                    .par_iter()
+                    .zip(params.par_iter())
+                    .with_min_len(PARALLEL_POINTS / 2)
+                    .map(one)
+                    .collect::<Vec<_>>()
+            },
+        );
         let (chosen, chosen_ms, alternative, alternative_ms) = if m < PARALLEL_POINTS {
             ("serial", serial_ms, "parallel", parallel_ms)
         } else {

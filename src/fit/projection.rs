@@ -140,9 +140,10 @@ fn newton_step(h: &[[f64; 2]; 2], g: &[f64; 2], active: [bool; 2]) -> Option<[f6
     }
 }
 
-/// A projection takes 2–3 µs (a few Newton steps on a bicubic): from this many points on,
-/// splitting the work across threads costs less than it saves (`pargcn bench --kernels`:
-/// 1.3× faster at 512 points, even at 128).
+/// A projection takes 1.5–3.5 µs (a few Newton steps on a bicubic): from this many points
+/// on, splitting the work across threads costs no more than it saves. `pargcn bench
+/// --kernels`, four runs on a noisy day: parallel 0.6–1.3× serial's speed at 512 points,
+/// 1.0–1.9× at 2,048, even at 128.
 pub const PARALLEL_POINTS: usize = 512;
 
 /// Closest-point errors of `points` with projections started at `params`, every point free:
