@@ -7,7 +7,11 @@
 //! - faer on one thread (`main.rs`) against two, on the sparse LU;
 //! - post-processing's reuse of the first ordering (`geometry/postprocess.rs`) against a
 //!   fresh one, below and above the limit;
-//! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`).
+//! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`);
+//! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
+//!   (`geometry/solve.rs`): its share of faer's LU there;
+//! - the server's long-lived work threads against tokio's `spawn_blocking`
+//!   (`service/state.rs`), one m = 264 request after another.
 //!
 //! Each row also says how far the two answers differ, so that a faster wrong kernel shows.
 //! The M-matrix LU against faer's LU is `pargcn bench --lpsp-only`'s table. Nothing here
@@ -80,6 +84,8 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(faer_threads(reps)?);
     rows.extend(ordering_reuse(reps)?);
     rows.extend(parallel_projection(reps)?);
+    rows.extend(symbolic_share(reps)?);
+    rows.extend(work_threads(reps)?);
     Ok(rows)
 }
 
@@ -289,7 +295,7 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
     let s = bezier_cloud(
         &CloudSpec {
             degree: 3,
-            interior: 4_000,
+            interior: 4 * PARALLEL_POINTS,
             noise: 1e-3,
         },
         9,
@@ -330,6 +336,131 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
             difference: Some(max_difference(
                 serial.iter().flatten().copied(),
                 parallel.iter().flatten().copied(),
+            )),
+        });
+    }
+    Ok(rows)
+}
+
+/// faer's LU on the radius graph's whole pattern (what the network's weights fill) at 20k
+/// unknowns: the numeric solve alone, as the pipeline runs it once the symbolic analysis has
+/// run beside the network, against analysis and solve in turn.
+fn symbolic_share(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let (cloud, graph, _) = network_cloud(20_000)?;
+    let weights = Weights::compute(WeightMethod::Uniform, &cloud, &graph);
+    let reps = reps.div_ceil(4);
+    let solve = |system: &ParameterSystem| {
+        system
+            .solve(&cloud, &weights, Solver::FaerLu, None)
+            .map_err(|e| e.to_string())
+    };
+    // The analysis-ahead runs are timed from the end of their analysis.
+    let mut numeric = Vec::new();
+    let ((_, ahead), (whole_ms, fresh)) = paired(
+        reps,
+        || {
+            let system = ParameterSystem::new(&cloud, &weights);
+            system.analyze(Solver::FaerLu);
+            let t = Instant::now();
+            let x = solve(&system);
+            numeric.push(t.elapsed().as_secs_f64() * 1e3);
+            x
+        },
+        || solve(&ParameterSystem::new(&cloud, &weights)),
+    );
+    let numeric_ms = median(numeric);
+    let ahead = ahead?;
+    let fresh = fresh?;
+    Ok(vec![KernelRow {
+        code: "geometry/solve.rs".into(),
+        case: format!(
+            "faer's LU, radius-graph pattern ({:.0}/row), {} unknowns",
+            weights.values.len() as f64 / cloud.len() as f64,
+            ahead.len()
+        ),
+        chosen: "analysed ahead".into(),
+        chosen_ms: numeric_ms,
+        alternative: "analysis in solve".into(),
+        alternative_ms: whole_ms,
+        difference: Some(max_difference(
+            ahead.iter().flatten().copied(),
+            fresh.iter().flatten().copied(),
+        )),
+    }])
+}
+
+/// One m = 264 lpsp request after another, each handed from a tokio worker to a long-lived
+/// rayon thread (the server's [`crate::service`] work pool) or to tokio's `spawn_blocking`.
+fn work_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let body = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/examples/shiphull-264.json"
+    ))
+    .map_err(|e| e.to_string())?;
+    let mut body: serde_json::Value = serde_json::from_str(&body).map_err(|e| e.to_string())?;
+    body["method"] = "lpsp".into();
+    let request: crate::Request = serde_json::from_value(body).map_err(|e| e.to_string())?;
+    let request = std::sync::Arc::new(request);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| e.to_string())?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .map_err(|e| e.to_string())?;
+    let pool = std::sync::Arc::new(pool);
+    let run = |request: &crate::Request| crate::pipeline::parameterize(request).map(|r| r.params);
+    // `concurrent` requests at once, each from a task of its own on a tokio worker, as the
+    // server's handlers are; the answer of the first.
+    let batch = |concurrent: usize, on_pool: bool| {
+        let tasks: Vec<_> = (0..concurrent)
+            .map(|_| {
+                let (request, pool) = (request.clone(), pool.clone());
+                runtime.spawn(async move {
+                    if on_pool {
+                        let (tx, rx) = tokio::sync::oneshot::channel();
+                        pool.spawn(move || {
+                            let _ = tx.send(run(&request));
+                        });
+                        rx.await.map_err(|e| e.to_string())
+                    } else {
+                        tokio::task::spawn_blocking(move || run(&request))
+                            .await
+                            .map_err(|e| e.to_string())
+                    }
+                })
+            })
+            .collect();
+        runtime.block_on(async {
+            let mut first = None;
+            for task in tasks {
+                let answer = task.await.map_err(|e| e.to_string());
+                first.get_or_insert(answer);
+            }
+            first.expect("at least one request")
+        })
+    };
+    let mut rows = Vec::new();
+    for concurrent in [1, 2] {
+        let ((pool_ms, ours), (blocking_ms, theirs)) = paired(
+            reps * 10,
+            || batch(concurrent, true),
+            || batch(concurrent, false),
+        );
+        let ours = ours??.map_err(|e| e.to_string())?;
+        let theirs = theirs??.map_err(|e| e.to_string())?;
+        rows.push(KernelRow {
+            code: "service/state.rs".into(),
+            case: format!("{concurrent} lpsp request(s) at once, m = 264, from tokio tasks"),
+            chosen: "rayon threads".into(),
+            chosen_ms: pool_ms,
+            alternative: "spawn_blocking".into(),
+            alternative_ms: blocking_ms,
+            difference: Some(max_difference(
+                ours.iter().flatten().copied(),
+                theirs.iter().flatten().copied(),
             )),
         });
     }

@@ -383,9 +383,9 @@ struct PointRow {
 /// H = D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ; Levenberg–Marquardt damps it to (1 + μ) D − Ĝᵀ (AᵀA + λE)⁻¹ Ĝ, and
 /// Woodbury's identity reduces the 2n × 2n solve to a 3K × 3K one in
 /// W(μ) = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ / (1 + μ). The two terms are summed once per iteration
-/// ([`Linearization::new`]), so each damping tried costs a factorization, not an assembly: on
-/// car-1132 with 4 × 4 poles, with the projection change of the same commit, 20 corrections
-/// went from 1.25 s to 0.63 s.
+/// ([`Linearization::new`]), so each damping tried costs a factorization, not an assembly (with the
+/// projection change of the same commit, 20 corrections on car-1132 with 4 × 4 poles took a
+/// third of their time before: the README's table from `pargcn bench --correction`).
 struct Linearization {
     /// (AᵀA + λE) ⊗ I₃ on the pattern, index 3·i + c: its lower triangle (the upper stays 0).
     normal: Vec<f64>,

@@ -282,9 +282,9 @@ impl ParameterSystem {
     }
 
     /// Runs the symbolic analysis that `solver` will use on this pattern now, so that it can
-    /// overlap the computation of the weights (it depends on the pattern only; on the dense
-    /// pattern of 100k points faer's takes ~4 s of a ~14 s solve). A failure is left for the
-    /// solve to report.
+    /// overlap the computation of the weights (it depends on the pattern only; on the radius
+    /// graph's whole pattern at 20k unknowns, faer's analysis and solve take 1.8× the solve
+    /// alone, `pargcn bench --kernels`). A failure is left for the solve to report.
     pub fn analyze(&self, solver: Solver) {
         let _ = match solver {
             Solver::Lu => self.symbolic_mlu().map(drop),

@@ -151,9 +151,10 @@ enum JobEnd {
 pub struct WorkPool {
     running: Arc<Semaphore>,
     admitted: Arc<Semaphore>,
-    /// Long-lived worker threads (rayon's, which spin briefly before sleeping): measured at
-    /// m = 264, tokio's spawn_blocking ran the same pipeline 30–40 % slower than a hot
-    /// thread, as each job landed on whichever idle thread woke; `None` falls back to it.
+    /// Long-lived worker threads (rayon's, which spin briefly before sleeping) rather than
+    /// tokio's spawn_blocking: `pargcn bench --kernels` times one or two m = 264 requests at once from tokio tasks at
+    /// 1.00–1.12× spawn_blocking's speed (30–40 % was once measured under the load bench and
+    /// not since). `None` falls back to spawn_blocking.
     threads: Option<rayon::ThreadPool>,
     pub timeout: Duration,
     /// The parent of every job's token: set to abort the jobs still running at shutdown.
