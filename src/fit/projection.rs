@@ -142,9 +142,9 @@ fn newton_step(h: &[[f64; 2]; 2], g: &[f64; 2], active: [bool; 2]) -> Option<[f6
 
 /// A projection takes 1.5–3.5 µs (a few Newton steps on a bicubic): from this many points
 /// on, splitting the work across threads costs no more than it saves. `pargcn bench
-/// --kernels`, four runs on a noisy day: parallel 0.6–1.3× serial's speed at 512 points,
-/// 1.0–1.9× at 2,048, even at 128.
-pub const PARALLEL_POINTS: usize = 512;
+/// --kernels`, six runs on one day: parallel 0.60–1.31× serial's speed at 512 points (it
+/// lost four times), 0.92–1.86× at 2,048 (lost twice), even at 128; so 2,048, not 512.
+pub const PARALLEL_POINTS: usize = 2_048;
 
 /// Closest-point errors of `points` with projections started at `params`, every point free:
 /// (the projected parameters, MSE per coordinate (1/3m)·Σ d², the largest distance).
