@@ -19,7 +19,9 @@
 //! faer's until faer's won, and replaced it.)
 
 use super::median;
-use super::network::{Threads, burn_forward_ms, forward_backward_ms, frozen_ms, untrained};
+use super::network::{
+    Threads, burn_forward_ms, forward_backward_ms, frozen_ms, network_cloud, untrained,
+};
 use crate::fit::projection::PARALLEL_POINTS;
 use crate::fit::{FitSpec, Freedom, fit, project};
 use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
@@ -87,22 +89,6 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
-}
-
-/// The synthetic d = 2 cloud of `pargcn bench --network` and its radius graph.
-fn network_cloud(interior: usize) -> Result<(crate::geometry::Cloud, RadiusGraph, f64), String> {
-    let radius = crate::pipeline::scaled_radius(interior);
-    let s = bezier_cloud(
-        &CloudSpec {
-            degree: 2,
-            interior,
-            noise: 0.0,
-        },
-        42,
-    );
-    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
-    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
-    Ok((cloud, graph, radius))
 }
 
 fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> {
@@ -203,15 +189,7 @@ fn network_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
 
 /// The first lpsp system of the `pargcn bench` cloud with `interior` interior points.
 fn lpsp_system(interior: usize) -> Result<(crate::geometry::Cloud, Weights), String> {
-    let s = bezier_cloud(
-        &CloudSpec {
-            degree: 3,
-            interior,
-            noise: 0.0,
-        },
-        42,
-    );
-    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
+    let cloud = super::bench_cloud(3, interior)?;
     let graph = RadiusGraph::build(&cloud, crate::pipeline::scaled_radius(interior))
         .map_err(|e| e.to_string())?;
     let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);

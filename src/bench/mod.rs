@@ -140,18 +140,28 @@ fn residual(system: &ParameterSystem, cloud: &Cloud, weights: &Weights, x: &[[f6
     r.norm_l2() / b.norm_l2()
 }
 
-/// Measures one size in this process.
-pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow, String> {
-    let radius = crate::pipeline::scaled_radius(interior);
-    let s = bezier_cloud(
+/// The synthetic cloud of every `pargcn bench` table: a Bézier patch of `degree` (3 for the
+/// closed-form methods, 2 for the network's), `interior` interior points, seed 42, no noise.
+pub(crate) fn bench_cloud(
+    degree: usize,
+    interior: usize,
+) -> Result<crate::geometry::Cloud, String> {
+    bezier_cloud(
         &CloudSpec {
-            degree: 3,
+            degree,
             interior,
             noise: 0.0,
         },
         42,
-    );
-    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
+    )
+    .to_cloud()
+    .map_err(|e| e.to_string())
+}
+
+/// Measures one size in this process.
+pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow, String> {
+    let radius = crate::pipeline::scaled_radius(interior);
+    let cloud = bench_cloud(3, interior)?;
     let options = Options {
         method: Method::Closed(WeightMethod::Lpsp),
         radius,

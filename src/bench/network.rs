@@ -7,7 +7,6 @@ use crate::geometry::{Cloud, RadiusGraph};
 use crate::model::checkpoint::{Checkpoint, ModelInfo};
 use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
 use crate::pipeline::{Method, Options, run_with};
-use crate::synth::{CloudSpec, bezier_cloud};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -64,20 +63,20 @@ fn sync(t: Tensor<1>) -> f32 {
     t.sum().into_scalar::<f32>()
 }
 
+/// The `--network` cloud with `interior` interior points, its radius graph and radius.
+pub(crate) fn network_cloud(
+    interior: usize,
+) -> Result<(crate::geometry::Cloud, RadiusGraph, f64), String> {
+    let radius = crate::pipeline::scaled_radius(interior);
+    let cloud = super::bench_cloud(2, interior)?;
+    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
+    Ok((cloud, graph, radius))
+}
+
 /// Measures one size in this process: `reps` repetitions up to 1,000 interior points, a
 /// quarter of them (at least 2) up to 5,000, one beyond.
 pub fn measure_network(interior: usize, reps: usize) -> Result<NetworkRow, String> {
-    let radius = crate::pipeline::scaled_radius(interior);
-    let s = bezier_cloud(
-        &CloudSpec {
-            degree: 2,
-            interior,
-            noise: 0.0,
-        },
-        42,
-    );
-    let cloud = s.to_cloud().map_err(|e| e.to_string())?;
-    let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
+    let (cloud, graph, radius) = network_cloud(interior)?;
     let reps = if interior <= 1_000 {
         reps.max(1)
     } else if interior <= 5_000 {
