@@ -11,7 +11,7 @@
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
 //! - the server's long-lived work threads against tokio's `spawn_blocking`
-//!   (`service/state.rs`), one m = 264 request after another.
+//!   (`service/state.rs`), one and two m = 264 requests at once.
 //!
 //! Each row also says how far the two answers differ, so that a faster wrong kernel shows.
 //! The M-matrix LU against faer's LU is `pargcn bench --lpsp-only`'s table. Nothing here
@@ -22,8 +22,8 @@ use super::median;
 use super::network::{
     Threads, burn_forward_ms, forward_backward_ms, frozen_ms, network_cloud, untrained,
 };
-use crate::fit::projection::PARALLEL_POINTS;
-use crate::fit::{FitSpec, Freedom, fit, project};
+use crate::fit::projection::{PARALLEL_POINTS, project_free};
+use crate::fit::{FitSpec, fit};
 use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
 use crate::geometry::{
     ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve_params_with_ordering,
@@ -32,7 +32,6 @@ use crate::model::line_graph::incidence;
 use crate::model::line_graph_ops::LineGraphMap;
 use crate::model::{LineGraph, PargcnConfig};
 use crate::synth::{CloudSpec, bezier_cloud};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -72,6 +71,21 @@ fn paired<A, B>(
     ((median(ta), a), (median(tb), b))
 }
 
+/// `reps` up to 1,000 interior points, a quarter of them beyond.
+fn reps_at(interior: usize, reps: usize) -> usize {
+    if interior <= 1_000 {
+        reps
+    } else {
+        reps.div_ceil(4)
+    }
+}
+
+/// The (chosen, alternative) order of two measured ways, `(name, ms)` each: `first` when the
+/// code takes `a` in this case, `b` otherwise.
+fn as_chosen<'a>(first: bool, a: (&'a str, f64), b: (&'a str, f64)) -> [(&'a str, f64); 2] {
+    if first { [a, b] } else { [b, a] }
+}
+
 fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
     a.into_iter()
         .zip(b)
@@ -93,31 +107,26 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
 
 fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> {
     const WIDTH: usize = 64;
+    #[cfg(target_arch = "x86_64")]
     let simd = if pulp::x86::V3::try_new().is_some() {
         "SIMD (AVX2)"
     } else {
         "SIMD (SSE2)"
     };
+    #[cfg(not(target_arch = "x86_64"))]
+    let simd = "SIMD";
     let mut rows = Vec::new();
     for interior in [200, 2_000] {
         let (cloud, graph, _) = network_cloud(interior)?;
         let edges = LineGraph::edges_of(&cloud, &graph);
         let (incidence, _) = incidence(cloud.len(), &edges);
-        let reps = if interior <= 1_000 {
-            reps
-        } else {
-            reps.div_ceil(4)
-        };
+        let reps = reps_at(interior, reps);
         for map in [
             LineGraphMap::Scatter,
             LineGraphMap::Gather,
             LineGraphMap::PointLaplacian,
         ] {
-            let input_rows = match map {
-                LineGraphMap::Scatter => incidence.edges(),
-                _ => 2 * incidence.points(),
-            };
-            let x: Vec<f32> = (0..input_rows * WIDTH)
+            let x: Vec<f32> = (0..map.input_rows(&incidence) * WIDTH)
                 .map(|i| ((i * 7919) % 251) as f32 / 251.0 - 0.5)
                 .collect();
             // Both on one thread: the kernels alone, not the threading.
@@ -149,11 +158,7 @@ fn network_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
     for interior in [200, 2_000] {
         let (cloud, graph, radius) = network_cloud(interior)?;
         let checkpoint = untrained(&config, radius);
-        let reps = if interior <= 1_000 {
-            reps
-        } else {
-            reps.div_ceil(4)
-        };
+        let reps = reps_at(interior, reps);
         let edges = graph.edge_count();
         // Three alternating rounds, each a median of its own: each timing function sets
         // up its case once, so the alternation is by round rather than by run.
@@ -232,11 +237,7 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         let (params, ordering) =
             solve_params_with_ordering(&cloud, &weights, Solver::Lu).map_err(|e| e.to_string())?;
         let post = postprocess_weights(&cloud, &params).map_err(|e| e.to_string())?;
-        let reps = if interior <= 1_000 {
-            reps
-        } else {
-            reps.div_ceil(4)
-        };
+        let reps = reps_at(interior, reps);
         // The whole second solve, its ordering step included.
         let solve = |ordering: Option<Vec<usize>>| {
             ParameterSystem::new(&cloud, &post)
@@ -247,12 +248,11 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         let ((reused_ms, reused), (fresh_ms, fresh)) =
             paired(reps, || solve(ordering.clone()), || solve(None));
         let (reused, fresh) = (reused?, fresh?);
-        let reuse = interior <= REUSE_ORDERING_LIMIT;
-        let (chosen, chosen_ms, alternative, alternative_ms) = if reuse {
-            ("first ordering", reused_ms, "fresh AMD", fresh_ms)
-        } else {
-            ("fresh AMD", fresh_ms, "first ordering", reused_ms)
-        };
+        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
+            interior <= REUSE_ORDERING_LIMIT,
+            ("first ordering", reused_ms),
+            ("fresh AMD", fresh_ms),
+        );
         rows.push(KernelRow {
             code: "geometry/postprocess.rs".into(),
             case: format!("post-processing solve (M-LU), {interior} unknowns"),
@@ -280,27 +280,19 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
     );
     let surface = fit(&s.points, &s.params, &FitSpec::Bezier { degree: [3, 3] })
         .map_err(|e| e.to_string())?;
-    let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(&surface, p, uv, Freedom::Free).uv;
     let mut rows = Vec::new();
     for m in [PARALLEL_POINTS / 4, PARALLEL_POINTS, 4 * PARALLEL_POINTS] {
         let (points, params) = (&s.points[..m], &s.params[..m]);
         let ((serial_ms, serial), (parallel_ms, parallel)) = paired(
             reps,
-            || points.iter().zip(params).map(one).collect::<Vec<_>>(),
-            || {
-                points
-                    .par_iter()
-                    .zip(params.par_iter())
-                    .with_min_len(PARALLEL_POINTS / 2)
-                    .map(one)
-                    .collect::<Vec<_>>()
-            },
+            || project_free(&surface, points, params, false),
+            || project_free(&surface, points, params, true),
         );
-        let (chosen, chosen_ms, alternative, alternative_ms) = if m < PARALLEL_POINTS {
-            ("serial", serial_ms, "parallel", parallel_ms)
-        } else {
-            ("parallel", parallel_ms, "serial", serial_ms)
-        };
+        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
+            m < PARALLEL_POINTS,
+            ("serial", serial_ms),
+            ("parallel", parallel_ms),
+        );
         rows.push(KernelRow {
             code: "fit/projection.rs".into(),
             case: format!(
@@ -312,8 +304,8 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
             alternative: alternative.into(),
             alternative_ms,
             difference: Some(max_difference(
-                serial.iter().flatten().copied(),
-                parallel.iter().flatten().copied(),
+                serial.iter().flat_map(|q| q.uv),
+                parallel.iter().flat_map(|q| q.uv),
             )),
         });
     }

@@ -126,6 +126,20 @@ pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Median ms of `reps` calls of `f`, after one untimed warm-up call.
+pub(crate) fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
 pub(crate) fn peak_mib() -> f64 {
     crate::service::metrics::proc_status_kib("self", "VmHWM")
         .map_or(f64::NAN, |kib| kib as f64 / 1024.0)

@@ -2,7 +2,7 @@
 //! (what one training step costs, through the surrogate Σ λ·g), and the whole `pargcn`
 //! pipeline with an untrained model, with the peak memory of each size.
 
-use super::{median, peak_mib};
+use super::{median_ms, peak_mib};
 use crate::geometry::{Cloud, RadiusGraph};
 use crate::model::checkpoint::{Checkpoint, ModelInfo};
 use crate::model::{LineGraph, PargcnConfig, edge_features, on_network_threads};
@@ -64,9 +64,7 @@ fn sync(t: Tensor<1>) -> f32 {
 }
 
 /// The `--network` cloud with `interior` interior points, its radius graph and radius.
-pub(crate) fn network_cloud(
-    interior: usize,
-) -> Result<(crate::geometry::Cloud, RadiusGraph, f64), String> {
+pub(crate) fn network_cloud(interior: usize) -> Result<(Cloud, RadiusGraph, f64), String> {
     let radius = crate::pipeline::scaled_radius(interior);
     let cloud = super::bench_cloud(2, interior)?;
     let graph = RadiusGraph::build(&cloud, radius).map_err(|e| e.to_string())?;
@@ -168,15 +166,11 @@ pub(crate) fn frozen_ms(
     let (incidence, _) = crate::model::line_graph::incidence(cloud.len(), &edges);
     let features = crate::model::pargcn::edge_feature_rows(&cloud.points, &edges);
     let model = checkpoint.frozen();
-    let once = || {
-        let t = Instant::now();
+    median_ms(reps, || {
         threads.run(edges.len(), || {
             model.logits(&incidence, features.clone(), &|| false)
         });
-        t.elapsed().as_secs_f64() * 1e3
-    };
-    once();
-    median((0..reps).map(|_| once()).collect())
+    })
 }
 
 /// burn's forward on the inference device, median ms.
@@ -190,16 +184,9 @@ pub(crate) fn burn_forward_ms(
     let (model, device) = (&checkpoint.model, &checkpoint.device);
     let lg = LineGraph::of(cloud, graph, device);
     let features = edge_features(&cloud.points, &lg.edges, device);
-    sync(model.forward(&lg, features.clone()));
-    median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
-                threads.run(lg.len(), || sync(model.forward(&lg, features.clone())));
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect(),
-    )
+    median_ms(reps, || {
+        threads.run(lg.len(), || sync(model.forward(&lg, features.clone())));
+    })
 }
 
 /// One training step's forward + backward (through the surrogate Σ λ·g) on a fresh network of
@@ -219,17 +206,14 @@ pub(crate) fn forward_backward_ms(
         .map(|e| ((e * 7919) % 13) as f32 / 13.0 - 0.5)
         .collect();
     let g = Tensor::<1>::from_data(TensorData::new(g, [lg.len()]), &ad);
-    let step = || {
-        let t = Instant::now();
-        let lambda = trainable.forward(&lg, features.clone());
-        let grads = (lambda * g.clone()).sum().backward();
-        let w = trainable.mlp_out.weight.val();
-        let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
-        t.elapsed().as_secs_f64() * 1e3
-    };
-    let step = || threads.run(lg.len(), step);
-    step();
-    median((0..reps).map(|_| step()).collect())
+    median_ms(reps, || {
+        threads.run(lg.len(), || {
+            let lambda = trainable.forward(&lg, features.clone());
+            let grads = (lambda * g.clone()).sum().backward();
+            let w = trainable.mlp_out.weight.val();
+            let _ = w.grad(&grads).map(|t| t.sum().into_scalar::<f32>());
+        });
+    })
 }
 
 /// Prints the network table.

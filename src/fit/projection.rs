@@ -156,18 +156,7 @@ pub fn closest_points(
     points: &[[f64; 3]],
     params: &[[f64; 2]],
 ) -> (Vec<Projection>, f64, f64) {
-    use rayon::prelude::*;
-    let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(surface, p, uv, Freedom::Free);
-    let projections: Vec<Projection> = if points.len() < PARALLEL_POINTS {
-        points.iter().zip(params).map(one).collect()
-    } else {
-        points
-            .par_iter()
-            .zip(params.par_iter())
-            .with_min_len(PARALLEL_POINTS / 2)
-            .map(one)
-            .collect()
-    };
+    let projections = project_free(surface, points, params, points.len() >= PARALLEL_POINTS);
     let sum: f64 = projections.iter().map(|q| q.distance2).sum();
     let max = projections
         .iter()
@@ -175,4 +164,26 @@ pub fn closest_points(
         .fold(0.0, f64::max)
         .sqrt();
     (projections, sum / (3.0 * points.len().max(1) as f64), max)
+}
+
+/// Every point projected freely from its parameters, on this thread or in parallel chunks of
+/// at least `PARALLEL_POINTS / 2` (what `pargcn bench --kernels` times the two ways of).
+pub(crate) fn project_free(
+    surface: &Surface,
+    points: &[[f64; 3]],
+    params: &[[f64; 2]],
+    parallel: bool,
+) -> Vec<Projection> {
+    use rayon::prelude::*;
+    let one = |(&p, &uv): (&[f64; 3], &[f64; 2])| project(surface, p, uv, Freedom::Free);
+    if parallel {
+        points
+            .par_iter()
+            .zip(params.par_iter())
+            .with_min_len(PARALLEL_POINTS / 2)
+            .map(one)
+            .collect()
+    } else {
+        points.iter().zip(params).map(one).collect()
+    }
 }

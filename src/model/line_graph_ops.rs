@@ -340,11 +340,17 @@ impl LineGraphMap {
         }
     }
 
+    /// Rows of the map's output.
     fn rows(self, incidence: &Incidence) -> usize {
         match self {
             LineGraphMap::Gather => incidence.edges(),
             LineGraphMap::Scatter | LineGraphMap::PointLaplacian => 2 * incidence.points(),
         }
+    }
+
+    /// Rows of the map's input: its transpose's output.
+    pub fn input_rows(self, incidence: &Incidence) -> usize {
+        self.transpose().rows(incidence)
     }
 }
 
@@ -474,11 +480,7 @@ mod tests {
                 LineGraphMap::Gather,
                 LineGraphMap::PointLaplacian,
             ] {
-                let input_rows = match map {
-                    LineGraphMap::Scatter => incidence.edges(),
-                    _ => 2 * incidence.points(),
-                };
-                let x: Vec<f32> = (0..input_rows * f)
+                let x: Vec<f32> = (0..map.input_rows(&incidence) * f)
                     .map(|_| next() as f32 / u32::MAX as f32 - 0.25)
                     .collect();
                 for swap in [false, true] {
