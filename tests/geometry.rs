@@ -312,6 +312,38 @@ fn solver_residual_is_at_rounding_level_at_100k_unknowns() {
     assert!(res < 1e-13, "relative residual {res}");
 }
 
+/// The multigrid-preconditioned solve that Auto runs on large sparse systems gives the
+/// M-matrix LU's parameters, on the lpsp system (6 a row) and on the post-processing one
+/// started from the first solve's answer, at a size where its hierarchy has several levels.
+#[test]
+fn the_multigrid_solve_agrees_with_the_lu_on_lpsp_and_post_processing_systems() {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior: 30_000,
+            noise: 0.0,
+        },
+        11,
+    );
+    let cloud = Cloud::new(&s.points, &s.boundary, &s.boundary_uv()).unwrap();
+    let graph = RadiusGraph::build(&cloud, 0.2 * (200.0f64 / 30_000.0).sqrt()).unwrap();
+    let weights = Weights::compute(WeightMethod::Lpsp, &cloud, &graph);
+    let system = ParameterSystem::new(&cloud, &weights);
+    let lu = system.solve(&cloud, &weights, Solver::Lu, None).unwrap();
+    let amg = system.solve(&cloud, &weights, Solver::Amg, None).unwrap();
+    assert!(max_param_error(&lu, &amg) < 1e-10);
+    assert!(relative_residual(&system, &cloud, &weights, &amg) < 1e-12);
+    let first = pargcn::geometry::assemble_params(&cloud, &lu);
+    let post = pargcn::geometry::postprocess::postprocess_weights(&cloud, &first).unwrap();
+    let post_system = ParameterSystem::new(&cloud, &post);
+    let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| first[i as usize]).collect();
+    let post_lu = post_system.solve(&cloud, &post, Solver::Lu, None).unwrap();
+    let post_amg = post_system
+        .solve(&cloud, &post, Solver::Amg, Some(&guess))
+        .unwrap();
+    assert!(max_param_error(&post_lu, &post_amg) < 1e-10);
+}
+
 #[test]
 fn the_solvers_agree_and_the_adjoint_solves_the_transpose() {
     let s = bezier_cloud(
@@ -336,9 +368,11 @@ fn the_solvers_agree_and_the_adjoint_solves_the_transpose() {
     // radius-graph pattern from 50k unknowns).
     let near: Vec<[f64; 2]> = lu.iter().map(|u| [u[0] + 1e-3, u[1] - 1e-3]).collect();
     for guess in [None, Some(near.as_slice())] {
-        let ilu = system.solve(&cloud, &weights, Solver::Ilu, guess).unwrap();
-        assert!(max_param_error(&lu, &ilu) < 1e-10);
-        assert!(relative_residual(&system, &cloud, &weights, &ilu) < 1e-12);
+        for solver in [Solver::Ilu, Solver::Amg] {
+            let x = system.solve(&cloud, &weights, solver, guess).unwrap();
+            assert!(max_param_error(&lu, &x) < 1e-10, "{solver:?}");
+            assert!(relative_residual(&system, &cloud, &weights, &x) < 1e-12);
+        }
     }
     // Mᵀ w = g from the same factorization.
     let f = system.factor(&weights).unwrap();

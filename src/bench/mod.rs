@@ -117,6 +117,19 @@ pub struct SizeRow {
     pub post_ilu_ms: Option<f64>,
     #[serde(default)]
     pub post_ilu_residual: Option<f64>,
+    /// The multigrid-preconditioned BiCGSTAB on the same three systems: the first lpsp solve
+    /// (ms, residual), the post-processing one from the first solve's parameters (ms,
+    /// residual) and the radius graph's pattern (ms).
+    #[serde(default)]
+    pub amg_ms: f64,
+    #[serde(default)]
+    pub amg_residual: f64,
+    #[serde(default)]
+    pub post_amg_ms: f64,
+    #[serde(default)]
+    pub post_amg_residual: f64,
+    #[serde(default)]
+    pub dense_amg_ms: Option<f64>,
     /// Peak resident memory of the child process after the lpsp runs, MiB.
     pub peak_mib: f64,
 }
@@ -248,6 +261,7 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
     };
     let bicgstab = compared(Solver::Bicgstab, &weights, None)?;
     let ilu = compared(Solver::Ilu, &weights, None)?;
+    let amg = time_solve(&weights, Solver::Amg, None)?;
     // The post-processing system at the first solve's parameters, warm start or not.
     let first =
         crate::geometry::solve_params(&cloud, &weights, Solver::Auto).map_err(|e| e.to_string())?;
@@ -256,13 +270,16 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| first[i as usize]).collect();
     let (post_factor_ms, _) = time_solve(&post, Solver::Auto, Some(&guess))?;
     let post_ilu = compared(Solver::Ilu, &post, Some(&guess))?;
+    let post_amg = time_solve(&post, Solver::Amg, Some(&guess))?;
     // The network's pattern: every edge of the radius graph (uniform weights on it).
     let dense = Weights::compute(WeightMethod::Uniform, &cloud, &graph);
     let dense_factor = compared(Solver::Auto, &dense, None)?;
     let dense_ilu = compared(Solver::Ilu, &dense, None)?;
+    let dense_amg = compared(Solver::Amg, &dense, None)?;
     let auto = match ParameterSystem::new(&cloud, &weights).auto_choice() {
         Solver::Lu => "M-LU",
         Solver::Ilu => "ILU(0)-BiCGSTAB",
+        Solver::Amg => "AMG-BiCGSTAB",
         _ => "faer LU",
     };
     Ok(SizeRow {
@@ -293,6 +310,11 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
         post_factor_ms,
         post_ilu_ms: post_ilu.map(|p| p.0),
         post_ilu_residual: post_ilu.map(|p| p.1),
+        amg_ms: amg.0,
+        amg_residual: amg.1,
+        post_amg_ms: post_amg.0,
+        post_amg_residual: post_amg.1,
+        dense_amg_ms: dense_amg.map(|d| d.0),
         peak_mib: peak_lpsp,
     })
 }
@@ -417,31 +439,43 @@ pub fn main(args: &BenchArgs) -> Result<(), String> {
     }
     println!("\npost-processing solve (started from the first solve's parameters), median ms");
     println!(
-        "{:>8} {:>14} {:>14} {:>12}",
-        "n", "Auto factor", "ILU(0) BiCG", "ILU res"
+        "{:>8} {:>14} {:>14} {:>12} {:>12} {:>12}",
+        "n", "Auto", "ILU(0) BiCG", "ILU res", "AMG BiCG", "AMG res"
     );
     for r in &rows {
         println!(
-            "{:>8} {:>14.3} {:>14} {:>12}",
+            "{:>8} {:>14.3} {:>14} {:>12} {:>12.3} {:>12.2e}",
             r.interior,
             r.post_factor_ms,
             or_dash(r.post_ilu_ms, 3),
-            or_dash_e(r.post_ilu_residual)
+            or_dash_e(r.post_ilu_residual),
+            r.post_amg_ms,
+            r.post_amg_residual
         );
     }
-    println!("\nfirst solve with ILU(0)-BiCGSTAB from the right-hand side, median ms");
+    println!("\nfirst solve with preconditioned BiCGSTAB from the right-hand side, median ms");
     println!(
-        "{:>8} {:>12} {:>12} {:>18} {:>18}",
-        "n", "lpsp ILU", "ILU res", "radius graph Auto", "radius graph ILU"
+        "{:>8} {:>12} {:>12} {:>12} {:>12} {:>18} {:>18} {:>18}",
+        "n",
+        "lpsp ILU",
+        "ILU res",
+        "lpsp AMG",
+        "AMG res",
+        "radius graph Auto",
+        "radius graph ILU",
+        "radius graph AMG"
     );
     for r in &rows {
         println!(
-            "{:>8} {:>12} {:>12} {:>18} {:>18}",
+            "{:>8} {:>12} {:>12} {:>12.3} {:>12.2e} {:>18} {:>18} {:>18}",
             r.interior,
             or_dash(r.ilu_ms, 3),
             or_dash_e(r.ilu_residual),
+            r.amg_ms,
+            r.amg_residual,
             or_dash(r.dense_factor_ms, 3),
-            or_dash(r.dense_ilu_ms, 3)
+            or_dash(r.dense_ilu_ms, 3),
+            or_dash(r.dense_amg_ms, 3)
         );
     }
     Ok(())

@@ -7,6 +7,7 @@
 //! pivot that still comes out non-positive (rounding on a nearly singular system) is
 //! reported, and the caller factors instead.
 
+use super::sparse::{Csr, breadth_first_order};
 use super::weights::Weights;
 
 /// The matrix M in compressed rows, and its ILU(0) factors on the same pattern.
@@ -28,46 +29,14 @@ impl Ilu0 {
     /// boundary points), factored; `None` if a pivot is not positive.
     pub fn new(weights: &Weights, slot: &[u32], n: usize) -> Option<Ilu0> {
         let order = breadth_first_order(weights, slot, n);
-        let mut position = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            position[old as usize] = new as u32;
-        }
-        let mut row_ptr = Vec::with_capacity(n + 1);
-        let mut col = Vec::with_capacity(weights.targets.len() + n);
-        let mut matrix = Vec::with_capacity(weights.targets.len() + n);
-        let mut diagonal = Vec::with_capacity(n);
-        let mut entries: Vec<(u32, f64)> = Vec::new();
-        row_ptr.push(0);
-        for k in 0..n {
-            entries.clear();
-            entries.push((k as u32, 1.0));
-            let (targets, values) = weights.row(order[k] as usize);
-            for (&j, &w) in targets.iter().zip(values) {
-                let s = slot[j as usize];
-                if s != u32::MAX {
-                    entries.push((position[s as usize], -w));
-                }
-            }
-            entries.sort_unstable_by_key(|e| e.0);
-            for &(c, v) in &entries {
-                if col.len() > row_ptr[k] && *col.last().unwrap() == c {
-                    *matrix.last_mut().unwrap() += v;
-                } else {
-                    if c as usize == k {
-                        diagonal.push(col.len());
-                    }
-                    col.push(c);
-                    matrix.push(v);
-                }
-            }
-            row_ptr.push(col.len());
-        }
+        let m = Csr::from_weights(weights, slot, &order);
+        let diagonal = m.diagonal_positions();
         let mut ilu = Ilu0 {
             order,
-            factors: matrix.clone(),
-            row_ptr,
-            col,
-            matrix,
+            factors: m.val.clone(),
+            row_ptr: m.row_ptr,
+            col: m.col,
+            matrix: m.val,
             diagonal,
         };
         ilu.factor().then_some(ilu)
@@ -149,33 +118,6 @@ impl Ilu0 {
             z[i] = acc / self.factors[d];
         }
     }
-}
-
-/// A breadth-first order of the interior slots over M's pattern, from slot 0 and from each
-/// slot not reached yet.
-fn breadth_first_order(weights: &Weights, slot: &[u32], n: usize) -> Vec<u32> {
-    let mut seen = vec![false; n];
-    let mut order = Vec::with_capacity(n);
-    let mut head = 0;
-    for root in 0..n {
-        if seen[root] {
-            continue;
-        }
-        seen[root] = true;
-        order.push(root as u32);
-        while head < order.len() {
-            let k = order[head] as usize;
-            head += 1;
-            for &j in weights.row(k).0 {
-                let s = slot[j as usize];
-                if s != u32::MAX && !seen[s as usize] {
-                    seen[s as usize] = true;
-                    order.push(s);
-                }
-            }
-        }
-    }
-    order
 }
 
 #[cfg(test)]

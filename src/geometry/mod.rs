@@ -2,6 +2,7 @@
 //! normalization, the radius graph, closed-form weights, the sparse solve and the
 //! post-processing. It knows nothing of networks, fits or HTTP.
 
+pub mod amg;
 pub mod boundary_detection;
 pub mod boundary_polygon;
 pub mod cloud;
@@ -13,6 +14,7 @@ pub mod postprocess;
 pub mod radius_graph;
 pub mod shape_preserving;
 pub mod solve;
+pub mod sparse;
 pub mod weights;
 
 pub use cloud::{Cloud, Frame, Role};

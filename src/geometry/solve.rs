@@ -3,7 +3,7 @@
 //!
 //! The matrix M = I − Λ_II is non-symmetric, has unit diagonal and is weakly diagonally
 //! dominant by rows; it is nonsingular when every interior point reaches the boundary
-//! (checked before solving). Four solvers:
+//! (checked before solving). Five solvers:
 //!
 //! - **M-matrix LU** ([`super::mmatrix_lu`]): no pivoting, AMD ordering, a cheap symbolic
 //!   analysis.
@@ -13,6 +13,8 @@
 //! - **ILU(0)-BiCGSTAB** ([`super::ilu`]): BiCGSTAB right-preconditioned by the incomplete
 //!   LU on M's own pattern (unknowns numbered breadth-first), started from a guess when there
 //!   is one. No fill: its memory is M's.
+//! - **AMG-BiCGSTAB** ([`super::amg`]): BiCGSTAB right-preconditioned by a smoothed-
+//!   aggregation multigrid V-cycle, from a guess when there is one; memory about 1.3 M's.
 //!
 //! Both LUs keep their symbolic analysis in [`ParameterSystem`], so weights on the same graph
 //! (uniform, recd, the network's, every training step's) refactor numerically only, and both
@@ -45,10 +47,28 @@
 //! | 100,000| network weights, in `pargcn`   | 13,354 (6.3 GB peak) | 9,250 (3.3 GB peak) |
 //!
 //! The warm start does not make up for ILU(0) on the sparse systems (the residual must
-//! still fall by ten orders of magnitude), so post-processing keeps factoring; on the
-//! radius graph's pattern the LU's fill costs what the iterations cost at 20k and more time
-//! and twice the memory at 100k. [`Solver::Auto`] follows these tables
-//! ([`ParameterSystem::auto_choice`]).
+//! still fall by ten orders of magnitude). The multigrid, measured last
+//! (`pargcn bench --lpsp-only --sizes 500 1000 5000 10000` and `... 2000 20000 50000 100000`,
+//! 2026-12-18, the LU columns rerun beside it), is the first solver whose cost grows with n
+//! rather than with the fill or the graph's diameter:
+//!
+//! | n       | system                       | M-matrix LU | faer LU | ILU(0)-BiCGSTAB | AMG-BiCGSTAB |
+//! |---------|------------------------------|-------------|---------|-----------------|--------------|
+//! | 1,000   | lpsp, 6/row                  | 1.26        | 3.0     | 2.5             | 3.3          |
+//! | 10,000  | lpsp, 6/row                  | 26.6        | 38.1    | 63.8            | 31.5         |
+//! | 20,000  | lpsp, 6/row                  | 76.3        | 113     | 186             | 62.7         |
+//! | 50,000  | lpsp, 6/row                  | 317         | 353     | 754             | 170          |
+//! | 100,000 | lpsp, 6/row                  | 917         | 745     | 2,063           | 356          |
+//! | 100,000 | post-processing, warm start  |             | 731¹    | 1,826           | 326          |
+//! | 500     | radius graph, 37/row         | 2.8         |         | 2.4             | 2.8          |
+//! | 1,000   | radius graph, 37/row         | 8.1         |         | 6.6             | 6.7          |
+//! | 20,000  | radius graph, 37/row         |             | 838²    | 236²            | 112          |
+//! | 100,000 | radius graph, 37/row         |             |         | 3,075           | 707          |
+//!
+//! (¹ ² from the run before, the same afternoon, when Auto still factored.) [`Solver::Auto`] follows this table
+//! ([`ParameterSystem::auto_choice`]): the M-matrix LU up to [`AUTO_MLU_SPARSE`] unknowns on
+//! sparse rows and [`AUTO_MLU_SMALL`] on denser ones, the multigrid above; faer's LU is the
+//! multigrid's fallback, ILU(0) and plain BiCGSTAB are kept for the comparison.
 
 use super::cloud::{Cloud, Role};
 use super::mmatrix_lu::{MLu, SymbolicMLu};
@@ -64,20 +84,17 @@ use std::sync::{Arc, OnceLock};
 pub const BICGSTAB_TOLERANCE: f64 = 1e-13;
 
 /// [`Solver::Auto`] uses the M-matrix LU up to this many unknowns whatever the density ...
-pub const AUTO_MLU_SMALL: usize = 5_000;
-/// ... and up to this many when rows are sparse (at most [`AUTO_MLU_SPARSE_ROW`] nonzeros).
-pub const AUTO_MLU_SPARSE: usize = 50_000;
+pub const AUTO_MLU_SMALL: usize = 1_000;
+/// ... and up to this many when rows are sparse (at most [`AUTO_MLU_SPARSE_ROW`] nonzeros);
+/// the multigrid-preconditioned BiCGSTAB above.
+pub const AUTO_MLU_SPARSE: usize = 12_000;
 pub const AUTO_MLU_SPARSE_ROW: f64 = 12.0;
-/// From this many unknowns, systems denser than [`AUTO_MLU_SPARSE_ROW`] (the radius graph's
-/// whole pattern) take ILU(0)-BiCGSTAB: its cost grows with the nonzeros, an LU's with the
-/// fill, which the radius graph's 25–40 neighbours make large.
-pub const AUTO_ILU_DENSE: usize = 50_000;
 
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
     /// The fastest measured (module docs): [`Solver::Lu`] on small or sparse-and-medium
-    /// systems, [`Solver::FaerLu`] otherwise; BiCGSTAB if a factorization fails.
+    /// systems, [`Solver::Amg`] otherwise; BiCGSTAB if both it and faer's LU fail.
     Auto,
     /// The pivot-free M-matrix LU of [`super::mmatrix_lu`] (AMD ordering).
     Lu,
@@ -89,6 +106,10 @@ pub enum Solver {
     /// post-processing solve starts from the first solve's answer); a factorization when the
     /// incomplete one fails.
     Ilu,
+    /// BiCGSTAB preconditioned by a smoothed-aggregation multigrid V-cycle ([`super::amg`]),
+    /// started from the guess; a factorization when the hierarchy cannot be built or the
+    /// iteration fails.
+    Amg,
 }
 
 /// The pattern of M = I − Λ_II for one weight pattern (offsets/targets of a [`Weights`]),
@@ -206,15 +227,12 @@ impl ParameterSystem {
     }
 
     /// The solver [`Solver::Auto`] runs on this pattern (module docs): the M-matrix LU on
-    /// small or sparse-and-medium systems, ILU(0)-BiCGSTAB on the radius graph's whole
-    /// pattern from [`AUTO_ILU_DENSE`] unknowns, faer's LU otherwise.
+    /// small or sparse-and-medium systems, the multigrid-preconditioned BiCGSTAB otherwise.
     pub fn auto_choice(&self) -> Solver {
-        if self.n >= AUTO_ILU_DENSE && self.per_row() > AUTO_MLU_SPARSE_ROW {
-            Solver::Ilu
-        } else if self.prefers_mmatrix_lu() {
+        if self.prefers_mmatrix_lu() {
             Solver::Lu
         } else {
-            Solver::FaerLu
+            Solver::Amg
         }
     }
 
@@ -294,7 +312,7 @@ impl ParameterSystem {
                 Solver::FaerLu => self.symbolic_faer().map(drop),
                 _ => Ok(()),
             },
-            Solver::Bicgstab | Solver::Ilu => Ok(()),
+            Solver::Bicgstab | Solver::Ilu | Solver::Amg => Ok(()),
         };
     }
 
@@ -333,9 +351,11 @@ impl ParameterSystem {
             Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
             Solver::Ilu => self.ilu_or_factor(weights, &b, guess)?,
+            Solver::Amg => self.amg_or_factor(weights, &b, guess)?,
             Solver::Auto => {
                 let f = match self.auto_choice() {
                     Solver::Ilu => Ok(self.ilu_or_factor(weights, &b, guess)?),
+                    Solver::Amg => Ok(self.amg_or_factor(weights, &b, guess)?),
                     Solver::Lu => self.factor(weights).map(|f| f.solve(&b)),
                     _ => self.factor_faer(weights).map(|f| f.solve(&b)),
                 };
@@ -387,8 +407,8 @@ impl ParameterSystem {
         let n = self.n;
         self.by_columns_iterated(b, guess, |rhs, x0| {
             bicgstab(
-                |x, y| self.apply(weights, x, y),
-                |r, z| z.copy_from_slice(r),
+                &|x, y| self.apply(weights, x, y),
+                &|r, z| z.copy_from_slice(r),
                 &rhs,
                 x0,
                 BICGSTAB_TOLERANCE,
@@ -397,25 +417,25 @@ impl ParameterSystem {
         })
     }
 
-    /// ILU(0)-preconditioned BiCGSTAB from `guess` (else from the right-hand side), the two
-    /// columns side by side; `None` when ILU(0) or the iteration fails.
-    fn ilu_bicgstab(
+    /// BiCGSTAB right-preconditioned by `pre` from `guess` (else from the right-hand side),
+    /// the two columns side by side; `None` when the iteration fails.
+    fn preconditioned(
         &self,
-        weights: &Weights,
+        pre: Option<&(impl Preconditioner + Sync)>,
         b: &Mat<f64>,
         guess: Option<&[[f64; 2]]>,
     ) -> Option<Mat<f64>> {
-        let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n)?;
+        let pre = pre?;
         self.by_columns_iterated(b, guess, |rhs, x0| {
             bicgstab(
-                |x, y| ilu.apply(x, y),
-                |r, z| ilu.precondition(r, z),
-                &ilu.to_rows(&rhs),
-                ilu.to_rows(&x0),
+                &|x: &[f64], y: &mut [f64]| pre.apply(x, y),
+                &|r: &[f64], z: &mut [f64]| pre.precondition(r, z),
+                &pre.to_rows(&rhs),
+                pre.to_rows(&x0),
                 BICGSTAB_TOLERANCE,
-                ILU_ITERATIONS,
+                PRECONDITIONED_ITERATIONS,
             )
-            .map(|x| ilu.from_rows(&x))
+            .map(|x| pre.to_slots(&x))
         })
         .ok()
     }
@@ -427,7 +447,22 @@ impl ParameterSystem {
         b: &Mat<f64>,
         guess: Option<&[[f64; 2]]>,
     ) -> Result<Mat<f64>> {
-        match self.ilu_bicgstab(weights, b, guess) {
+        let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n);
+        match self.preconditioned(ilu.as_ref(), b, guess) {
+            Some(x) => Ok(x),
+            None => Ok(self.factor_faer(weights)?.solve(b)),
+        }
+    }
+
+    /// Multigrid-preconditioned BiCGSTAB, or faer's LU where it fails.
+    fn amg_or_factor(
+        &self,
+        weights: &Weights,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Result<Mat<f64>> {
+        let amg = super::amg::Amg::new(weights, &self.slot, self.n);
+        match self.preconditioned(amg.as_ref(), b, guess) {
             Some(x) => Ok(x),
             None => Ok(self.factor_faer(weights)?.solve(b)),
         }
@@ -460,9 +495,40 @@ impl ParameterSystem {
     }
 }
 
-/// The most iterations of the ILU(0)-preconditioned BiCGSTAB before it gives up for a
-/// factorization.
-pub const ILU_ITERATIONS: usize = 2_000;
+/// The most iterations of a preconditioned BiCGSTAB before it gives up for a factorization.
+pub const PRECONDITIONED_ITERATIONS: usize = 2_000;
+
+/// What a preconditioned Krylov solve needs of its preconditioner: M in the
+/// preconditioner's own numbering of the unknowns, and z ≈ M⁻¹ r.
+trait Preconditioner {
+    /// One value per interior slot, in the preconditioner's numbering.
+    fn to_rows(&self, x: &[f64]) -> Vec<f64>;
+    /// [`Preconditioner::to_rows`] undone: one value per interior slot.
+    fn to_slots(&self, x: &[f64]) -> Vec<f64>;
+    fn apply(&self, x: &[f64], y: &mut [f64]);
+    fn precondition(&self, r: &[f64], z: &mut [f64]);
+}
+
+macro_rules! preconditioner {
+    ($t:ty) => {
+        impl Preconditioner for $t {
+            fn to_rows(&self, x: &[f64]) -> Vec<f64> {
+                <$t>::to_rows(self, x)
+            }
+            fn to_slots(&self, x: &[f64]) -> Vec<f64> {
+                <$t>::from_rows(self, x)
+            }
+            fn apply(&self, x: &[f64], y: &mut [f64]) {
+                <$t>::apply(self, x, y)
+            }
+            fn precondition(&self, r: &[f64], z: &mut [f64]) {
+                <$t>::precondition(self, r, z)
+            }
+        }
+    };
+}
+preconditioner!(super::ilu::Ilu0);
+preconditioner!(super::amg::Amg);
 
 /// An LU factorization of M, for forward and transposed (adjoint) solves.
 pub enum Factorization {
@@ -514,8 +580,8 @@ fn by_columns(b: &Mat<f64>, f: impl Fn(&mut [f64], &mut Vec<f64>)) -> Mat<f64> {
 /// `precondition(r, z)`: z ≈ A⁻¹ r (a copy for none). Stops at ‖r‖ ≤ tol·‖b‖; restarts from
 /// the current iterate on breakdown, at most five times.
 fn bicgstab(
-    apply: impl Fn(&[f64], &mut [f64]),
-    precondition: impl Fn(&[f64], &mut [f64]),
+    apply: &dyn Fn(&[f64], &mut [f64]),
+    precondition: &dyn Fn(&[f64], &mut [f64]),
     b: &[f64],
     mut x: Vec<f64>,
     tol: f64,
@@ -536,6 +602,7 @@ fn bicgstab(
     let mut s_hat = vec![0.0; n];
     let mut iters = 0;
     let mut restarts = 0;
+
     'restart: loop {
         apply(&x, &mut r);
         for k in 0..n {

@@ -3,16 +3,16 @@
 //! reason (413) instead of taking the process down or swapping it to a crawl.
 //!
 //! The model is linear in the points m and the directed edges E, per method, fitted to the
-//! peaks `pargcn bench` and `pargcn bench --network` measured (2 cores, the hand-written
-//! allocator jemalloc replaced; lpsp at m = 2k/20k/100k and 1M, the network at
-//! E = 82k/832k/4.2M) and rounded up; it errs on the large side by up to about a third, more
-//! with jemalloc, whose network peaks are 19–32 % lower:
+//! peaks `pargcn bench` and `pargcn bench --network` measured (2 cores, jemalloc; lpsp at
+//! m = 2k/100k and 1M, the network at E = 82k/832k/4.2M; remeasured 2026-12-18 when the
+//! multigrid replaced the large LUs) and rounded up; it errs on the large side, by up to
+//! 1.6× + 64 MiB (the test below):
 //!
 //! | stage | bytes |
 //! |---|---|
 //! | anything | 48 MiB + 1 KiB·m (the request, the cloud, the answer) |
-//! | lpsp, and every post-processing | 40 B·E + 1.5 KiB·m up to 50k unknowns (M-matrix LU), 6.5 KiB·m above (faer's supernodal LU) |
-//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m (an LU's fill) below 50k unknowns, 60 B·E + 1.5 KiB·m from there (ILU(0)-BiCGSTAB: M and its incomplete factors) |
+//! | lpsp, and every post-processing | 20 B·E + 0.5 KiB·m (the M-matrix LU up to 12k unknowns, the multigrid above) |
+//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m (an LU's fill) up to 1k unknowns, 60 B·E + 1.5 KiB·m above (the multigrid: M and its hierarchy) |
 //! | pargcn: the network | 800 B·E (the frozen forward of `model::frozen`: two [E, 64] f32 blocks and per-edge vectors) |
 //! | a fit | 16 B·(d+1)²·m + 16 B·K² for K control points |
 
@@ -104,17 +104,12 @@ pub fn estimate(
     fit: Option<&FitSpec>,
 ) -> u64 {
     let (m, n, e) = (m as f64, interior as f64, edges as f64);
-    let sparse_solve = |per_row_edges: f64| {
-        per_row_edges * 40.0
-            + if n <= 50_000.0 {
-                1.5 * KIB * n
-            } else {
-                6.5 * KIB * n
-            }
-    };
-    // The radius graph's whole pattern: an LU's fill, or ILU(0)'s copy of M from
-    // AUTO_ILU_DENSE unknowns (what Solver::Auto runs there).
-    let dense_solve = if interior >= crate::geometry::solve::AUTO_ILU_DENSE {
+    // The M-matrix LU up to AUTO_MLU_SPARSE unknowns, the multigrid (M, its hierarchy and
+    // BiCGSTAB's vectors) above.
+    let sparse_solve = |per_row_edges: f64| per_row_edges * 20.0 + 0.5 * KIB * n;
+    // The radius graph's whole pattern: an LU's fill, or from AUTO_MLU_SMALL unknowns the
+    // multigrid's copy of M and its hierarchy (what Solver::Auto runs there).
+    let dense_solve = if interior > crate::geometry::solve::AUTO_MLU_SMALL {
         60.0 * e + 1.5 * KIB * n
     } else {
         300.0 * e + 8.0 * KIB * n
@@ -200,11 +195,11 @@ mod tests {
         let lpsp = Method::Closed(WeightMethod::Lpsp);
         let fit = FitSpec::Bezier { degree: [3, 3] };
         for (method, m, n, e, peak) in [
-            (lpsp, 2_184, 2_000, 73_774, 10.0),
-            (lpsp, 101_272, 100_000, 3_738_689, 616.0),
-            (Method::Pargcn, 2_184, 2_000, 82_266, 77.0),
-            (Method::Pargcn, 20_572, 20_000, 831_771, 951.0),
-            (Method::Pargcn, 101_272, 100_000, 4_182_792, 3_334.0),
+            (lpsp, 2_184, 2_000, 73_774, 20.0),
+            (lpsp, 101_272, 100_000, 3_738_689, 178.0),
+            (Method::Pargcn, 2_184, 2_000, 82_266, 86.5),
+            (Method::Pargcn, 20_572, 20_000, 831_771, 781.0),
+            (Method::Pargcn, 101_272, 100_000, 4_182_792, 2_743.0),
         ] {
             let est = estimate(method, m, n, e, Some(&fit)) as f64 / MIB;
             assert!(
