@@ -211,8 +211,9 @@ fn memory_goes_back_after_a_large_request_and_metrics_show_it() {
     assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
     let resident = |s: &Server| metric(s, "pargcn_process_resident_bytes ").unwrap();
     let idle = resident(&server);
-    // 62,500 points: about 150 MB more while it runs.
-    let answer = server.post_json(&scan_request(250));
+    // 102,400 points: about 150 MB more while it runs (the multigrid solve keeps a
+    // 62,500-point request under 100 MB).
+    let answer = server.post_json(&scan_request(320));
     assert_eq!(answer.status, 200, "{}", answer.text());
     let peak = std::fs::read_to_string(format!("/proc/{}/status", server.child.id()))
         .ok()

@@ -330,7 +330,7 @@ fn symbolic_share(reps: usize) -> Result<Vec<KernelRow>, String> {
         reps,
         || {
             let system = ParameterSystem::new(&cloud, &weights);
-            system.analyze(Solver::FaerLu);
+            system.analyze(&weights, Solver::FaerLu);
             let t = Instant::now();
             let x = solve(&system);
             numeric.push(t.elapsed().as_secs_f64() * 1e3);

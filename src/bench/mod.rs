@@ -63,7 +63,7 @@ pub struct BenchArgs {
     pub cases: PathBuf,
     /// Only the lpsp pipeline and the first-solve comparison: skips the uniform and recd
     /// rows, whose dense systems take most of the time from 100k points on, and above 200k
-    /// unknowns (the 1M row) every solver comparison but the two LUs.
+    /// unknowns (the 1M row) every solver comparison but the two LUs and the multigrid.
     #[arg(long)]
     pub lpsp_only: bool,
 }

@@ -113,44 +113,35 @@ pub enum Solver {
 }
 
 /// The pattern of M = I − Λ_II for one weight pattern (offsets/targets of a [`Weights`]),
-/// with its symbolic LU computed once, on first use.
+/// with its compressed columns and symbolic LU computed once, on first use by a
+/// factorization (the iterative solvers read the weights' rows: at 1M unknowns the columns
+/// cost most of a second).
 pub struct ParameterSystem {
     n: usize,
     /// Interior slot of each global index, `u32::MAX` for boundary points.
     slot: Vec<u32>,
     /// Boundary position of each global index, `u32::MAX` for interior points.
     boundary_position: Vec<u32>,
-    symbolic: SymbolicSparseColMat<usize>,
-    /// Position in the CSC values of each weight entry, `usize::MAX` for boundary targets.
-    value_position: Vec<usize>,
-    /// Position in the CSC values of each diagonal entry.
-    diagonal_position: Vec<usize>,
+    /// Stored entries of M (the diagonal and every interior target).
+    nonzeros: usize,
+    columns: OnceLock<Columns>,
     symbolic_lu: OnceLock<std::result::Result<SymbolicLu<usize>, String>>,
     symbolic_mlu: OnceLock<std::result::Result<Arc<SymbolicMLu>, String>>,
     /// An elimination order to use instead of AMD (see [`SymbolicMLu::new`]).
     ordering: Option<Vec<usize>>,
 }
 
-impl ParameterSystem {
-    /// The system's pattern for weights with `pattern`'s offsets and targets.
-    pub fn new(cloud: &Cloud, pattern: &Weights) -> ParameterSystem {
-        let n = cloud.interior.len();
-        let slot: Vec<u32> = cloud
-            .roles
-            .iter()
-            .map(|r| match r {
-                Role::Interior(k) => *k,
-                Role::Boundary(_) => u32::MAX,
-            })
-            .collect();
-        let boundary_position: Vec<u32> = cloud
-            .roles
-            .iter()
-            .map(|r| match r {
-                Role::Boundary(b) => *b,
-                Role::Interior(_) => u32::MAX,
-            })
-            .collect();
+/// M's pattern in compressed columns, as the LUs take it.
+struct Columns {
+    symbolic: SymbolicSparseColMat<usize>,
+    /// Position in the CSC values of each weight entry, `usize::MAX` for boundary targets.
+    value_position: Vec<usize>,
+    /// Position in the CSC values of each diagonal entry.
+    diagonal_position: Vec<usize>,
+}
+
+impl Columns {
+    fn new(n: usize, slot: &[u32], pattern: &Weights) -> Columns {
         // Column counts: one diagonal entry plus one per interior target.
         let mut col_ptr = vec![0usize; n + 1];
         for k in 0..n {
@@ -186,18 +177,55 @@ impl ParameterSystem {
                 }
             }
         }
-        let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        Columns {
+            symbolic: SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+            value_position,
+            diagonal_position,
+        }
+    }
+}
+
+impl ParameterSystem {
+    /// The system's pattern for weights with `pattern`'s offsets and targets.
+    pub fn new(cloud: &Cloud, pattern: &Weights) -> ParameterSystem {
+        let n = cloud.interior.len();
+        let slot: Vec<u32> = cloud
+            .roles
+            .iter()
+            .map(|r| match r {
+                Role::Interior(k) => *k,
+                Role::Boundary(_) => u32::MAX,
+            })
+            .collect();
+        let boundary_position: Vec<u32> = cloud
+            .roles
+            .iter()
+            .map(|r| match r {
+                Role::Boundary(b) => *b,
+                Role::Interior(_) => u32::MAX,
+            })
+            .collect();
+        let nonzeros = n + pattern
+            .targets
+            .iter()
+            .filter(|&&j| slot[j as usize] != u32::MAX)
+            .count();
         ParameterSystem {
             n,
             slot,
             boundary_position,
-            symbolic,
-            value_position,
-            diagonal_position,
+            nonzeros,
+            columns: OnceLock::new(),
             symbolic_lu: OnceLock::new(),
             symbolic_mlu: OnceLock::new(),
             ordering: None,
         }
+    }
+
+    /// M's compressed columns for weights with this system's pattern, built once.
+    fn columns(&self, pattern: &Weights) -> &Columns {
+        self.columns
+            .get_or_init(|| Columns::new(self.n, &self.slot, pattern))
     }
 
     /// This system, eliminating its unknowns in `ordering` (from [`ParameterSystem::ordering`]
@@ -223,7 +251,7 @@ impl ParameterSystem {
 
     /// Nonzeros of M per row.
     fn per_row(&self) -> f64 {
-        self.symbolic.row_idx().len() as f64 / self.n.max(1) as f64
+        self.nonzeros as f64 / self.n.max(1) as f64
     }
 
     /// The solver [`Solver::Auto`] runs on this pattern (module docs): the M-matrix LU on
@@ -243,16 +271,17 @@ impl ParameterSystem {
 
     /// M = I − Λ_II for `weights` (which must have this system's pattern).
     pub fn matrix(&self, weights: &Weights) -> SparseColMat<usize, f64> {
-        SparseColMat::new(self.symbolic.clone(), self.values(weights))
+        SparseColMat::new(self.columns(weights).symbolic.clone(), self.values(weights))
     }
 
     /// The CSC values of M, parallel to the pattern's row indices.
     fn values(&self, weights: &Weights) -> Vec<f64> {
-        let mut values = vec![0.0; self.symbolic.row_idx().len()];
-        for &d in &self.diagonal_position {
+        let columns = self.columns(weights);
+        let mut values = vec![0.0; columns.symbolic.row_idx().len()];
+        for &d in &columns.diagonal_position {
             values[d] = 1.0;
         }
-        for (e, &pos) in self.value_position.iter().enumerate() {
+        for (e, &pos) in columns.value_position.iter().enumerate() {
             if pos != usize::MAX {
                 values[pos] = -weights.values[e];
             }
@@ -278,10 +307,11 @@ impl ParameterSystem {
     }
 
     /// The M-matrix LU's symbolic analysis of this pattern, computed once.
-    fn symbolic_mlu(&self) -> Result<Arc<SymbolicMLu>> {
+    fn symbolic_mlu(&self, pattern: &Weights) -> Result<Arc<SymbolicMLu>> {
         self.symbolic_mlu
             .get_or_init(|| {
-                SymbolicMLu::new(self.symbolic.as_ref(), self.ordering.as_deref())
+                let symbolic = self.columns(pattern).symbolic.as_ref();
+                SymbolicMLu::new(symbolic, self.ordering.as_deref())
                     .map(Arc::new)
                     .map_err(|e| e.to_string())
             })
@@ -290,10 +320,11 @@ impl ParameterSystem {
     }
 
     /// faer's symbolic LU of this pattern, computed once.
-    fn symbolic_faer(&self) -> Result<SymbolicLu<usize>> {
+    fn symbolic_faer(&self, pattern: &Weights) -> Result<SymbolicLu<usize>> {
         self.symbolic_lu
             .get_or_init(|| {
-                SymbolicLu::try_new(self.symbolic.as_ref()).map_err(|e| format!("{e:?}"))
+                SymbolicLu::try_new(self.columns(pattern).symbolic.as_ref())
+                    .map_err(|e| format!("{e:?}"))
             })
             .clone()
             .map_err(|reason| Error::SolveFailed { reason })
@@ -303,13 +334,13 @@ impl ParameterSystem {
     /// overlap the computation of the weights (it depends on the pattern only; on the radius
     /// graph's whole pattern at 20k unknowns, faer's analysis and solve take 1.8× the solve
     /// alone, `pargcn bench --kernels`). A failure is left for the solve to report.
-    pub fn analyze(&self, solver: Solver) {
+    pub fn analyze(&self, pattern: &Weights, solver: Solver) {
         let _ = match solver {
-            Solver::Lu => self.symbolic_mlu().map(drop),
-            Solver::FaerLu => self.symbolic_faer().map(drop),
+            Solver::Lu => self.symbolic_mlu(pattern).map(drop),
+            Solver::FaerLu => self.symbolic_faer(pattern).map(drop),
             Solver::Auto => match self.auto_choice() {
-                Solver::Lu => self.symbolic_mlu().map(drop),
-                Solver::FaerLu => self.symbolic_faer().map(drop),
+                Solver::Lu => self.symbolic_mlu(pattern).map(drop),
+                Solver::FaerLu => self.symbolic_faer(pattern).map(drop),
                 _ => Ok(()),
             },
             Solver::Bicgstab | Solver::Ilu | Solver::Amg => Ok(()),
@@ -318,14 +349,15 @@ impl ParameterSystem {
 
     /// The M-matrix LU of M for `weights`, reusing the symbolic analysis.
     pub fn factor(&self, weights: &Weights) -> Result<Factorization> {
-        let symbolic = self.symbolic_mlu()?;
-        let lu = MLu::factor(symbolic, self.symbolic.as_ref(), &self.values(weights))?;
+        let symbolic = self.symbolic_mlu(weights)?;
+        let matrix = self.columns(weights).symbolic.as_ref();
+        let lu = MLu::factor(symbolic, matrix, &self.values(weights))?;
         Ok(Factorization::MMatrix(lu))
     }
 
     /// faer's LU of M for `weights`, reusing the symbolic analysis.
     pub fn factor_faer(&self, weights: &Weights) -> Result<Factorization> {
-        let symbolic = self.symbolic_faer()?;
+        let symbolic = self.symbolic_faer(weights)?;
         let matrix = self.matrix(weights);
         let lu = Lu::try_new_with_symbolic(symbolic, matrix.as_ref()).map_err(|e| {
             Error::SolveFailed {
@@ -422,6 +454,7 @@ impl ParameterSystem {
     fn preconditioned(
         &self,
         pre: Option<&(impl Preconditioner + Sync)>,
+        max_iterations: usize,
         b: &Mat<f64>,
         guess: Option<&[[f64; 2]]>,
     ) -> Option<Mat<f64>> {
@@ -433,7 +466,7 @@ impl ParameterSystem {
                 &pre.to_rows(&rhs),
                 pre.to_rows(&x0),
                 BICGSTAB_TOLERANCE,
-                PRECONDITIONED_ITERATIONS,
+                max_iterations,
             )
             .map(|x| pre.to_slots(&x))
         })
@@ -448,7 +481,7 @@ impl ParameterSystem {
         guess: Option<&[[f64; 2]]>,
     ) -> Result<Mat<f64>> {
         let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n);
-        match self.preconditioned(ilu.as_ref(), b, guess) {
+        match self.preconditioned(ilu.as_ref(), ILU_ITERATIONS, b, guess) {
             Some(x) => Ok(x),
             None => Ok(self.factor_faer(weights)?.solve(b)),
         }
@@ -462,7 +495,7 @@ impl ParameterSystem {
         guess: Option<&[[f64; 2]]>,
     ) -> Result<Mat<f64>> {
         let amg = super::amg::Amg::new(weights, &self.slot, self.n);
-        match self.preconditioned(amg.as_ref(), b, guess) {
+        match self.preconditioned(amg.as_ref(), AMG_ITERATIONS, b, guess) {
             Some(x) => Ok(x),
             None => Ok(self.factor_faer(weights)?.solve(b)),
         }
@@ -495,8 +528,14 @@ impl ParameterSystem {
     }
 }
 
-/// The most iterations of a preconditioned BiCGSTAB before it gives up for a factorization.
-pub const PRECONDITIONED_ITERATIONS: usize = 2_000;
+/// The most iterations of the ILU(0)-preconditioned BiCGSTAB before it gives up for a
+/// factorization ...
+pub const ILU_ITERATIONS: usize = 2_000;
+/// ... and of the multigrid-preconditioned one, which needs 15–25 on the lpsp and
+/// post-processing systems (100 to 1M unknowns) and about 120 on the radius graph's uniform
+/// weights at 100k: a system that needs several times that is one the hierarchy does not
+/// fit, and the LU is quicker than going on.
+pub const AMG_ITERATIONS: usize = 500;
 
 /// What a preconditioned Krylov solve needs of its preconditioner: M in the
 /// preconditioner's own numbering of the unknowns, and z ≈ M⁻¹ r.

@@ -416,7 +416,7 @@ fn weights_stage(
                 let ahead = scope.spawn(|| {
                     let pattern = Weights::on_graph(graph, vec![0.0; graph.edge_count()]);
                     let system = ParameterSystem::new(cloud, &pattern);
-                    system.analyze(options.solver);
+                    system.analyze(&pattern, options.solver);
                     system
                 });
                 let weights = network(m);
