@@ -123,18 +123,9 @@ impl Amg {
         self.levels.first().map_or(&self.coarsest_matrix, |l| &l.a)
     }
 
-    /// `x` (one value per interior slot) in the hierarchy's numbering.
-    pub fn to_rows(&self, x: &[f64]) -> Vec<f64> {
-        self.order.iter().map(|&k| x[k as usize]).collect()
-    }
-
-    /// [`Amg::to_rows`] undone.
-    pub fn from_rows(&self, x: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; x.len()];
-        for (&k, &v) in self.order.iter().zip(x) {
-            out[k as usize] = v;
-        }
-        out
+    /// The interior slot of each fine row.
+    pub fn order(&self) -> &[u32] {
+        &self.order
     }
 
     /// y = M x (rows' numbering).

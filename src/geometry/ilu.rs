@@ -15,10 +15,7 @@ pub struct Ilu0 {
     /// The interior slot of each row: unknowns are numbered breadth-first, since ILU(0)
     /// in input order (random on many scans and every synthetic cloud) preconditions poorly.
     order: Vec<u32>,
-    row_ptr: Vec<usize>,
-    col: Vec<u32>,
-    /// M's values.
-    matrix: Vec<f64>,
+    matrix: Csr,
     /// L (unit lower, below the diagonal) and U (diagonal and above) packed on M's pattern.
     factors: Vec<f64>,
     diagonal: Vec<usize>,
@@ -34,9 +31,7 @@ impl Ilu0 {
         let mut ilu = Ilu0 {
             order,
             factors: m.val.clone(),
-            row_ptr: m.row_ptr,
-            col: m.col,
-            matrix: m.val,
+            matrix: m,
             diagonal,
         };
         ilu.factor().then_some(ilu)
@@ -45,25 +40,26 @@ impl Ilu0 {
     /// The IKJ variant of Gaussian elimination, dropping every fill-in.
     fn factor(&mut self) -> bool {
         let n = self.diagonal.len();
+        let (row_ptr, col) = (&self.matrix.row_ptr, &self.matrix.col);
         let mut position = vec![usize::MAX; n];
         for i in 0..n {
-            let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
+            let (lo, hi) = (row_ptr[i], row_ptr[i + 1]);
             for p in lo..hi {
-                position[self.col[p] as usize] = p;
+                position[col[p] as usize] = p;
             }
             for p in lo..self.diagonal[i] {
-                let k = self.col[p] as usize;
+                let k = col[p] as usize;
                 let l = self.factors[p] / self.factors[self.diagonal[k]];
                 self.factors[p] = l;
-                for q in self.diagonal[k] + 1..self.row_ptr[k + 1] {
-                    let at = position[self.col[q] as usize];
+                for q in self.diagonal[k] + 1..row_ptr[k + 1] {
+                    let at = position[col[q] as usize];
                     if at != usize::MAX {
                         self.factors[at] -= l * self.factors[q];
                     }
                 }
             }
             for p in lo..hi {
-                position[self.col[p] as usize] = usize::MAX;
+                position[col[p] as usize] = usize::MAX;
             }
             let pivot = self.factors[self.diagonal[i]];
             if !(pivot > 0.0 && pivot.is_finite()) {
@@ -73,30 +69,14 @@ impl Ilu0 {
         true
     }
 
-    /// `x` (one value per interior slot) in this factorization's numbering.
-    pub fn to_rows(&self, x: &[f64]) -> Vec<f64> {
-        self.order.iter().map(|&k| x[k as usize]).collect()
-    }
-
-    /// [`Ilu0::to_rows`] undone.
-    pub fn from_rows(&self, x: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; x.len()];
-        for (&k, &v) in self.order.iter().zip(x) {
-            out[k as usize] = v;
-        }
-        out
+    /// The interior slot of each row.
+    pub fn order(&self) -> &[u32] {
+        &self.order
     }
 
     /// y = M x (rows' numbering).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        for (i, yi) in y.iter_mut().enumerate() {
-            let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
-            *yi = self.col[lo..hi]
-                .iter()
-                .zip(&self.matrix[lo..hi])
-                .map(|(&c, &v)| v * x[c as usize])
-                .sum();
-        }
+        self.matrix.apply(x, y);
     }
 
     /// z = (LU)⁻¹ r: one forward and one backward substitution.
@@ -104,16 +84,16 @@ impl Ilu0 {
         let n = self.diagonal.len();
         for i in 0..n {
             let mut acc = r[i];
-            for p in self.row_ptr[i]..self.diagonal[i] {
-                acc -= self.factors[p] * z[self.col[p] as usize];
+            for p in self.matrix.row_ptr[i]..self.diagonal[i] {
+                acc -= self.factors[p] * z[self.matrix.col[p] as usize];
             }
             z[i] = acc;
         }
         for i in (0..n).rev() {
             let d = self.diagonal[i];
             let mut acc = z[i];
-            for p in d + 1..self.row_ptr[i + 1] {
-                acc -= self.factors[p] * z[self.col[p] as usize];
+            for p in d + 1..self.matrix.row_ptr[i + 1] {
+                acc -= self.factors[p] * z[self.matrix.col[p] as usize];
             }
             z[i] = acc / self.factors[d];
         }
@@ -122,6 +102,7 @@ impl Ilu0 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::sparse::{from_order, to_order};
     use super::*;
 
     /// A chain of n interior points between two boundary points, weights ½ and ½ (with a
@@ -144,8 +125,8 @@ mod tests {
         let ilu = Ilu0::new(&weights, &slot, n).unwrap();
         let x: Vec<f64> = (0..n).map(|k| ((k * 7) % 5) as f64 - 2.0).collect();
         let mut mx = vec![0.0; n];
-        ilu.apply(&ilu.to_rows(&x), &mut mx);
-        let mx = ilu.from_rows(&mx);
+        ilu.apply(&to_order(ilu.order(), &x), &mut mx);
+        let mx = from_order(ilu.order(), &mx);
         // M x by hand: x_k − w x_{k−1} − (1 − w) x_{k+1}.
         for k in 0..n {
             let w = if k % 3 == 0 { 0.3 } else { 0.5 };
@@ -154,8 +135,8 @@ mod tests {
             assert!((mx[k] - (x[k] - w * before - (1.0 - w) * after)).abs() < 1e-14);
         }
         let mut back = vec![0.0; n];
-        ilu.precondition(&ilu.to_rows(&mx), &mut back);
-        let back = ilu.from_rows(&back);
+        ilu.precondition(&to_order(ilu.order(), &mx), &mut back);
+        let back = from_order(ilu.order(), &back);
         let error = back
             .iter()
             .zip(&x)

@@ -72,6 +72,7 @@
 
 use super::cloud::{Cloud, Role};
 use super::mmatrix_lu::{MLu, SymbolicMLu};
+use super::sparse::{from_order, to_order};
 use super::weights::Weights;
 use crate::error::{Error, Result};
 use faer::Mat;
@@ -382,12 +383,14 @@ impl ParameterSystem {
             Solver::Lu => self.factor(weights)?.solve(&b),
             Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
-            Solver::Ilu => self.ilu_or_factor(weights, &b, guess)?,
-            Solver::Amg => self.amg_or_factor(weights, &b, guess)?,
+            Solver::Ilu | Solver::Amg => {
+                self.preconditioned_or_factor(solver, weights, &b, guess)?
+            }
             Solver::Auto => {
                 let f = match self.auto_choice() {
-                    Solver::Ilu => Ok(self.ilu_or_factor(weights, &b, guess)?),
-                    Solver::Amg => Ok(self.amg_or_factor(weights, &b, guess)?),
+                    Solver::Amg => {
+                        Ok(self.preconditioned_or_factor(Solver::Amg, weights, &b, guess)?)
+                    }
                     Solver::Lu => self.factor(weights).map(|f| f.solve(&b)),
                     _ => self.factor_faer(weights).map(|f| f.solve(&b)),
                 };
@@ -449,8 +452,29 @@ impl ParameterSystem {
         })
     }
 
-    /// BiCGSTAB right-preconditioned by `pre` from `guess` (else from the right-hand side),
-    /// the two columns side by side; `None` when the iteration fails.
+    /// BiCGSTAB right-preconditioned by ILU(0) ([`Solver::Ilu`]) or the multigrid
+    /// ([`Solver::Amg`]) from `guess` (else from the right-hand side), the two columns side
+    /// by side; faer's LU where the preconditioner cannot be built or the iteration fails.
+    fn preconditioned_or_factor(
+        &self,
+        solver: Solver,
+        weights: &Weights,
+        b: &Mat<f64>,
+        guess: Option<&[[f64; 2]]>,
+    ) -> Result<Mat<f64>> {
+        let x = if solver == Solver::Ilu {
+            let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n);
+            self.preconditioned(ilu.as_ref(), ILU_ITERATIONS, b, guess)
+        } else {
+            let amg = super::amg::Amg::new(weights, &self.slot, self.n);
+            self.preconditioned(amg.as_ref(), AMG_ITERATIONS, b, guess)
+        };
+        match x {
+            Some(x) => Ok(x),
+            None => Ok(self.factor_faer(weights)?.solve(b)),
+        }
+    }
+
     fn preconditioned(
         &self,
         pre: Option<&(impl Preconditioner + Sync)>,
@@ -463,42 +487,14 @@ impl ParameterSystem {
             bicgstab(
                 &|x: &[f64], y: &mut [f64]| pre.apply(x, y),
                 &|r: &[f64], z: &mut [f64]| pre.precondition(r, z),
-                &pre.to_rows(&rhs),
-                pre.to_rows(&x0),
+                &to_order(pre.order(), &rhs),
+                to_order(pre.order(), &x0),
                 BICGSTAB_TOLERANCE,
                 max_iterations,
             )
-            .map(|x| pre.to_slots(&x))
+            .map(|x| from_order(pre.order(), &x))
         })
         .ok()
-    }
-
-    /// ILU(0)-BiCGSTAB, or faer's LU where it fails.
-    fn ilu_or_factor(
-        &self,
-        weights: &Weights,
-        b: &Mat<f64>,
-        guess: Option<&[[f64; 2]]>,
-    ) -> Result<Mat<f64>> {
-        let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n);
-        match self.preconditioned(ilu.as_ref(), ILU_ITERATIONS, b, guess) {
-            Some(x) => Ok(x),
-            None => Ok(self.factor_faer(weights)?.solve(b)),
-        }
-    }
-
-    /// Multigrid-preconditioned BiCGSTAB, or faer's LU where it fails.
-    fn amg_or_factor(
-        &self,
-        weights: &Weights,
-        b: &Mat<f64>,
-        guess: Option<&[[f64; 2]]>,
-    ) -> Result<Mat<f64>> {
-        let amg = super::amg::Amg::new(weights, &self.slot, self.n);
-        match self.preconditioned(amg.as_ref(), AMG_ITERATIONS, b, guess) {
-            Some(x) => Ok(x),
-            None => Ok(self.factor_faer(weights)?.solve(b)),
-        }
     }
 
     /// `solve(rhs, x0)` on the u and v columns of `b`, each started from its column of
@@ -537,13 +533,11 @@ pub const ILU_ITERATIONS: usize = 2_000;
 /// fit, and the LU is quicker than going on.
 pub const AMG_ITERATIONS: usize = 500;
 
-/// What a preconditioned Krylov solve needs of its preconditioner: M in the
-/// preconditioner's own numbering of the unknowns, and z ≈ M⁻¹ r.
+/// What a preconditioned Krylov solve needs of its preconditioner: its numbering of the
+/// unknowns, M in that numbering, and z ≈ M⁻¹ r.
 trait Preconditioner {
-    /// One value per interior slot, in the preconditioner's numbering.
-    fn to_rows(&self, x: &[f64]) -> Vec<f64>;
-    /// [`Preconditioner::to_rows`] undone: one value per interior slot.
-    fn to_slots(&self, x: &[f64]) -> Vec<f64>;
+    /// The interior slot of each of the preconditioner's rows.
+    fn order(&self) -> &[u32];
     fn apply(&self, x: &[f64], y: &mut [f64]);
     fn precondition(&self, r: &[f64], z: &mut [f64]);
 }
@@ -551,11 +545,8 @@ trait Preconditioner {
 macro_rules! preconditioner {
     ($t:ty) => {
         impl Preconditioner for $t {
-            fn to_rows(&self, x: &[f64]) -> Vec<f64> {
-                <$t>::to_rows(self, x)
-            }
-            fn to_slots(&self, x: &[f64]) -> Vec<f64> {
-                <$t>::from_rows(self, x)
+            fn order(&self) -> &[u32] {
+                <$t>::order(self)
             }
             fn apply(&self, x: &[f64], y: &mut [f64]) {
                 <$t>::apply(self, x, y)

@@ -221,6 +221,20 @@ fn sort_row(col: &mut [u32], val: &mut [f64]) {
     }
 }
 
+/// `x` (one value per interior slot) in `order`'s numbering (`order[row]` is the slot).
+pub fn to_order(order: &[u32], x: &[f64]) -> Vec<f64> {
+    order.iter().map(|&k| x[k as usize]).collect()
+}
+
+/// [`to_order`] undone.
+pub fn from_order(order: &[u32], x: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; x.len()];
+    for (&k, &v) in order.iter().zip(x) {
+        out[k as usize] = v;
+    }
+    out
+}
+
 /// A breadth-first order of the interior slots over M's pattern, from slot 0 and from each
 /// slot not reached yet: on clouds in random input order (many scans, every synthetic
 /// cloud) it gives ILU(0) a useful elimination order and the sweeps locality in memory.
