@@ -224,6 +224,23 @@ fn lpsp_is_exact_on_square_grids_of_every_size() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// A grid past the M-matrix LU's range (22,500 points, 21,904 interior: Auto runs the
+/// multigrid-preconditioned BiCGSTAB, first solve and post-processing) keeps linear
+/// precision to what BiCGSTAB's tolerance allows (relative residual 1e-13; measured 9e-13
+/// off on the flat grid) instead of rounding.
+#[test]
+fn lpsp_is_exact_on_a_grid_large_enough_for_the_multigrid() {
+    for embedding in [Embedding::FLAT, Embedding::TILTED] {
+        let c = planar(grid(150, 0.0, 0.0, 0), embedding);
+        for post in [false, true] {
+            // 2.5 grid spacings (radius_for's floor of 0.2 would link 50M pairs here).
+            let params = run_method(&c, Method::Closed(WeightMethod::Lpsp), post, 2.5 / 149.0);
+            let e = max_error(&params, &c.uv);
+            assert!(e < 1e-10, "post {post}: {e:.3e}");
+        }
+    }
+}
+
 /// The embedded network, loaded once for every case.
 fn model() -> &'static Checkpoint {
     static MODEL: std::sync::OnceLock<Checkpoint> = std::sync::OnceLock::new();

@@ -6,7 +6,8 @@
 //! - the network on both cores when it runs alone (`model/inference.rs`) against one thread;
 //! - faer on one thread (`main.rs`) against two, on the sparse LU;
 //! - post-processing's reuse of the first ordering (`geometry/postprocess.rs`) against a
-//!   fresh one, below and above the limit;
+//!   fresh one, below and above the limit, and of the first multigrid's layout against a
+//!   fresh aggregation;
 //! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`);
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
@@ -26,7 +27,8 @@ use crate::fit::projection::{PARALLEL_POINTS, project_free};
 use crate::fit::{FitSpec, fit};
 use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
 use crate::geometry::{
-    ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve_params_with_ordering,
+    ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve::Reuse,
+    solve_params_with_ordering,
 };
 use crate::model::line_graph::incidence;
 use crate::model::line_graph_ops::LineGraphMap;
@@ -99,6 +101,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(network_threads(reps)?);
     rows.extend(faer_threads(reps)?);
     rows.extend(ordering_reuse(reps)?);
+    rows.extend(layout_reuse(reps)?);
     rows.extend(parallel_projection(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
@@ -234,8 +237,9 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
     let mut rows = Vec::new();
     for interior in [200, 20_000] {
         let (cloud, weights) = lpsp_system(interior)?;
-        let (params, ordering) =
+        let (params, reuse) =
             solve_params_with_ordering(&cloud, &weights, Solver::Lu).map_err(|e| e.to_string())?;
+        let ordering = reuse.ordering;
         let post = postprocess_weights(&cloud, &params).map_err(|e| e.to_string())?;
         let reps = reps_at(interior, reps);
         // The whole second solve, its ordering step included.
@@ -267,6 +271,45 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         });
     }
     Ok(rows)
+}
+
+/// The post-processing solve on the multigrid, from the first solve's numbering and finest
+/// aggregates or from its own (`geometry/postprocess.rs`).
+fn layout_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let interior = 100_000;
+    let (cloud, weights) = lpsp_system(interior)?;
+    let (params, reuse) =
+        solve_params_with_ordering(&cloud, &weights, Solver::Amg).map_err(|e| e.to_string())?;
+    let post = postprocess_weights(&cloud, &params).map_err(|e| e.to_string())?;
+    let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
+    let solve = |reuse: Reuse| {
+        ParameterSystem::new(&cloud, &post)
+            .with_reuse(reuse)
+            .solve(&cloud, &post, Solver::Amg, Some(&guess))
+            .map_err(|e| e.to_string())
+    };
+    let layout_only = Reuse {
+        ordering: None,
+        layout: reuse.layout,
+    };
+    let ((reused_ms, reused), (fresh_ms, fresh)) = paired(
+        reps_at(interior, reps),
+        || solve(layout_only.clone()),
+        || solve(Reuse::default()),
+    );
+    let (reused, fresh) = (reused?, fresh?);
+    Ok(vec![KernelRow {
+        code: "geometry/postprocess.rs".into(),
+        case: format!("post-processing solve (multigrid), {interior} unknowns"),
+        chosen: "first layout".into(),
+        chosen_ms: reused_ms,
+        alternative: "fresh aggregation".into(),
+        alternative_ms: fresh_ms,
+        difference: Some(max_difference(
+            reused.iter().flatten().copied(),
+            fresh.iter().flatten().copied(),
+        )),
+    }])
 }
 
 fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {

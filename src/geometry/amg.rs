@@ -60,10 +60,22 @@ struct Level {
     r: Csr,
 }
 
+/// What one hierarchy lends the next system on the same points (post-processing's after
+/// the first solve's): the numbering of the unknowns and the finest level's aggregates,
+/// which a graph of the same points triangulated again aggregates about as well.
+#[derive(Debug, Clone, Default)]
+pub struct Layout {
+    /// The interior slot of each fine row.
+    order: Vec<u32>,
+    /// Each fine row's aggregate ([`FREE`] for none), empty when M was the coarsest level.
+    aggregate: Vec<u32>,
+    count: usize,
+}
+
 /// The multigrid hierarchy of one M.
 pub struct Amg {
-    /// The interior slot of each fine row (breadth-first).
-    order: Vec<u32>,
+    /// The numbering (breadth-first) and the finest aggregates.
+    layout: Layout,
     levels: Vec<Level>,
     /// The coarsest matrix (M itself when M is already small enough).
     coarsest_matrix: Csr,
@@ -72,17 +84,32 @@ pub struct Amg {
 
 impl Amg {
     /// The hierarchy of M for `weights` (`slot`: each global index's interior slot,
-    /// `u32::MAX` for boundary points); `None` when a diagonal vanishes, the coarsening
-    /// stalls above [`COARSEST_LIMIT`] or the coarsest system is singular.
-    pub fn new(weights: &Weights, slot: &[u32], n: usize) -> Option<Amg> {
-        let order = breadth_first_order(weights, slot, n);
+    /// `u32::MAX` for boundary points), with `layout`'s numbering and finest aggregates when
+    /// given (from [`Amg::layout`] of a system on the same points); `None` when a diagonal
+    /// vanishes, the coarsening stalls above [`COARSEST_LIMIT`] or the coarsest system is
+    /// singular.
+    pub fn new(weights: &Weights, slot: &[u32], n: usize, layout: Option<&Layout>) -> Option<Amg> {
+        let reused = layout.filter(|l| l.order.len() == n);
+        let order = reused.map_or_else(
+            || breadth_first_order(weights, slot, n),
+            |l| l.order.clone(),
+        );
         let mut a = Csr::from_weights(weights, slot, &order);
         let mut levels = Vec::new();
+        let mut finest = (Vec::new(), 0);
         while a.nrows() > COARSEST {
             let inverse_diagonal = inverse_diagonal(&a)?;
-            let (aggregate, count) = aggregates(&a);
+            let (aggregate, count) = match reused {
+                Some(l) if levels.is_empty() && l.aggregate.len() == n => {
+                    (l.aggregate.clone(), l.count)
+                }
+                _ => aggregates(&a),
+            };
             if count == 0 || count * 10 > a.nrows() * 9 {
                 break;
+            }
+            if levels.is_empty() {
+                finest = (aggregate.clone(), count);
             }
             let p = smoothed_prolongation(&a, &inverse_diagonal, &aggregate, count);
             let r = p.transpose();
@@ -100,7 +127,11 @@ impl Amg {
         }
         let coarsest = DenseLu::new(&a)?;
         Some(Amg {
-            order,
+            layout: Layout {
+                order,
+                aggregate: finest.0,
+                count: finest.1,
+            },
             levels,
             coarsest_matrix: a,
             coarsest,
@@ -125,7 +156,12 @@ impl Amg {
 
     /// The interior slot of each fine row.
     pub fn order(&self) -> &[u32] {
-        &self.order
+        &self.layout.order
+    }
+
+    /// The numbering and finest aggregates, for the next system on the same points.
+    pub fn layout(&self) -> Layout {
+        self.layout.clone()
     }
 
     /// y = M x (rows' numbering).
@@ -438,10 +474,10 @@ mod tests {
     fn the_v_cycle_converges_at_a_rate_independent_of_the_grid() {
         for k in [40, 120] {
             let (weights, slot, n) = grid(k);
-            let amg = Amg::new(&weights, &slot, n).unwrap();
+            let amg = Amg::new(&weights, &slot, n, None).unwrap();
             assert!(amg.depth() >= 2, "depth {}", amg.depth());
             assert!(amg.complexity() < 2.5, "complexity {}", amg.complexity());
-            let m = Csr::from_weights(&weights, &slot, &amg.order);
+            let m = Csr::from_weights(&weights, &slot, amg.order());
             let exact: Vec<f64> = (0..n)
                 .map(|p| ((p * 37) % 101) as f64 / 50.0 - 1.0)
                 .collect();

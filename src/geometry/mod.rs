@@ -66,11 +66,11 @@ pub fn solve_params(cloud: &Cloud, weights: &Weights, solver: Solver) -> Result<
     Ok(solve_params_with_ordering(cloud, weights, solver)?.0)
 }
 
-/// All m parameters, and the M-matrix LU's elimination order if it ran.
-pub type Solved = (Vec<[f64; 2]>, Option<Vec<usize>>);
+/// All m parameters, and what the solve lends post-processing ([`solve::Reuse`]).
+pub type Solved = (Vec<[f64; 2]>, solve::Reuse);
 
-/// [`solve_params`], also returning the elimination order used (if the M-matrix LU ran), for
-/// [`postprocess`] to reuse.
+/// [`solve_params`], also returning what the solve lends [`postprocess`]: the elimination
+/// order (if the M-matrix LU ran) or the multigrid's layout (if it did).
 pub fn solve_params_with_ordering(
     cloud: &Cloud,
     weights: &Weights,
@@ -93,5 +93,5 @@ pub fn solve_params_on(
     solver: Solver,
 ) -> Result<Solved> {
     let interior = system.solve(cloud, weights, solver, None)?;
-    Ok((assemble_params(cloud, &interior), system.ordering()))
+    Ok((assemble_params(cloud, &interior), system.reuse()))
 }

@@ -11,7 +11,7 @@
 
 use super::cloud::Cloud;
 use super::delaunay::{Ring, Triangulation};
-use super::solve::{ParameterSystem, Solver};
+use super::solve::{ParameterSystem, Reuse, Solver};
 use super::weights::{StarScratch, Weights, star_weights};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
@@ -60,20 +60,24 @@ pub const REUSE_ORDERING_LIMIT: usize = 1_000;
 
 /// Post-processes `params` (all m points) in place; returns the weights used.
 ///
-/// `ordering`, the first system's elimination order when known, spares a small second solve
-/// its own ordering step (the two graphs triangulate the same points). Above
-/// [`REUSE_ORDERING_LIMIT`] unknowns it is ignored: the graphs differ enough that a fresh
-/// ordering pays for itself (measured at 20k unknowns: the reused one made the solve 6x
-/// slower; at 264 points reuse saves a third of it).
+/// `reuse`, from the first solve, spares the second one work (the two graphs triangulate the
+/// same points): the first system's elimination order spares a small second solve its own
+/// ordering step, ignored above [`REUSE_ORDERING_LIMIT`] unknowns, where the graphs differ
+/// enough that a fresh ordering pays for itself (measured at 20k unknowns: the reused one made
+/// the solve 6x slower; at 264 points reuse saves a third of it). The multigrid's numbering
+/// and finest aggregates spare a large second solve their set-up (`pargcn bench --kernels`).
 pub fn postprocess(
     cloud: &Cloud,
     params: &mut [[f64; 2]],
     solver: Solver,
-    ordering: Option<Vec<usize>>,
+    reuse: Option<Reuse>,
 ) -> Result<Weights> {
     let weights = postprocess_weights(cloud, params)?;
-    let ordering = ordering.filter(|_| cloud.interior.len() <= REUSE_ORDERING_LIMIT);
-    let system = ParameterSystem::new(cloud, &weights).with_ordering(ordering);
+    let mut reuse = reuse.unwrap_or_default();
+    if cloud.interior.len() > REUSE_ORDERING_LIMIT {
+        reuse.ordering = None;
+    }
+    let system = ParameterSystem::new(cloud, &weights).with_reuse(reuse);
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
     let interior = system.solve(cloud, &weights, solver, Some(&guess))?;
     for (k, &i) in cloud.interior.iter().enumerate() {

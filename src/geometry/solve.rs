@@ -70,6 +70,7 @@
 //! sparse rows and [`AUTO_MLU_SMALL`] on denser ones, the multigrid above; faer's LU is the
 //! multigrid's fallback, ILU(0) and plain BiCGSTAB are kept for the comparison.
 
+use super::amg::Layout;
 use super::cloud::{Cloud, Role};
 use super::mmatrix_lu::{MLu, SymbolicMLu};
 use super::sparse::{from_order, to_order};
@@ -130,6 +131,19 @@ pub struct ParameterSystem {
     symbolic_mlu: OnceLock<std::result::Result<Arc<SymbolicMLu>, String>>,
     /// An elimination order to use instead of AMD (see [`SymbolicMLu::new`]).
     ordering: Option<Vec<usize>>,
+    /// A multigrid layout to start from (see [`super::amg::Amg::new`]) ...
+    layout_in: Option<Arc<Layout>>,
+    /// ... and the one this system's multigrid solve made.
+    layout_out: OnceLock<Arc<Layout>>,
+}
+
+/// What a solve lends the next one on the same points (post-processing after the first
+/// solve): the M-matrix LU's elimination order, or the multigrid's numbering and finest
+/// aggregates, whichever ran.
+#[derive(Debug, Clone, Default)]
+pub struct Reuse {
+    pub ordering: Option<Vec<usize>>,
+    pub layout: Option<Arc<Layout>>,
 }
 
 /// M's pattern in compressed columns, as the LUs take it.
@@ -220,6 +234,8 @@ impl ParameterSystem {
             symbolic_lu: OnceLock::new(),
             symbolic_mlu: OnceLock::new(),
             ordering: None,
+            layout_in: None,
+            layout_out: OnceLock::new(),
         }
     }
 
@@ -234,6 +250,22 @@ impl ParameterSystem {
     pub fn with_ordering(mut self, ordering: Option<Vec<usize>>) -> ParameterSystem {
         self.ordering = ordering.filter(|o| o.len() == self.n);
         self
+    }
+
+    /// This system, starting its multigrid from `reuse`'s layout when there is one, and
+    /// eliminating in its ordering when that is given too (see [`ParameterSystem::with_ordering`]).
+    pub fn with_reuse(self, reuse: Reuse) -> ParameterSystem {
+        let mut system = self.with_ordering(reuse.ordering);
+        system.layout_in = reuse.layout;
+        system
+    }
+
+    /// What this system's solve lends the next one on the same points.
+    pub fn reuse(&self) -> Reuse {
+        Reuse {
+            ordering: self.ordering(),
+            layout: self.layout_out.get().cloned(),
+        }
     }
 
     /// The M-matrix LU's elimination order, once it has factored.
@@ -466,7 +498,10 @@ impl ParameterSystem {
             let ilu = super::ilu::Ilu0::new(weights, &self.slot, self.n);
             self.preconditioned(ilu.as_ref(), ILU_ITERATIONS, b, guess)
         } else {
-            let amg = super::amg::Amg::new(weights, &self.slot, self.n);
+            let amg = super::amg::Amg::new(weights, &self.slot, self.n, self.layout_in.as_deref());
+            if let Some(amg) = &amg {
+                let _ = self.layout_out.set(Arc::new(amg.layout()));
+            }
             self.preconditioned(amg.as_ref(), AMG_ITERATIONS, b, guess)
         };
         match x {

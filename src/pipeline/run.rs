@@ -330,7 +330,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     options.cancel.check()?;
 
     let t = Instant::now();
-    let (mut params, ordering) = match &system {
+    let (mut params, reuse) = match &system {
         Some(system) => solve_params_on(system, cloud, &weights, options.solver)?,
         None => solve_params_with_ordering(cloud, &weights, options.solver)?,
     };
@@ -347,7 +347,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     };
     if options.postprocess {
         let t = Instant::now();
-        let post = postprocess(cloud, &mut params, options.solver, ordering)?;
+        let post = postprocess(cloud, &mut params, options.solver, Some(reuse))?;
         diagnostics.postprocess_fallbacks = post.fallbacks;
         timings.postprocess = ms(t);
         options.cancel.check()?;
