@@ -88,6 +88,11 @@ fn as_chosen<'a>(first: bool, a: (&'a str, f64), b: (&'a str, f64)) -> [(&'a str
     if first { [a, b] } else { [b, a] }
 }
 
+/// [`max_difference`] of two parameter lists.
+fn params_difference(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    max_difference(a.iter().flatten().copied(), b.iter().flatten().copied())
+}
+
 fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
     a.into_iter()
         .zip(b)
@@ -226,10 +231,7 @@ fn faer_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
         chosen_ms,
         alternative: "two threads".into(),
         alternative_ms,
-        difference: Some(max_difference(
-            ours.iter().flatten().copied(),
-            theirs.iter().flatten().copied(),
-        )),
+        difference: Some(params_difference(&ours, &theirs)),
     }])
 }
 
@@ -264,10 +266,7 @@ fn ordering_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
             chosen_ms,
             alternative: alternative.into(),
             alternative_ms,
-            difference: Some(max_difference(
-                reused.iter().flatten().copied(),
-                fresh.iter().flatten().copied(),
-            )),
+            difference: Some(params_difference(&reused, &fresh)),
         });
     }
     Ok(rows)
@@ -305,10 +304,7 @@ fn layout_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         chosen_ms: reused_ms,
         alternative: "fresh aggregation".into(),
         alternative_ms: fresh_ms,
-        difference: Some(max_difference(
-            reused.iter().flatten().copied(),
-            fresh.iter().flatten().copied(),
-        )),
+        difference: Some(params_difference(&reused, &fresh)),
     }])
 }
 
@@ -395,10 +391,7 @@ fn symbolic_share(reps: usize) -> Result<Vec<KernelRow>, String> {
         chosen_ms: numeric_ms,
         alternative: "analysis in solve".into(),
         alternative_ms: whole_ms,
-        difference: Some(max_difference(
-            ahead.iter().flatten().copied(),
-            fresh.iter().flatten().copied(),
-        )),
+        difference: Some(params_difference(&ahead, &fresh)),
     }])
 }
 
@@ -471,10 +464,7 @@ fn work_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
             chosen_ms: pool_ms,
             alternative: "spawn_blocking".into(),
             alternative_ms: blocking_ms,
-            difference: Some(max_difference(
-                ours.iter().flatten().copied(),
-                theirs.iter().flatten().copied(),
-            )),
+            difference: Some(params_difference(&ours, &theirs)),
         });
     }
     Ok(rows)

@@ -185,14 +185,7 @@ impl Amg {
         l.r.apply(b, &mut coarse_b);
         let mut coarse_x = vec![0.0; coarse_b.len()];
         self.cycle(level + 1, &coarse_b, &mut coarse_x);
-        for (i, xi) in x.iter_mut().enumerate() {
-            let (c, v) = l.p.row(i);
-            *xi = c
-                .iter()
-                .zip(v)
-                .map(|(&c, &v)| v * coarse_x[c as usize])
-                .sum::<f64>();
-        }
+        l.p.apply(&coarse_x, x);
         gauss_seidel(&l.a, &l.inverse_diagonal, b, x, false);
         gauss_seidel(&l.a, &l.inverse_diagonal, b, x, true);
     }
@@ -491,7 +484,8 @@ mod tests {
                 let mut z = vec![0.0; n];
                 amg.precondition(&residual, &mut z);
                 x.iter_mut().zip(&z).for_each(|(x, z)| *x += z);
-                m.residual(&b, &x, &mut residual);
+                m.apply(&x, &mut residual);
+                residual.iter_mut().zip(&b).for_each(|(r, b)| *r = b - *r);
             }
             let rate = (norm(&residual) / start).powf(0.1);
             assert!(rate < 0.5, "k = {k}: rate {rate}");

@@ -81,19 +81,6 @@ impl Csr {
         }
     }
 
-    /// r = b − A x.
-    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        for (i, ri) in r.iter_mut().enumerate() {
-            let (lo, hi) = (self.row_ptr[i], self.row_ptr[i + 1]);
-            let ax: f64 = self.col[lo..hi]
-                .iter()
-                .zip(&self.val[lo..hi])
-                .map(|(&c, &v)| v * x[c as usize])
-                .sum();
-            *ri = b[i] - ax;
-        }
-    }
-
     /// Aᵀ (rows come out sorted, as they are visited in order).
     pub fn transpose(&self) -> Csr {
         let mut row_ptr = vec![0usize; self.ncols + 1];
