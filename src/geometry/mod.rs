@@ -8,6 +8,7 @@ pub mod boundary_polygon;
 pub mod cloud;
 pub mod delaunay;
 pub mod ilu;
+pub mod krylov;
 pub mod least_squares_plane;
 pub mod mmatrix_lu;
 pub mod postprocess;
