@@ -115,7 +115,18 @@ impl KnotVector {
 
     /// The degree + 1 non-zero basis values at t: (first function index, values).
     pub fn values(&self, t: f64, out: &mut [f64]) -> usize {
-        let p = self.degree;
+        // The cubic with its degree a constant: the recurrence unrolls, same arithmetic.
+        if self.degree == 3 {
+            self.values_of(3, t, out)
+        } else {
+            self.values_of(self.degree, t, out)
+        }
+    }
+
+    /// [`KnotVector::values`] for degree `p` (= self.degree), inlined so that a constant p
+    /// unrolls its loops.
+    #[inline(always)]
+    fn values_of(&self, p: usize, t: f64, out: &mut [f64]) -> usize {
         let s = self.span(t);
         let mut left = [0.0; 16];
         let mut right = [0.0; 16];
@@ -146,21 +157,26 @@ impl KnotVector {
         // The triangle table sized for the degree: for the usual cubics, zeroing a 16 × 16
         // table (2 KiB) at every call showed in the profile of parameter correction, which
         // calls this at every Newton step of every projection.
-        if self.degree < 4 {
-            self.derivatives_in::<4>(t, nd, ders)
-        } else {
-            self.derivatives_in::<16>(t, nd, ders)
+        // The cubic's jet (nd = 2, what projection asks at every Newton step) with both
+        // constant, so that the recurrences unroll: the same arithmetic, bit for bit, in
+        // about half the time (`pargcn bench --correction`).
+        match (self.degree, nd) {
+            (3, 2) => self.derivatives_in::<4>(3, t, 2, ders),
+            (p, _) if p < 4 => self.derivatives_in::<4>(p, t, nd, ders),
+            (p, _) => self.derivatives_in::<16>(p, t, nd, ders),
         }
     }
 
-    /// [`KnotVector::derivatives`] with tables of N ≥ degree + 1 entries a side.
+    /// [`KnotVector::derivatives`] for degree `p` (= self.degree) with tables of N ≥ p + 1
+    /// entries a side.
+    #[inline(always)]
     fn derivatives_in<const N: usize>(
         &self,
+        p: usize,
         t: f64,
         nd: usize,
         ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
     ) -> usize {
-        let p = self.degree;
         let s = self.span(t);
         let mut ndu = [[0.0f64; N]; N];
         let mut left = [0.0; N];

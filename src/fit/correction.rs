@@ -112,6 +112,7 @@ pub fn correct(
         closest_params: projections.iter().map(|q| q.uv).collect(),
         history: Vec::new(),
     };
+    let mut damping = DampingSchedule::default();
     for _ in 0..correction.iterations {
         cancel.check()?;
         let moved: Vec<[f64; 2]> = (0..points.len())
@@ -136,15 +137,16 @@ pub fn correct(
         let plain = fit(&moved)?;
         if let Some(gn) = &gauss_newton {
             let linearization = Linearization::new(points, &moved, freedom, &plain, gn);
-            for mu in DAMPING {
+            for level in damping.start()..DAMPING.len() {
                 cancel.check()?;
-                let Some(stepped) = linearization.step(&moved, gn, mu) else {
+                let Some(stepped) = linearization.step(&moved, gn, DAMPING[level]) else {
                     continue;
                 };
                 if let Ok(surface) = fit(&stepped) {
                     let (p, e, m) = closest_points(&surface, points, &stepped);
                     if e < error {
                         step = Some((surface, p, e, m, stepped));
+                        damping.succeeded(level);
                         break;
                     }
                 }
@@ -365,14 +367,166 @@ impl GaussNewton {
 /// Levenberg–Marquardt damping factors μ tried in turn for the Gauss–Newton step.
 const DAMPING: [f64; 3] = [1e-8, 1e-3, 1e-1];
 
-/// What one point contributes to the Gauss–Newton step: its basis (column, value) pairs, its
+/// Which damping an iteration tries first: the one that last succeeded, and one level lower
+/// after `patience` first-try successes there, with the patience doubled each time the lower
+/// level then fails (Marquardt's rule, on [`DAMPING`]'s levels).
+///
+/// Each damping tried costs a fit and a projection of every point, most of an iteration. On
+/// the 4 × 4 fits of both real clouds μ = 1e-8 failed and 1e-3 succeeded in every one of the
+/// 20 iterations, so starting from the bottom each time doubled the loop's cost; on the
+/// 19 × 19 fits 1e-8 succeeds until the last iterations. Where a skipped level would have
+/// failed, skipping it changes nothing: on those four fits the corrections are bit for bit
+/// what trying every level from the bottom computed, in about half the time on the 4 × 4.
+/// A cloud that needed damping once and could then converge undamped pays only the lower
+/// level's retries, ever more rarely, never a wrong step: each step is still kept only if it
+/// lowers the error.
+#[derive(Debug)]
+struct DampingSchedule {
+    level: usize,
+    /// First-try successes at `level` since it was reached or last lowered.
+    streak: usize,
+    patience: usize,
+    /// Whether this iteration starts one level below the last success.
+    probing: bool,
+}
+
+impl Default for DampingSchedule {
+    fn default() -> DampingSchedule {
+        DampingSchedule {
+            level: 0,
+            streak: 0,
+            patience: 2,
+            probing: false,
+        }
+    }
+}
+
+impl DampingSchedule {
+    /// The level this iteration tries first.
+    fn start(&mut self) -> usize {
+        self.probing = self.level > 0 && self.streak >= self.patience;
+        if self.probing {
+            self.streak = 0;
+            self.level - 1
+        } else {
+            self.level
+        }
+    }
+
+    /// The iteration succeeded at `level`.
+    fn succeeded(&mut self, level: usize) {
+        if self.probing {
+            if level < self.level {
+                self.patience = 2;
+            } else {
+                self.patience *= 2;
+            }
+        } else if level == self.level {
+            self.streak += 1;
+        } else {
+            self.streak = 0;
+        }
+        self.level = level;
+    }
+}
+
+/// What one point contributes to the Gauss–Newton step (beside its basis values): its
 /// tangents T_k = [S_u, S_v] (zeroed where `freedom` holds a coordinate), D_k⁻¹ of the undamped
 /// D_k = T_kᵀ T_k, and the gradient g_k = T_kᵀ r_k.
 struct PointRow {
-    cols: Vec<(usize, f64)>,
     t: [[f64; 3]; 2],
     dinv: [[f64; 2]; 2],
     g: [f64; 2],
+}
+
+impl PointRow {
+    /// [1, O₀₀, O₁₀, O₂₀, O₁₁, O₂₁, O₂₂, 0]: the symmetric 3 × 3 block O = Tᵀ D⁻¹ T that this
+    /// point adds, times A_ki A_kj, to the coupling's block (i, j), after a 1 for the normal
+    /// matrix's A_ki A_kj; eight lanes so that [`Span::add`] runs at the full SIMD width.
+    fn outer(&self) -> [f64; 8] {
+        let (t, d) = (&self.t, &self.dinv);
+        // u_a = Σ_b D⁻¹_ab t_b, so O_{c c2} = Σ_a t_a[c] u_a[c2].
+        let u: [[f64; 3]; 2] =
+            std::array::from_fn(|a| std::array::from_fn(|c| d[a][0] * t[0][c] + d[a][1] * t[1][c]));
+        let o = |c: usize, c2: usize| t[0][c] * u[0][c2] + t[1][c] * u[1][c2];
+        [
+            1.0,
+            o(0, 0),
+            o(1, 0),
+            o(2, 0),
+            o(1, 1),
+            o(2, 1),
+            o(2, 2),
+            0.0,
+        ]
+    }
+}
+
+/// The Gauss–Newton terms of the points of one knot span, summed over its column pairs
+/// (a, b ≤ a) before they are laid on the pattern: `sums[pair]` is Σ_k A_ka A_kb times
+/// [`PointRow::outer`]'s eight lanes.
+#[derive(Default)]
+struct Span {
+    /// The span's first control point, `None` before the first.
+    first: Option<usize>,
+    cols: Vec<(usize, f64)>,
+    sums: Vec<[f64; 8]>,
+    bases: Vec<[usize; 3]>,
+}
+
+impl Span {
+    fn start(&mut self, cols: &[(usize, f64)]) {
+        let nc = cols.len();
+        self.first = Some(cols[0].0);
+        self.cols.clear();
+        self.cols.extend_from_slice(cols);
+        self.sums.clear();
+        self.sums.resize(nc * (nc + 1) / 2, [0.0; 8]);
+    }
+
+    /// Adds a point with these basis values (the span's columns) and lanes.
+    fn add(&mut self, cols: &[(usize, f64)], lanes: &[f64; 8]) {
+        let mut pair = 0;
+        for (a, &(_, wa)) in cols.iter().enumerate() {
+            for &(_, wb) in &cols[..=a] {
+                let f = wa * wb;
+                let sum = &mut self.sums[pair];
+                for (s, l) in sum.iter_mut().zip(lanes) {
+                    *s += f * l;
+                }
+                pair += 1;
+            }
+        }
+    }
+
+    /// Adds the sums to the normal matrix and the coupling (lower triangles).
+    fn lay(&mut self, pattern: &BlockPattern, normal: &mut [f64], coupling: &mut [f64]) {
+        if self.first.is_none() {
+            return;
+        }
+        let nc = self.cols.len();
+        pattern.block_bases(&self.cols, &mut self.bases);
+        let bases = &self.bases;
+        let mut pair = 0;
+        for a in 0..nc {
+            for b in 0..=a {
+                let sum = &self.sums[pair];
+                let at = bases[a * nc + b];
+                let o = [
+                    [sum[1], sum[2], sum[3]],
+                    [sum[2], sum[4], sum[5]],
+                    [sum[3], sum[5], sum[6]],
+                ];
+                for c2 in 0..3 {
+                    normal[at[c2] + c2] += sum[0];
+                    for c in 0..3 {
+                        coupling[at[c2] + c] += o[c][c2];
+                    }
+                }
+                pair += 1;
+            }
+        }
+    }
 }
 
 /// The Gauss–Newton system for the parameters of min_{u,c} ½ Σ ‖A(u) c − p‖² (+ ½ λ cᵀEc with
@@ -393,6 +547,9 @@ struct Linearization {
     coupling: Vec<f64>,
     /// Ĝ D⁻¹ g (undamped D).
     y: Mat<f64>,
+    /// Each point's basis (column, value) pairs, `width` a point, in point order.
+    cols: Vec<(usize, f64)>,
+    width: usize,
     /// `None` for a point whose parameter does not move.
     rows: Vec<Option<PointRow>>,
 }
@@ -416,70 +573,57 @@ impl Linearization {
             .unwrap_or_else(|| vec![0.0; pattern.len()]);
         let mut coupling = vec![0.0; pattern.len()];
         let mut y = Mat::<f64>::zeros(n3, 1);
-        let mut bases = Vec::new();
-        // The first control point of the last point's basis: points in the same knot span
-        // share their columns, and so the places of their blocks.
-        let mut span = usize::MAX;
-        let mut rows = Vec::with_capacity(points.len());
-        for (idx, (p, &uv)) in points.iter().zip(params).enumerate() {
-            let mut cols = Vec::with_capacity(16);
-            for_each_basis(ku, kv, uv, |c, w| cols.push((c, w)));
-            if cols[0].0 != span {
-                span = cols[0].0;
-                pattern.block_bases(&cols, &mut bases);
+        let width = (ku.degree + 1) * (kv.degree + 1);
+        let mut all_cols = Vec::with_capacity(width * points.len());
+        let rows: Vec<Option<PointRow>> = points
+            .iter()
+            .zip(params)
+            .zip(freedom)
+            .map(|((p, &uv), &freedom)| {
+                for_each_basis(ku, kv, uv, |c, w| all_cols.push((c, w)));
+                point_row(p, uv, freedom, surface)
+            })
+            .collect();
+        let cols_of = |k: usize| &all_cols[k * width..(k + 1) * width];
+        // Points of one knot span share their columns, so their terms are summed densely
+        // over the span's column pairs first and laid on the pattern once per span: the
+        // scattered adds into the pattern, per point before, were the assembly's cost (the
+        // 20 assemblies of car-1132's 4 × 4 correction, whose one span holds every point,
+        // took 28 ms, now 14.5).
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        order.sort_by_key(|&k| cols_of(k)[0].0);
+        let mut span = Span::default();
+        for &k in &order {
+            let cols = cols_of(k);
+            if span.first != Some(cols[0].0) {
+                span.lay(pattern, &mut normal, &mut coupling);
+                span.start(cols);
             }
-            let nc = cols.len();
-            // Only the lower triangle (control point i ≥ j: `cols` is in increasing order):
-            // the Cholesky factorization reads no other, and it halves the assembly.
-            for (a, &(_, wi)) in cols.iter().enumerate() {
-                for (b, &(_, wj)) in cols[..=a].iter().enumerate() {
-                    let at = bases[a * nc + b];
-                    for c in 0..3 {
-                        normal[at[c] + c] += wi * wj;
-                    }
+            let (o, row) = match &rows[k] {
+                Some(row) => (row.outer(), row),
+                None => {
+                    span.add(cols, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                    continue;
                 }
-            }
-            let Some(row) = point_row(p, uv, freedom[idx], surface, cols) else {
-                rows.push(None);
-                continue;
             };
-            // u_a = Σ_b D⁻¹_ab t_b (a 3-vector per a), so that Ĝ D⁻¹ Ĝᵀ adds
-            // A_ki A_kj Σ_a t_a ⊗ u_a.
-            let u: [[f64; 3]; 2] = std::array::from_fn(|a| {
-                std::array::from_fn(|c| row.dinv[a][0] * row.t[0][c] + row.dinv[a][1] * row.t[1][c])
-            });
-            let mut outer = [[0.0; 3]; 3];
-            for a in 0..2 {
-                for c in 0..3 {
-                    for c2 in 0..3 {
-                        outer[c][c2] += row.t[a][c] * u[a][c2];
-                    }
-                }
-            }
+            span.add(cols, &o);
             let dg = [
                 row.dinv[0][0] * row.g[0] + row.dinv[0][1] * row.g[1],
                 row.dinv[1][0] * row.g[0] + row.dinv[1][1] * row.g[1],
             ];
-            for (a, &(i, wi)) in row.cols.iter().enumerate() {
-                for (b, &(_, wj)) in row.cols[..=a].iter().enumerate() {
-                    let f = wi * wj;
-                    let at = bases[a * nc + b];
-                    for c2 in 0..3 {
-                        for c in 0..3 {
-                            coupling[at[c2] + c] += f * outer[c][c2];
-                        }
-                    }
-                }
+            for &(i, wi) in cols {
                 for c in 0..3 {
                     y[(3 * i + c, 0)] += wi * (row.t[0][c] * dg[0] + row.t[1][c] * dg[1]);
                 }
             }
-            rows.push(Some(row));
         }
+        span.lay(pattern, &mut normal, &mut coupling);
         Linearization {
             normal,
             coupling,
             y,
+            cols: all_cols,
+            width,
             rows,
         }
     }
@@ -499,10 +643,15 @@ impl Linearization {
         let z = llt.solve(&self.y * s);
         // δ_k = −D⁻¹ (g_k + Ĝ_kᵀ z) with the damped D⁻¹ = s · D₀⁻¹.
         let mut out = params.to_vec();
-        for (row, uv) in self.rows.iter().zip(out.iter_mut()) {
+        for ((row, uv), cols) in self
+            .rows
+            .iter()
+            .zip(out.iter_mut())
+            .zip(self.cols.chunks(self.width))
+        {
             let Some(row) = row else { continue };
             let mut gz = [0.0; 2];
-            for &(i, wi) in &row.cols {
+            for &(i, wi) in cols {
                 for a in 0..2 {
                     for c in 0..3 {
                         gz[a] += wi * row.t[a][c] * z[(3 * i + c, 0)];
@@ -523,13 +672,7 @@ impl Linearization {
 
 /// Point `p`'s row at `uv`, or `None` when its parameter cannot move (held by `freedom`, or
 /// the surface is degenerate there along the free directions).
-fn point_row(
-    p: &[f64; 3],
-    uv: [f64; 2],
-    freedom: Freedom,
-    surface: &Surface,
-    cols: Vec<(usize, f64)>,
-) -> Option<PointRow> {
+fn point_row(p: &[f64; 3], uv: [f64; 2], freedom: Freedom, surface: &Surface) -> Option<PointRow> {
     let active: [bool; 2] = match freedom {
         Freedom::Free => [true, true],
         Freedom::Fixed => return None,
@@ -564,9 +707,46 @@ fn point_row(
         _ => return None,
     };
     Some(PointRow {
-        cols,
         t,
         dinv,
         g: [dot(t[0], r), dot(t[1], r)],
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DampingSchedule;
+
+    /// The schedule the 4 × 4 fits meet (the lowest level always fails, the next succeeds):
+    /// after the first iteration it starts where the step succeeds, retrying the lower level
+    /// after 2, then 4, then 8 first-try successes.
+    #[test]
+    fn the_damping_schedule_starts_where_the_last_step_succeeded() {
+        let mut schedule = DampingSchedule::default();
+        let mut starts = Vec::new();
+        for _ in 0..20 {
+            let start = schedule.start();
+            starts.push(start);
+            schedule.succeeded(start.max(1));
+        }
+        let retries: Vec<usize> = (0..20).filter(|&i| starts[i] == 0).collect();
+        assert_eq!(retries, [0, 3, 8, 17], "{starts:?}");
+        // Where the lowest level succeeds, it is tried first every time.
+        let mut schedule = DampingSchedule::default();
+        for _ in 0..10 {
+            assert_eq!(schedule.start(), 0);
+            schedule.succeeded(0);
+        }
+        // A success after a retry at the lower level stays there and resets the patience.
+        let mut schedule = DampingSchedule::default();
+        schedule.start();
+        schedule.succeeded(2);
+        for _ in 0..2 {
+            assert_eq!(schedule.start(), 2);
+            schedule.succeeded(2);
+        }
+        assert_eq!(schedule.start(), 1);
+        schedule.succeeded(1);
+        assert_eq!(schedule.start(), 1);
+    }
 }

@@ -44,19 +44,25 @@ fn residual(surface: &Surface, p: [f64; 3], uv: [f64; 2]) -> f64 {
 }
 
 /// Projects `p` onto `surface` starting from `start`, moving as `freedom` allows.
+///
+/// Each Newton step's first trial is evaluated as a jet, not as S alone: it is accepted on
+/// almost every step, and then its jet is the next step's. A step shorter than
+/// [`STEP_TOLERANCE`] ends the search before it is evaluated. On car-1132 this took the
+/// evaluations per projection from 3.8 jets and 6.3 surface points to about 4 jets.
 pub fn project(surface: &Surface, p: [f64; 3], start: [f64; 2], freedom: Freedom) -> Projection {
     let start = [start[0].clamp(0.0, 1.0), start[1].clamp(0.0, 1.0)];
-    let f0 = residual(surface, p, start);
     if freedom == Freedom::Fixed {
         return Projection {
             uv: start,
-            distance2: f0,
+            distance2: residual(surface, p, start),
         };
     }
+    let distance2 =
+        |s: [f64; 3]| (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2);
     let mut uv = start;
-    let mut f = f0;
+    let mut j = surface.jet(uv);
+    let mut f = distance2(j.s);
     for _ in 0..MAX_ITERATIONS {
-        let j = surface.jet(uv);
         let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
         let g = [dot(j.su, r), dot(j.sv, r)];
         let gn = [
@@ -82,42 +88,39 @@ pub fn project(surface: &Surface, p: [f64; 3], start: [f64; 2], freedom: Freedom
         let Some(delta) = step else { break };
         // Backtracking: halve until f decreases (the box is enforced by clamping).
         let mut t = 1.0;
-        let mut improved = false;
+        let mut next = None;
         for _ in 0..30 {
             let trial = [
                 (uv[0] + t * delta[0]).clamp(0.0, 1.0),
                 (uv[1] + t * delta[1]).clamp(0.0, 1.0),
             ];
             let moved = ((trial[0] - uv[0]).powi(2) + (trial[1] - uv[1]).powi(2)).sqrt();
-            if !(moved > 0.0) {
+            // A step this short means the foot is reached (or the box stops the descent),
+            // so a point already there costs one jet, not thirty halvings.
+            if !(moved > STEP_TOLERANCE) {
                 break;
             }
-            let ft = residual(surface, p, trial);
-            if ft < f {
-                uv = trial;
-                f = ft;
-                improved = moved > STEP_TOLERANCE;
-                break;
-            }
-            // A step this short that does not descend means the foot is reached, so a point
-            // already there costs a jet and an evaluation, not thirty halvings.
-            if moved <= STEP_TOLERANCE {
-                break;
+            if t == 1.0 {
+                let jt = surface.jet(trial);
+                let ft = distance2(jt.s);
+                if ft < f {
+                    next = Some((trial, jt, ft));
+                    break;
+                }
+            } else {
+                let ft = residual(surface, p, trial);
+                if ft < f {
+                    next = Some((trial, surface.jet(trial), ft));
+                    break;
+                }
             }
             t *= 0.5;
         }
-        if !improved {
-            break;
-        }
+        let Some((trial, jt, ft)) = next else { break };
+        (uv, j, f) = (trial, jt, ft);
     }
-    if f <= f0 {
-        Projection { uv, distance2: f }
-    } else {
-        Projection {
-            uv: start,
-            distance2: f0,
-        }
-    }
+    // Only steps that lower f are taken, so the result is never worse than the start.
+    Projection { uv, distance2: f }
 }
 
 /// The descent step −H⁻¹g restricted to the active coordinates, if H is positive definite

@@ -73,13 +73,24 @@ impl Surface {
 
     /// S(u, v).
     pub fn eval(&self, uv: [f64; 2]) -> [f64; 3] {
+        // The bicubic with its degrees constant, so the sums unroll (same arithmetic).
+        if (self.u.degree, self.v.degree) == (3, 3) {
+            self.eval_of(3, 3, uv)
+        } else {
+            self.eval_of(self.u.degree, self.v.degree, uv)
+        }
+    }
+
+    /// [`Surface::eval`] for degrees (pu, pv) = the knots' degrees.
+    #[inline(always)]
+    fn eval_of(&self, pu: usize, pv: usize, uv: [f64; 2]) -> [f64; 3] {
         let (mut bu, mut bv) = ([0.0; 16], [0.0; 16]);
         let fu = self.u.values(uv[0], &mut bu);
         let fv = self.v.values(uv[1], &mut bv);
         let nu = self.u.len();
         let mut s = [0.0; 3];
-        for (b, &wv) in bv[..=self.v.degree].iter().enumerate() {
-            for (a, &wu) in bu[..=self.u.degree].iter().enumerate() {
+        for (b, &wv) in bv[..=pv].iter().enumerate() {
+            for (a, &wu) in bu[..=pu].iter().enumerate() {
                 let c = self.control[(fu + a) + (fv + b) * nu];
                 let w = wu * wv;
                 s[0] += w * c[0];
@@ -92,6 +103,16 @@ impl Surface {
 
     /// S with its first and second partial derivatives at (u, v).
     pub fn jet(&self, uv: [f64; 2]) -> SurfaceJet {
+        if (self.u.degree, self.v.degree) == (3, 3) {
+            self.jet_of(3, 3, uv)
+        } else {
+            self.jet_of(self.u.degree, self.v.degree, uv)
+        }
+    }
+
+    /// [`Surface::jet`] for degrees (pu, pv) = the knots' degrees.
+    #[inline(always)]
+    fn jet_of(&self, pu: usize, pv: usize, uv: [f64; 2]) -> SurfaceJet {
         let mut du = [[0.0; 16]; MAX_DERIVATIVE + 1];
         let mut dv = [[0.0; 16]; MAX_DERIVATIVE + 1];
         let fu = self.u.derivatives(uv[0], 2, &mut du);
@@ -101,9 +122,9 @@ impl Surface {
         // Contracted over u first (row[k] = Σ_a N_a^(k) c_ab, k = 0..2), then over v: 9 + 18
         // products per control point row instead of 18 per control point. Projection calls
         // this at every Newton step.
-        for b in 0..=self.v.degree {
+        for b in 0..=pv {
             let mut row = [[0.0; 3]; 3];
-            for a in 0..=self.u.degree {
+            for a in 0..=pu {
                 let c = self.control[(fu + a) + (fv + b) * nu];
                 for (k, r) in row.iter_mut().enumerate() {
                     for x in 0..3 {
