@@ -293,6 +293,7 @@ fn bench_prints_its_table() {
         "main.rs",
         "geometry/postprocess.rs",
         "fit/projection.rs",
+        "fit/ppform.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }

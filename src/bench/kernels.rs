@@ -8,7 +8,8 @@
 //! - post-processing's reuse of the first ordering (`geometry/postprocess.rs`) against a
 //!   fresh one, below and above the limit, and of the first multigrid's layout against a
 //!   fresh aggregation;
-//! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`);
+//! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`), and on the
+//!   surface's ppform (`fit/ppform.rs`, conversion included) against its B-form;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
 //! - the server's long-lived work threads against tokio's `spawn_blocking`
@@ -23,6 +24,7 @@ use super::median;
 use super::network::{
     Threads, burn_forward_ms, forward_backward_ms, frozen_ms, network_cloud, untrained,
 };
+use crate::fit::ppform::Evaluator;
 use crate::fit::projection::{PARALLEL_POINTS, project_free};
 use crate::fit::{FitSpec, fit};
 use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
@@ -108,6 +110,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(ordering_reuse(reps)?);
     rows.extend(layout_reuse(reps)?);
     rows.extend(parallel_projection(reps)?);
+    rows.extend(ppform_projection(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
@@ -324,8 +327,8 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
         let (points, params) = (&s.points[..m], &s.params[..m]);
         let ((serial_ms, serial), (parallel_ms, parallel)) = paired(
             reps,
-            || project_free(&surface, points, params, false),
-            || project_free(&surface, points, params, true),
+            || project_free(&Evaluator::new(&surface), points, params, false),
+            || project_free(&Evaluator::new(&surface), points, params, true),
         );
         let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
             m < PARALLEL_POINTS,
@@ -345,6 +348,50 @@ fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
             difference: Some(max_difference(
                 serial.iter().flat_map(|q| q.uv),
                 parallel.iter().flat_map(|q| q.uv),
+            )),
+        });
+    }
+    Ok(rows)
+}
+
+/// Closest-point projections of a noisy cloud from its true parameters, serially, on the
+/// bicubic Bézier patch and the 19 × 19 bicubic B-spline fitted to it: through the ppform
+/// (converted for each batch, as `closest_points` does) against the B-form's recurrence.
+fn ppform_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior: 1_132,
+            noise: 1e-3,
+        },
+        10,
+    );
+    let spline = FitSpec::BSpline {
+        degree: [3, 3],
+        levels: 4,
+        smoothing: crate::fit::least_squares::DEFAULT_SMOOTHING,
+    };
+    let mut rows = Vec::new();
+    for (label, spec) in [
+        ("4 × 4", FitSpec::Bezier { degree: [3, 3] }),
+        ("19 × 19", spline),
+    ] {
+        let surface = fit(&s.points, &s.params, &spec).map_err(|e| e.to_string())?;
+        let ((pp_ms, pp), (b_ms, b)) = paired(
+            reps,
+            || project_free(&Evaluator::new(&surface), &s.points, &s.params, false),
+            || project_free(&surface, &s.points, &s.params, false),
+        );
+        rows.push(KernelRow {
+            code: "fit/ppform.rs".into(),
+            case: format!("{} projections, bicubic {label}", s.points.len()),
+            chosen: "ppform".into(),
+            chosen_ms: pp_ms,
+            alternative: "B-form".into(),
+            alternative_ms: b_ms,
+            difference: Some(max_difference(
+                pp.iter().flat_map(|q| q.uv),
+                b.iter().flat_map(|q| q.uv),
             )),
         });
     }

@@ -68,6 +68,39 @@ impl KnotVector {
         Ok(())
     }
 
+    /// The middle of the knot span [knots[s], knots[s + 1]): where [`KnotVector::span_polynomials`]
+    /// expands the basis.
+    pub fn span_center(&self, s: usize) -> f64 {
+        0.5 * (self.knots[s] + self.knots[s + 1])
+    }
+
+    /// The degree + 1 basis functions that are non-zero on the knot span [knots[s],
+    /// knots[s + 1]) (which must not be empty) as polynomials in x = t − c, c its
+    /// [`KnotVector::span_center`]: `coefficients[r][k]` multiplies x^k in function
+    /// s − degree + r. They are the Taylor coefficients N^(k)(c) / k!, from the same recurrence
+    /// as [`KnotVector::derivatives`]: de Boor's ppform of the basis, which
+    /// [`super::ppform::PpForm`] evaluates by Horner's rule. About the middle rather than the
+    /// start, the power basis is better conditioned (the cubic Bernstein's coefficients sum
+    /// to 3.4 instead of 8 in absolute value), so rounding is smaller.
+    pub fn span_polynomials(&self, s: usize) -> [[f64; 16]; 16] {
+        let p = self.degree;
+        debug_assert!(self.knots[s] < self.knots[s + 1], "empty span {s}");
+        let mut ders = [[0.0; 16]; 16];
+        let first = self.derivatives_in::<16>(p, self.span_center(s), p, &mut ders);
+        debug_assert_eq!(first + p, s);
+        let mut coefficients = [[0.0; 16]; 16];
+        let mut factorial = 1.0;
+        for (k, row) in ders.iter().enumerate().take(p + 1) {
+            if k > 0 {
+                factorial *= k as f64;
+            }
+            for r in 0..=p {
+                coefficients[r][k] = row[r] / factorial;
+            }
+        }
+        coefficients
+    }
+
     /// The distinct knot values: the breakpoints 0 = t_0 < … < t_s = 1 of the intervals.
     pub fn breakpoints(&self) -> Vec<f64> {
         let mut b = self.knots[self.degree..self.knots.len() - self.degree].to_vec();
@@ -157,9 +190,10 @@ impl KnotVector {
         // The triangle table sized for the degree: for the usual cubics, zeroing a 16 × 16
         // table (2 KiB) at every call showed in the profile of parameter correction, which
         // calls this at every Newton step of every projection.
-        // The cubic's jet (nd = 2, what projection asks at every Newton step) with both
-        // constant, so that the recurrences unroll: the same arithmetic, bit for bit, in
-        // about half the time (`pargcn bench --correction`).
+        // The cubic's jet (nd = 2, what the B-form's jet asks) with both constant, so that
+        // the recurrences unroll: the same arithmetic, bit for bit. (Projection now runs on
+        // the ppform, `super::ppform`; before it did, this took car-1132's 4 × 4 correction
+        // from 82 to 73 ms.)
         match (self.degree, nd) {
             (3, 2) => self.derivatives_in::<4>(3, t, 2, ders),
             (p, _) if p < 4 => self.derivatives_in::<4>(p, t, nd, ders),
@@ -175,7 +209,7 @@ impl KnotVector {
         p: usize,
         t: f64,
         nd: usize,
-        ders: &mut [[f64; 16]; MAX_DERIVATIVE + 1],
+        ders: &mut [[f64; 16]],
     ) -> usize {
         let s = self.span(t);
         let mut ndu = [[0.0f64; N]; N];

@@ -28,8 +28,9 @@
 use super::least_squares::{
     FitSpec, MAX_TANGENT_DISTANCE_UNKNOWNS, fit_smoothed, fit_tangent_distance, for_each_basis,
 };
+use super::ppform::Evaluator;
 use super::projection::{Freedom, closest_points};
-use super::surface::Surface;
+use super::surface::{Evaluate, Surface};
 use super::thin_plate::smoothing_matrix;
 use crate::cancel::Cancel;
 use crate::error::{Error, Result};
@@ -115,18 +116,13 @@ pub fn correct(
     let mut damping = DampingSchedule::default();
     for _ in 0..correction.iterations {
         cancel.check()?;
+        let surface = Evaluator::new(&current.surface);
         let moved: Vec<[f64; 2]> = (0..points.len())
             .map(|k| match freedom[k] {
                 Freedom::Free => projections[k].uv,
                 Freedom::Fixed => current.params[k],
                 slide => {
-                    super::projection::project(
-                        &current.surface,
-                        points[k],
-                        current.params[k],
-                        slide,
-                    )
-                    .uv
+                    super::projection::project(&surface, points[k], current.params[k], slide).uv
                 }
             })
             .collect();
@@ -565,6 +561,7 @@ impl Linearization {
         gn: &GaussNewton,
     ) -> Linearization {
         let (ku, kv) = (&surface.u, &surface.v);
+        let evaluator = Evaluator::new(surface);
         let n3 = 3 * ku.len() * kv.len();
         let pattern = &gn.pattern;
         let mut normal = gn
@@ -581,7 +578,7 @@ impl Linearization {
             .zip(freedom)
             .map(|((p, &uv), &freedom)| {
                 for_each_basis(ku, kv, uv, |c, w| all_cols.push((c, w)));
-                point_row(p, uv, freedom, surface)
+                point_row(p, uv, freedom, &evaluator)
             })
             .collect();
         let cols_of = |k: usize| &all_cols[k * width..(k + 1) * width];
@@ -672,7 +669,12 @@ impl Linearization {
 
 /// Point `p`'s row at `uv`, or `None` when its parameter cannot move (held by `freedom`, or
 /// the surface is degenerate there along the free directions).
-fn point_row(p: &[f64; 3], uv: [f64; 2], freedom: Freedom, surface: &Surface) -> Option<PointRow> {
+fn point_row(
+    p: &[f64; 3],
+    uv: [f64; 2],
+    freedom: Freedom,
+    surface: &impl Evaluate,
+) -> Option<PointRow> {
     let active: [bool; 2] = match freedom {
         Freedom::Free => [true, true],
         Freedom::Fixed => return None,

@@ -7,7 +7,8 @@
 //! one otherwise; every step is a backtracking line search on f, coordinates at a bound with
 //! the gradient pushing outwards are held, and the result is never worse than u₀.
 
-use super::surface::Surface;
+use super::ppform::Evaluator;
+use super::surface::{Evaluate, Surface};
 
 /// Where a parameter may move during projection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,7 +39,7 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-fn residual(surface: &Surface, p: [f64; 3], uv: [f64; 2]) -> f64 {
+fn residual(surface: &impl Evaluate, p: [f64; 3], uv: [f64; 2]) -> f64 {
     let s = surface.eval(uv);
     (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2)
 }
@@ -49,7 +50,12 @@ fn residual(surface: &Surface, p: [f64; 3], uv: [f64; 2]) -> f64 {
 /// almost every step, and then its jet is the next step's. A step shorter than
 /// [`STEP_TOLERANCE`] ends the search before it is evaluated. On car-1132 this took the
 /// evaluations per projection from 3.8 jets and 6.3 surface points to about 4 jets.
-pub fn project(surface: &Surface, p: [f64; 3], start: [f64; 2], freedom: Freedom) -> Projection {
+pub fn project(
+    surface: &impl Evaluate,
+    p: [f64; 3],
+    start: [f64; 2],
+    freedom: Freedom,
+) -> Projection {
     let start = [start[0].clamp(0.0, 1.0), start[1].clamp(0.0, 1.0)];
     if freedom == Freedom::Fixed {
         return Projection {
@@ -154,12 +160,14 @@ pub const PARALLEL_POINTS: usize = 2_048;
 ///
 /// From [`PARALLEL_POINTS`] points on, the projections run in parallel (each is independent,
 /// and the sums are taken in order afterwards, so the result does not depend on the threads).
+/// They evaluate the surface's ppform where it has one ([`Evaluator`]).
 pub fn closest_points(
     surface: &Surface,
     points: &[[f64; 3]],
     params: &[[f64; 2]],
 ) -> (Vec<Projection>, f64, f64) {
-    let projections = project_free(surface, points, params, points.len() >= PARALLEL_POINTS);
+    let parallel = points.len() >= PARALLEL_POINTS;
+    let projections = project_free(&Evaluator::new(surface), points, params, parallel);
     let sum: f64 = projections.iter().map(|q| q.distance2).sum();
     let max = projections
         .iter()
@@ -172,7 +180,7 @@ pub fn closest_points(
 /// Every point projected freely from its parameters, on this thread or in parallel chunks of
 /// at least `PARALLEL_POINTS / 2` (what `pargcn bench --kernels` times the two ways of).
 pub(crate) fn project_free(
-    surface: &Surface,
+    surface: &impl Evaluate,
     points: &[[f64; 3]],
     params: &[[f64; 2]],
     parallel: bool,

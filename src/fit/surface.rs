@@ -42,6 +42,23 @@ impl SurfaceJet {
     }
 }
 
+/// What projection needs of a surface: S and its jet. [`Surface`] evaluates its B-form,
+/// [`super::ppform::PpForm`] the same surface as polynomials per knot span.
+pub trait Evaluate: Sync {
+    fn eval(&self, uv: [f64; 2]) -> [f64; 3];
+    fn jet(&self, uv: [f64; 2]) -> SurfaceJet;
+}
+
+impl Evaluate for Surface {
+    fn eval(&self, uv: [f64; 2]) -> [f64; 3] {
+        Surface::eval(self, uv)
+    }
+
+    fn jet(&self, uv: [f64; 2]) -> SurfaceJet {
+        Surface::jet(self, uv)
+    }
+}
+
 impl Surface {
     /// The surface on the (resolution + 1)² grid of parameters (i/r, j/r), u fastest, each
     /// point with its parameters: what meshes and viewers draw.
