@@ -459,40 +459,107 @@ impl PointRow {
 }
 
 /// The Gauss–Newton terms of the points of one knot span, summed over its column pairs
-/// (a, b ≤ a) before they are laid on the pattern: `sums[pair]` is Σ_k A_ka A_kb times
-/// [`PointRow::outer`]'s eight lanes.
-#[derive(Default)]
+/// (a, b ≤ a) before they are laid on the pattern: row `pair` of `sums` is Σ_k A_ka A_kb
+/// times [`PointRow::outer`]'s eight lanes.
+///
+/// That sum is the product Fᵀ L of the points' pair products F (points × pairs) and lanes L
+/// (points × 8), so points are batched [`BATCH`] at a time and each full batch is one faer
+/// matrix product, at the CPU's SIMD width (the portable build's own loops get SSE2 only);
+/// short batches, as in the small spans of a B-spline, take the plain loop.
 struct Span {
     /// The span's first control point, `None` before the first.
     first: Option<usize>,
     cols: Vec<(usize, f64)>,
-    sums: Vec<[f64; 8]>,
+    /// pairs × 8.
+    sums: Mat<f64>,
+    /// The batch: pair products, one column per point (pairs × BATCH), and lanes (BATCH × 8).
+    products: Mat<f64>,
+    lanes: Mat<f64>,
+    batched: usize,
     bases: Vec<[usize; 3]>,
+}
+
+/// Points summed by one matrix product; below [`MIN_PRODUCT`] the loop sums them.
+const BATCH: usize = 64;
+const MIN_PRODUCT: usize = 16;
+
+impl Default for Span {
+    fn default() -> Span {
+        Span {
+            first: None,
+            cols: Vec::new(),
+            sums: Mat::zeros(0, 8),
+            products: Mat::zeros(0, 0),
+            lanes: Mat::zeros(0, 8),
+            batched: 0,
+            bases: Vec::new(),
+        }
+    }
 }
 
 impl Span {
     fn start(&mut self, cols: &[(usize, f64)]) {
         let nc = cols.len();
+        let pairs = nc * (nc + 1) / 2;
         self.first = Some(cols[0].0);
         self.cols.clear();
         self.cols.extend_from_slice(cols);
-        self.sums.clear();
-        self.sums.resize(nc * (nc + 1) / 2, [0.0; 8]);
+        self.sums = Mat::zeros(pairs, 8);
+        if self.products.nrows() != pairs {
+            self.products = Mat::zeros(pairs, BATCH);
+            self.lanes = Mat::zeros(BATCH, 8);
+        }
+        self.batched = 0;
     }
 
     /// Adds a point with these basis values (the span's columns) and lanes.
     fn add(&mut self, cols: &[(usize, f64)], lanes: &[f64; 8]) {
+        let k = self.batched;
+        let column = self
+            .products
+            .col_mut(k)
+            .try_as_col_major_mut()
+            .unwrap()
+            .as_slice_mut();
         let mut pair = 0;
         for (a, &(_, wa)) in cols.iter().enumerate() {
             for &(_, wb) in &cols[..=a] {
-                let f = wa * wb;
-                let sum = &mut self.sums[pair];
-                for (s, l) in sum.iter_mut().zip(lanes) {
-                    *s += f * l;
-                }
+                column[pair] = wa * wb;
                 pair += 1;
             }
         }
+        for (c, &l) in lanes.iter().enumerate() {
+            self.lanes[(k, c)] = l;
+        }
+        self.batched += 1;
+        if self.batched == BATCH {
+            self.flush();
+        }
+    }
+
+    /// Adds the batch to the sums.
+    fn flush(&mut self) {
+        let n = self.batched;
+        if n >= MIN_PRODUCT {
+            faer::linalg::matmul::matmul(
+                self.sums.as_mut(),
+                faer::Accum::Add,
+                self.products.subcols(0, n),
+                self.lanes.subrows(0, n),
+                1.0,
+                faer::Par::Seq,
+            );
+        } else {
+            for k in 0..n {
+                let column = self.products.col(k).try_as_col_major().unwrap().as_slice();
+                for (pair, &f) in column.iter().enumerate() {
+                    for c in 0..8 {
+                        self.sums[(pair, c)] += f * self.lanes[(k, c)];
+                    }
+                }
+            }
+        }
+        self.batched = 0;
     }
 
     /// Adds the sums to the normal matrix and the coupling (lower triangles).
@@ -500,13 +567,14 @@ impl Span {
         if self.first.is_none() {
             return;
         }
+        self.flush();
         let nc = self.cols.len();
         pattern.block_bases(&self.cols, &mut self.bases);
         let bases = &self.bases;
         let mut pair = 0;
         for a in 0..nc {
             for b in 0..=a {
-                let sum = &self.sums[pair];
+                let sum: [f64; 8] = std::array::from_fn(|c| self.sums[(pair, c)]);
                 let at = bases[a * nc + b];
                 let o = [
                     [sum[1], sum[2], sum[3]],
