@@ -149,10 +149,12 @@ fn newton_step(h: &[[f64; 2]; 2], g: &[f64; 2], active: [bool; 2]) -> Option<[f6
     }
 }
 
-/// A projection takes 1.5–3.5 µs (a few Newton steps on a bicubic): from this many points
-/// on, splitting the work across threads costs no more than it saves. `pargcn bench
-/// --kernels`, six runs on one day: parallel 0.60–1.31× serial's speed at 512 points (it
-/// lost four times), 0.92–1.86× at 2,048 (lost twice), even at 128; so 2,048, not 512.
+/// From this many points on, splitting the projections across threads costs no more than it
+/// saves. `pargcn bench --kernels`, six runs on one day when a projection took 1.5–3.5 µs
+/// (the B-form): parallel 0.60–1.31× serial's speed at 512 points (it lost four times),
+/// 0.92–1.86× at 2,048 (lost twice); so 2,048, not 512. On the ppform a projection takes
+/// about 0.4 µs, and on a busy day (2026-12-18, evening) parallel was 0.94×, 1.08× and 0.90×
+/// at 512, 2,048 and 8,192: the threshold is not lower now, and may belong higher.
 pub const PARALLEL_POINTS: usize = 2_048;
 
 /// Closest-point errors of `points` with projections started at `params`, every point free:
