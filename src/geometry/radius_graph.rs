@@ -26,11 +26,60 @@ pub struct RadiusGraph {
     pub targets: Vec<u32>,
 }
 
+/// From this many interior points the queries run in [`spatial_order`], not the input order.
+/// A query walks the k-d tree down to the ball and reads the points there; in the input order
+/// (random, for the synthetic clouds) consecutive queries share nothing, and at 1M points
+/// every one misses the cache. Queries in Z-order of their cells share most of their path and
+/// leaves with the one before: `RadiusGraph::build` at 1M points, 37M edges, 2.9 s → 1.6–1.9 s
+/// (three runs each, 2026-12-18, a busy evening); at 100k, where the tree mostly stays in
+/// cache, 150–220 ms either way, so the sort does not pay below this. The graph is the same
+/// either way: each row is its own query's visiting order, whatever order the queries run in.
+pub const SPATIAL_ORDER_ROWS: usize = 200_000;
+
+/// The interior slots sorted by the Z-order (Morton) key of their points' cells of side
+/// `cell` in the unit cube.
+fn spatial_order(cloud: &Cloud, cell: f64) -> Vec<u32> {
+    use rayon::prelude::*;
+    // The low 21 bits of x, three apart.
+    fn spread(x: u64) -> u64 {
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
+    }
+    let inverse = 1.0 / cell;
+    let mut keyed: Vec<(u64, u32)> = cloud
+        .interior
+        .par_iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            let p = cloud.points[i as usize];
+            // Saturating casts: the unit cube's cells fit 21 bits down to cells of 5e-7.
+            let c = p.map(|x| (x * inverse).max(0.0) as u64);
+            (
+                spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2,
+                k as u32,
+            )
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, k)| k).collect()
+}
+
 impl RadiusGraph {
     /// Builds the graph with a k-d tree over all m points; queries run in parallel for large clouds.
     ///
     /// The ball is open (`‖p_i − p_j‖ < r`, exactly as eq. 1), and `j ≠ i` by `0 < ‖·‖`.
     pub fn build(cloud: &Cloud, radius: f64) -> Result<RadiusGraph> {
+        RadiusGraph::build_in(cloud, radius, cloud.interior.len() >= SPATIAL_ORDER_ROWS)
+    }
+
+    /// [`RadiusGraph::build`], the queries in [`spatial_order`] if `spatial` (and the cloud
+    /// large enough to query in parallel).
+    fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(Error::InvalidOption {
                 field: "radius",
@@ -73,18 +122,30 @@ impl RadiusGraph {
                 offsets.push(targets.len());
             }
         } else {
-            let rows: Vec<Vec<u32>> = super::map_rows(
-                n,
-                || (),
-                |_, k| {
-                    let mut v = Vec::new();
-                    if total.load(std::sync::atomic::Ordering::Relaxed) <= MAX_EDGES {
-                        row(k, &mut v);
-                        too_many(v.len());
-                    }
-                    v
-                },
-            );
+            let one = |k: usize| {
+                let mut v = Vec::new();
+                if total.load(std::sync::atomic::Ordering::Relaxed) <= MAX_EDGES {
+                    row(k, &mut v);
+                    too_many(v.len());
+                }
+                v
+            };
+            let rows: Vec<Vec<u32>> = if !spatial {
+                super::map_rows(n, || (), |_, k| one(k))
+            } else {
+                use rayon::prelude::*;
+                let order = spatial_order(cloud, radius);
+                let mut rows = vec![Vec::new(); n];
+                let found: Vec<(u32, Vec<u32>)> = order
+                    .par_iter()
+                    .with_min_len(256)
+                    .map(|&k| (k, one(k as usize)))
+                    .collect();
+                for (k, v) in found {
+                    rows[k as usize] = v;
+                }
+                rows
+            };
             targets.reserve(rows.iter().map(Vec::len).sum());
             for r in rows {
                 targets.extend_from_slice(&r);
@@ -154,37 +215,48 @@ impl RadiusGraph {
 /// point in the CSR graph `offsets`/`targets` over interior slots.
 ///
 /// Floater and Reimers (2001, Prop. 3.3): (I − Λ_II) is nonsingular exactly when every
-/// interior point reaches the boundary. A breadth-first search backwards from all boundary
-/// points over the reversed edges, O(|E|).
+/// interior point reaches the boundary. A search backwards from all boundary points over the
+/// reversed edges, O(|E|); for a radius graph, whose edges between interior points come in
+/// pairs, those are the rows' own edges.
 pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<usize> {
     let n = cloud.interior.len();
-    // Reverse adjacency: for each global j, the interior slots k with an edge k → j.
-    let m = cloud.len();
-    let mut rev_offsets = vec![0usize; m + 1];
-    for &j in targets {
-        rev_offsets[j as usize + 1] += 1;
+    // The ball is symmetric, so an interior point's predecessors (the k with an edge k → j)
+    // are its own interior neighbours, and the search runs on the rows themselves. Building
+    // the reversed graph instead scattered every edge to a random place: 2.0–2.8 s of the
+    // 1M-point graph stage, against 0.7 s for this (three runs each, a busy evening).
+    let mut reached = vec![0u64; cloud.len().div_ceil(64)];
+    let is_reached = |reached: &[u64], j: usize| reached[j / 64] >> (j % 64) & 1 == 1;
+    let mark = |reached: &mut [u64], j: usize| reached[j / 64] |= 1 << (j % 64);
+    for &b in &cloud.boundary {
+        mark(&mut reached, b as usize);
     }
-    for j in 0..m {
-        rev_offsets[j + 1] += rev_offsets[j];
+    // The interior points with an edge to the boundary (so far only it is marked), then
+    // whatever reaches those.
+    let mut queue: Vec<usize> = (0..n)
+        .filter(|&k| {
+            targets[offsets[k]..offsets[k + 1]]
+                .iter()
+                .any(|&j| is_reached(&reached, j as usize))
+        })
+        .collect();
+    for &k in &queue {
+        mark(&mut reached, cloud.interior[k] as usize);
     }
-    let mut fill = rev_offsets.clone();
-    let mut rev = vec![0u32; targets.len()];
-    for k in 0..n {
+    while let Some(k) = queue.pop() {
         for &j in &targets[offsets[k]..offsets[k + 1]] {
-            rev[fill[j as usize]] = k as u32;
-            fill[j as usize] += 1;
-        }
-    }
-    let mut reached = vec![false; n];
-    let mut queue: Vec<usize> = cloud.boundary.iter().map(|&b| b as usize).collect();
-    while let Some(j) = queue.pop() {
-        for &k in &rev[rev_offsets[j]..rev_offsets[j + 1]] {
-            if !reached[k as usize] {
-                reached[k as usize] = true;
-                queue.push(cloud.interior[k as usize] as usize);
+            if !is_reached(&reached, j as usize) {
+                mark(&mut reached, j as usize);
+                if let Role::Interior(slot) = cloud.roles[j as usize] {
+                    queue.push(slot as usize);
+                }
             }
         }
     }
+    let reached: Vec<bool> = cloud
+        .interior
+        .iter()
+        .map(|&i| is_reached(&reached, i as usize))
+        .collect();
     let mut cut: Vec<usize> = (0..n)
         .filter(|&k| !reached[k])
         .map(|k| cloud.interior[k] as usize)
@@ -195,4 +267,34 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
             .all(|&g| matches!(cloud.roles[g], Role::Interior(_)))
     );
     cut
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{CloudSpec, bezier_cloud};
+
+    /// Queries in Z-order give the graph of queries in input order, edge for edge.
+    #[test]
+    fn the_spatial_query_order_builds_the_same_graph() {
+        let spec = CloudSpec {
+            degree: 3,
+            interior: 5_000,
+            noise: 1e-3,
+        };
+        let cloud = bezier_cloud(&spec, 7).to_cloud().unwrap();
+        let radius = 0.2 * (200.0 / 5_000f64).sqrt();
+        let plain = RadiusGraph::build_in(&cloud, radius, false).unwrap();
+        let spatial = RadiusGraph::build_in(&cloud, radius, true).unwrap();
+        assert!(plain.edge_count() > 100_000);
+        assert_eq!(plain, spatial);
+        let order = spatial_order(&cloud, radius);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..5_000).collect::<Vec<u32>>());
+        assert_ne!(
+            order, sorted,
+            "the order must differ from the input's to test anything"
+        );
+    }
 }
