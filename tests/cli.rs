@@ -294,6 +294,7 @@ fn bench_prints_its_table() {
         "geometry/postprocess.rs",
         "fit/projection.rs",
         "fit/ppform.rs",
+        "geometry/radius_graph.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }

@@ -10,6 +10,8 @@
 //!   fresh aggregation;
 //! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`), and on the
 //!   surface's ppform (`fit/ppform.rs`, conversion included) against its B-form;
+//! - the radius graph's queries in Z-order from `SPATIAL_ORDER_ROWS` interior points
+//!   (`geometry/radius_graph.rs`) against the input order, at 300k;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
 //! - the server's long-lived work threads against tokio's `spawn_blocking`
@@ -111,6 +113,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(layout_reuse(reps)?);
     rows.extend(parallel_projection(reps)?);
     rows.extend(ppform_projection(reps)?);
+    rows.extend(spatial_queries(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
@@ -396,6 +399,27 @@ fn ppform_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
         });
     }
     Ok(rows)
+}
+
+/// The radius graph of a 300k-point cloud (above `SPATIAL_ORDER_ROWS`), its queries in
+/// Z-order against the input order; the difference is 0 when the two graphs are equal.
+fn spatial_queries(reps: usize) -> Result<Vec<KernelRow>, String> {
+    let interior = 300_000;
+    let cloud = super::bench_cloud(3, interior)?;
+    let radius = crate::pipeline::scaled_radius(interior);
+    let build = |spatial| RadiusGraph::build_in(&cloud, radius, spatial).map_err(|e| e.to_string());
+    let ((z_ms, z), (input_ms, input)) =
+        paired(reps_at(interior, reps), || build(true), || build(false));
+    let (z, input) = (z?, input?);
+    Ok(vec![KernelRow {
+        code: "geometry/radius_graph.rs".into(),
+        case: format!("{interior} interior points, {} edges", z.edge_count()),
+        chosen: "Z-order queries".into(),
+        chosen_ms: z_ms,
+        alternative: "input order".into(),
+        alternative_ms: input_ms,
+        difference: Some(if z == input { 0.0 } else { 1.0 }),
+    }])
 }
 
 /// faer's LU on the radius graph's whole pattern (what the network's weights fill) at 20k

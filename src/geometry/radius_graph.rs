@@ -30,10 +30,12 @@ pub struct RadiusGraph {
 /// A query walks the k-d tree down to the ball and reads the points there; in the input order
 /// (random, for the synthetic clouds) consecutive queries share nothing, and at 1M points
 /// every one misses the cache. Queries in Z-order of their cells share most of their path and
-/// leaves with the one before: `RadiusGraph::build` at 1M points, 37M edges, 2.9 s → 1.6–1.9 s
-/// (three runs each, 2026-12-18, a busy evening); at 100k, where the tree mostly stays in
-/// cache, 150–220 ms either way, so the sort does not pay below this. The graph is the same
-/// either way: each row is its own query's visiting order, whatever order the queries run in.
+/// leaves with the one before. The whole build, input order → Z-order, three interleaved
+/// runs each (2026-12-18, a busy evening): 1M points (37M edges) 2,070–2,330 → 1,525–1,860 ms,
+/// 600k 1,098–1,153 → 749–1,007 ms, 300k 463–659 → 379–508 ms (but 424 → 444 ms on one
+/// `pargcn bench --kernels` run, its row); at 100k, where the tree mostly stays in cache,
+/// 150–220 ms either way, so the sort does not pay below this. The graph is the same either
+/// way: each row is its own query's visiting order, whatever order the queries run in.
 pub const SPATIAL_ORDER_ROWS: usize = 200_000;
 
 /// The interior slots sorted by the Z-order (Morton) key of their points' cells of side
@@ -79,7 +81,7 @@ impl RadiusGraph {
 
     /// [`RadiusGraph::build`], the queries in [`spatial_order`] if `spatial` (and the cloud
     /// large enough to query in parallel).
-    fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
+    pub fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(Error::InvalidOption {
                 field: "radius",
@@ -222,8 +224,9 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
     let n = cloud.interior.len();
     // The ball is symmetric, so an interior point's predecessors (the k with an edge k → j)
     // are its own interior neighbours, and the search runs on the rows themselves. Building
-    // the reversed graph instead scattered every edge to a random place: 2.0–2.8 s of the
-    // 1M-point graph stage, against 0.7 s for this (three runs each, a busy evening).
+    // the reversed graph instead scattered every edge to a random place: 2.2–3.1 s of the
+    // 1M-point graph stage, against 0.7 s for this (three runs each, a busy evening; the
+    // README's 1M table has the stage before and after).
     let mut reached = vec![0u64; cloud.len().div_ceil(64)];
     let is_reached = |reached: &[u64], j: usize| reached[j / 64] >> (j % 64) & 1 == 1;
     let mark = |reached: &mut [u64], j: usize| reached[j / 64] |= 1 << (j % 64);
