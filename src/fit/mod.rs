@@ -5,6 +5,7 @@
 pub mod adaptive;
 pub mod basis;
 pub mod correction;
+pub mod gauss_newton;
 pub mod least_squares;
 pub mod ppform;
 pub mod projection;
