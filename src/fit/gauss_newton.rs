@@ -199,8 +199,7 @@ impl PointRow {
 /// matrix product, at the CPU's SIMD width (the portable build's own loops get SSE2 only);
 /// short batches, as in the small spans of a B-spline, take the plain loop.
 struct Span {
-    /// The span's first control point, `None` before the first.
-    first: Option<usize>,
+    /// The span's columns (empty before the first span).
     cols: Vec<(usize, f64)>,
     /// pairs × 8.
     sums: Mat<f64>,
@@ -218,7 +217,6 @@ const MIN_PRODUCT: usize = 16;
 impl Default for Span {
     fn default() -> Span {
         Span {
-            first: None,
             cols: Vec::new(),
             sums: Mat::zeros(0, 8),
             products: Mat::zeros(0, 0),
@@ -230,10 +228,14 @@ impl Default for Span {
 }
 
 impl Span {
+    /// The span's first control point, `None` before the first span.
+    fn first(&self) -> Option<usize> {
+        self.cols.first().map(|&(i, _)| i)
+    }
+
     fn start(&mut self, cols: &[(usize, f64)]) {
         let nc = cols.len();
         let pairs = nc * (nc + 1) / 2;
-        self.first = Some(cols[0].0);
         self.cols.clear();
         self.cols.extend_from_slice(cols);
         self.sums = Mat::zeros(pairs, 8);
@@ -296,7 +298,7 @@ impl Span {
 
     /// Adds the sums to the normal matrix and the coupling (lower triangles).
     fn lay(&mut self, pattern: &BlockPattern, normal: &mut [f64], coupling: &mut [f64]) {
-        if self.first.is_none() {
+        if self.cols.is_empty() {
             return;
         }
         self.flush();
@@ -386,24 +388,22 @@ impl Linearization {
         // over the span's column pairs first and laid on the pattern once per span: the
         // scattered adds into the pattern, per point before, were the assembly's cost (the
         // 20 assemblies of car-1132's 4 × 4 correction, whose one span holds every point,
-        // took 28 ms, now 14.5).
+        // took 28 ms, 14.5 once summed per span, before the sums became matrix products).
         let mut order: Vec<usize> = (0..points.len()).collect();
         order.sort_by_key(|&k| cols_of(k)[0].0);
         let mut span = Span::default();
         for &k in &order {
             let cols = cols_of(k);
-            if span.first != Some(cols[0].0) {
+            if span.first() != Some(cols[0].0) {
                 span.lay(pattern, &mut normal, &mut coupling);
                 span.start(cols);
             }
-            let (o, row) = match &rows[k] {
-                Some(row) => (row.outer(), row),
-                None => {
-                    span.add(cols, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-                    continue;
-                }
+            let Some(row) = &rows[k] else {
+                // A point that does not move adds to the normal matrix only.
+                span.add(cols, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                continue;
             };
-            span.add(cols, &o);
+            span.add(cols, &row.outer());
             let dg = [
                 row.dinv[0][0] * row.g[0] + row.dinv[0][1] * row.g[1],
                 row.dinv[1][0] * row.g[0] + row.dinv[1][1] * row.g[1],

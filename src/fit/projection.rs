@@ -39,9 +39,12 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-fn residual(surface: &impl Evaluate, p: [f64; 3], uv: [f64; 2]) -> f64 {
-    let s = surface.eval(uv);
+fn squared_distance(s: [f64; 3], p: [f64; 3]) -> f64 {
     (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2)
+}
+
+fn residual(surface: &impl Evaluate, p: [f64; 3], uv: [f64; 2]) -> f64 {
+    squared_distance(surface.eval(uv), p)
 }
 
 /// Projects `p` onto `surface` starting from `start`, moving as `freedom` allows.
@@ -63,11 +66,9 @@ pub fn project(
             distance2: residual(surface, p, start),
         };
     }
-    let distance2 =
-        |s: [f64; 3]| (s[0] - p[0]).powi(2) + (s[1] - p[1]).powi(2) + (s[2] - p[2]).powi(2);
     let mut uv = start;
     let mut j = surface.jet(uv);
-    let mut f = distance2(j.s);
+    let mut f = squared_distance(j.s, p);
     for _ in 0..MAX_ITERATIONS {
         let r = [j.s[0] - p[0], j.s[1] - p[1], j.s[2] - p[2]];
         let g = [dot(j.su, r), dot(j.sv, r)];
@@ -106,19 +107,15 @@ pub fn project(
             if !(moved > STEP_TOLERANCE) {
                 break;
             }
-            if t == 1.0 {
+            let (ft, jt) = if t == 1.0 {
                 let jt = surface.jet(trial);
-                let ft = distance2(jt.s);
-                if ft < f {
-                    next = Some((trial, jt, ft));
-                    break;
-                }
+                (squared_distance(jt.s, p), Some(jt))
             } else {
-                let ft = residual(surface, p, trial);
-                if ft < f {
-                    next = Some((trial, surface.jet(trial), ft));
-                    break;
-                }
+                (residual(surface, p, trial), None)
+            };
+            if ft < f {
+                next = Some((trial, jt.unwrap_or_else(|| surface.jet(trial)), ft));
+                break;
             }
             t *= 0.5;
         }

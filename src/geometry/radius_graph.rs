@@ -81,7 +81,7 @@ impl RadiusGraph {
 
     /// [`RadiusGraph::build`], the queries in [`spatial_order`] if `spatial` (and the cloud
     /// large enough to query in parallel).
-    pub fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
+    pub(crate) fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(Error::InvalidOption {
                 field: "radius",
@@ -255,14 +255,11 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
             }
         }
     }
-    let reached: Vec<bool> = cloud
+    let mut cut: Vec<usize> = cloud
         .interior
         .iter()
-        .map(|&i| is_reached(&reached, i as usize))
-        .collect();
-    let mut cut: Vec<usize> = (0..n)
-        .filter(|&k| !reached[k])
-        .map(|k| cloud.interior[k] as usize)
+        .map(|&i| i as usize)
+        .filter(|&i| !is_reached(&reached, i))
         .collect();
     cut.sort_unstable();
     debug_assert!(
