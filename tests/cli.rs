@@ -295,6 +295,7 @@ fn bench_prints_its_table() {
         "fit/projection.rs",
         "fit/ppform.rs",
         "geometry/radius_graph.rs",
+        "geometry/delaunay.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }

@@ -12,6 +12,8 @@
 //!   surface's ppform (`fit/ppform.rs`, conversion included) against its B-form;
 //! - the radius graph's queries in Z-order from `SPATIAL_ORDER_ROWS` interior points
 //!   (`geometry/radius_graph.rs`) against the input order, at 300k;
+//! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
+//!   the plain wrap, on stars of 27 and 78 points;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
 //! - the server's long-lived work threads against tokio's `spawn_blocking`
@@ -114,6 +116,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(parallel_projection(reps)?);
     rows.extend(ppform_projection(reps)?);
     rows.extend(spatial_queries(reps)?);
+    rows.extend(ring_filter(reps));
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
@@ -420,6 +423,60 @@ fn spatial_queries(reps: usize) -> Result<Vec<KernelRow>, String> {
         alternative_ms: input_ms,
         difference: Some(if z == input { 0.0 } else { 1.0 }),
     }])
+}
+
+/// The Delaunay rings of 200 stars of `k` uniform points in the unit disk (LPSP's local
+/// projection at m = 264 has stars of about 27 points on the bench's cloud and 78 on the ship
+/// hull), with and without the inner-disk filter; the difference is the number of rings that
+/// differ.
+fn ring_filter(reps: usize) -> Vec<KernelRow> {
+    use crate::geometry::delaunay::{InvertedPoints, Ring, origin_ring_in};
+    let mut rng = crate::synth::Rng::new(5);
+    let mut rows = Vec::new();
+    for k in [27, 78] {
+        let stars: Vec<Vec<[f64; 2]>> = (0..200)
+            .map(|_| {
+                let mut star = Vec::with_capacity(k);
+                while star.len() < k {
+                    let p = [rng.uniform() * 2.0 - 1.0, rng.uniform() * 2.0 - 1.0];
+                    if p[0] * p[0] + p[1] * p[1] < 1.0 {
+                        star.push(p);
+                    }
+                }
+                star
+            })
+            .collect();
+        let rings = |filter| {
+            let mut scratch = InvertedPoints::default();
+            stars
+                .iter()
+                .map(|star| {
+                    let mut ring = Ring::default();
+                    origin_ring_in(star, &mut ring, &mut scratch, filter);
+                    ring
+                })
+                .collect::<Vec<_>>()
+        };
+        let ((with_ms, with), (without_ms, without)) =
+            paired(reps.max(5), || rings(true), || rings(false));
+        let differ = with.iter().zip(&without).filter(|(a, b)| a != b).count();
+        let filtered = k >= crate::geometry::delaunay::INNER_DISK_MIN_POINTS;
+        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
+            filtered,
+            ("inner-disk filter", with_ms),
+            ("plain gift wrap", without_ms),
+        );
+        rows.push(KernelRow {
+            code: "geometry/delaunay.rs".into(),
+            case: format!("200 stars of {k} points"),
+            chosen: chosen.into(),
+            chosen_ms,
+            alternative: alternative.into(),
+            alternative_ms,
+            difference: Some(differ as f64),
+        });
+    }
+    rows
 }
 
 /// faer's LU on the radius graph's whole pattern (what the network's weights fill) at 20k

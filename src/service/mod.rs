@@ -120,7 +120,15 @@ pub fn app(state: Arc<AppState>) -> Router {
         .fallback(handlers::not_found)
         .method_not_allowed_fallback(handlers::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
-        .layer(tower_http::compression::CompressionLayer::new().gzip(true))
+        // gzip at its fastest level: on answers of floats it compresses almost as far as the
+        // default level (m = 264: 5.9 against 5.7 KB of 13 KB) in well under half the time,
+        // and at the default level deflate took about a fifth of the server's CPU per lpsp
+        // request at m = 264 (`pargcn bench --load`, perf).
+        .layer(
+            tower_http::compression::CompressionLayer::new()
+                .gzip(true)
+                .quality(tower_http::CompressionLevel::Fastest),
+        )
         .with_state(state)
 }
 
