@@ -296,6 +296,7 @@ fn bench_prints_its_table() {
         "fit/ppform.rs",
         "geometry/radius_graph.rs",
         "geometry/delaunay.rs",
+        "geometry/solve.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }

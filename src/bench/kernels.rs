@@ -14,6 +14,8 @@
 //!   (`geometry/radius_graph.rs`) against the input order, at 300k;
 //! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
 //!   the plain wrap, on stars of 27 and 78 points;
+//! - the dense LU against the M-matrix LU (`geometry/solve.rs`, [`AUTO_DENSE`]) on the radius
+//!   graph's whole pattern from 200 to 600 unknowns and on an lpsp system;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
 //! - the server's long-lived work threads against tokio's `spawn_blocking`
@@ -117,6 +119,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(ppform_projection(reps)?);
     rows.extend(spatial_queries(reps)?);
     rows.extend(ring_filter(reps));
+    rows.extend(dense_lu(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
@@ -477,6 +480,56 @@ fn ring_filter(reps: usize) -> Vec<KernelRow> {
         });
     }
     rows
+}
+
+/// The whole first solve with the dense LU and with the M-matrix LU: on the radius graph's
+/// whole pattern (uniform weights, what the network's fill) of the bench's cloud at 200, 400
+/// and 600 interior points, and on the lpsp system at 200, whose rows are sparse.
+fn dense_lu(reps: usize) -> Result<Vec<KernelRow>, String> {
+    use crate::geometry::solve::AUTO_DENSE;
+    let mut rows = Vec::new();
+    for (interior, method) in [
+        (200, WeightMethod::Uniform),
+        (400, WeightMethod::Uniform),
+        (600, WeightMethod::Uniform),
+        (200, WeightMethod::Lpsp),
+    ] {
+        let cloud = super::bench_cloud(3, interior)?;
+        let graph = RadiusGraph::build(&cloud, crate::pipeline::scaled_radius(interior))
+            .map_err(|e| e.to_string())?;
+        let weights = Weights::compute(method, &cloud, &graph);
+        let system = ParameterSystem::new(&cloud, &weights);
+        let dense_chosen = system.auto_choice() == Solver::Dense;
+        let solve = |solver| {
+            ParameterSystem::new(&cloud, &weights)
+                .solve(&cloud, &weights, solver, None)
+                .map_err(|e| e.to_string())
+        };
+        let ((dense_ms, dense), (mlu_ms, mlu)) = paired(
+            reps_at(interior, reps),
+            || solve(Solver::Dense),
+            || solve(Solver::Lu),
+        );
+        let (dense, mlu) = (dense?, mlu?);
+        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
+            dense_chosen,
+            ("dense LU", dense_ms),
+            ("M-matrix LU", mlu_ms),
+        );
+        let per_row = weights.targets.len() as f64 / interior as f64;
+        rows.push(KernelRow {
+            code: "geometry/solve.rs".into(),
+            case: format!(
+                "{method:?} system, {interior} unknowns, {per_row:.0} a row (dense up to {AUTO_DENSE})"
+            ),
+            chosen: chosen.into(),
+            chosen_ms,
+            alternative: alternative.into(),
+            alternative_ms,
+            difference: Some(params_difference(&dense, &mlu)),
+        });
+    }
+    Ok(rows)
 }
 
 /// faer's LU on the radius graph's whole pattern (what the network's weights fill) at 20k

@@ -278,6 +278,7 @@ pub fn measure(interior: usize, reps: usize, lpsp_only: bool) -> Result<SizeRow,
     let dense_amg = compared(Solver::Amg, &dense, None)?;
     let auto = match ParameterSystem::new(&cloud, &weights).auto_choice() {
         Solver::Lu => "M-LU",
+        Solver::Dense => "dense LU",
         Solver::Ilu => "ILU(0)-BiCGSTAB",
         Solver::Amg => "AMG-BiCGSTAB",
         _ => "faer LU",

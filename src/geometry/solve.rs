@@ -77,10 +77,11 @@ use super::mmatrix_lu::{MLu, SymbolicMLu};
 use super::sparse::{from_order, to_order};
 use super::weights::Weights;
 use crate::error::{Error, Result};
-use faer::Mat;
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::{Mat, Par};
 use std::sync::{Arc, OnceLock};
 
 /// Relative residual ‖b − Mx‖₂ / ‖b‖₂ at which BiCGSTAB stops.
@@ -93,6 +94,17 @@ pub const AUTO_MLU_SMALL: usize = 1_000;
 pub const AUTO_MLU_SPARSE: usize = 12_000;
 pub const AUTO_MLU_SPARSE_ROW: f64 = 12.0;
 
+/// [`Solver::Auto`] lays M out in full and runs faer's dense LU up to this many unknowns
+/// when the rows hold at least [`AUTO_DENSE_FILL`] of them: the network's weights fill the
+/// radius graph's whole pattern (about 78 a row on the ship hull's 200 interior points, 36
+/// on the synthetic clouds), and the M-matrix LU's sparse elimination of a matrix that
+/// dense is slower than the dense kernels. `pargcn bench --kernels` (`geometry/solve.rs`),
+/// the whole first solve on 36 a row, two runs: 0.34–0.38 against 0.78–0.85 ms at 200
+/// unknowns, 6.7 against 7.2 at 400, 9.6–15.8 against 8.2–10.1 at 600 (and 46 against 19 at
+/// 1,000); on lpsp's 6 a row at 200 the M-matrix LU wins, 0.18–0.27 against 0.29–0.51.
+pub const AUTO_DENSE: usize = 400;
+pub const AUTO_DENSE_FILL: f64 = 0.05;
+
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
@@ -101,6 +113,9 @@ pub enum Solver {
     Auto,
     /// The pivot-free M-matrix LU of [`super::mmatrix_lu`] (AMD ordering).
     Lu,
+    /// faer's dense LU (partial pivoting, one thread) of M laid out in full: what
+    /// [`Solver::Auto`] runs on small systems with dense rows ([`AUTO_DENSE`]).
+    Dense,
     /// faer's general sparse LU (COLAMD ordering, partial pivoting, supernodal when it pays).
     FaerLu,
     /// BiCGSTAB.
@@ -288,10 +303,13 @@ impl ParameterSystem {
         self.nonzeros as f64 / self.n.max(1) as f64
     }
 
-    /// The solver [`Solver::Auto`] runs on this pattern (module docs): the M-matrix LU on
-    /// small or sparse-and-medium systems, the multigrid-preconditioned BiCGSTAB otherwise.
+    /// The solver [`Solver::Auto`] runs on this pattern (module docs): the dense LU on small
+    /// systems with dense rows, the M-matrix LU on other small or sparse-and-medium systems,
+    /// the multigrid-preconditioned BiCGSTAB otherwise.
     pub fn auto_choice(&self) -> Solver {
-        if self.prefers_mmatrix_lu() {
+        if self.n <= AUTO_DENSE && self.per_row() >= AUTO_DENSE_FILL * self.n as f64 {
+            Solver::Dense
+        } else if self.prefers_mmatrix_lu() {
             Solver::Lu
         } else {
             Solver::Amg
@@ -377,8 +395,23 @@ impl ParameterSystem {
                 Solver::FaerLu => self.symbolic_faer(pattern).map(drop),
                 _ => Ok(()),
             },
-            Solver::Bicgstab | Solver::Ilu | Solver::Amg => Ok(()),
+            Solver::Bicgstab | Solver::Ilu | Solver::Amg | Solver::Dense => Ok(()),
         };
+    }
+
+    /// faer's dense LU of M for `weights`, M laid out in full.
+    pub fn factor_dense(&self, weights: &Weights) -> Result<Factorization> {
+        let mut m = Mat::<f64>::identity(self.n, self.n);
+        for k in 0..self.n {
+            let (targets, values) = weights.row(k);
+            for (&j, &w) in targets.iter().zip(values) {
+                let s = self.slot[j as usize];
+                if s != u32::MAX {
+                    m[(k, s as usize)] -= w;
+                }
+            }
+        }
+        Ok(Factorization::Dense(DenseLu::new(m)?))
     }
 
     /// The M-matrix LU of M for `weights`, reusing the symbolic analysis.
@@ -414,6 +447,7 @@ impl ParameterSystem {
         let b = self.rhs(cloud, weights);
         let x = match solver {
             Solver::Lu => self.factor(weights)?.solve(&b),
+            Solver::Dense => self.factor_dense(weights)?.solve(&b),
             Solver::FaerLu => self.factor_faer(weights)?.solve(&b),
             Solver::Bicgstab => self.bicgstab(weights, &b, guess)?,
             Solver::Ilu | Solver::Amg => {
@@ -425,6 +459,7 @@ impl ParameterSystem {
                         Ok(self.preconditioned_or_factor(Solver::Amg, weights, &b, guess)?)
                     }
                     Solver::Lu => self.factor(weights).map(|f| f.solve(&b)),
+                    Solver::Dense => self.factor_dense(weights).map(|f| f.solve(&b)),
                     _ => self.factor_faer(weights).map(|f| f.solve(&b)),
                 };
                 match f {
@@ -574,6 +609,67 @@ pub enum Factorization {
     MMatrix(MLu),
     // Boxed: faer's LU is several times the size of the M-matrix one.
     Faer(Box<Lu<usize, f64>>),
+    Dense(DenseLu),
+}
+
+/// faer's dense LU with partial pivoting, factored and applied on this thread (`Par::Seq`)
+/// whatever faer's global setting, so that the library and the server answer alike.
+pub struct DenseLu {
+    /// L (unit lower, below the diagonal) and U (upper) in one matrix.
+    lu: Mat<f64>,
+    forward: Vec<usize>,
+    inverse: Vec<usize>,
+}
+
+impl DenseLu {
+    fn new(mut lu: Mat<f64>) -> Result<DenseLu> {
+        use faer::linalg::lu::partial_pivoting::factor::{lu_in_place, lu_in_place_scratch};
+        let n = lu.nrows();
+        let (mut forward, mut inverse) = (vec![0usize; n], vec![0usize; n]);
+        let mut memory = MemBuffer::new(lu_in_place_scratch::<usize, f64>(
+            n,
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        lu_in_place(
+            lu.as_mut(),
+            &mut forward,
+            &mut inverse,
+            Par::Seq,
+            MemStack::new(&mut memory),
+            Default::default(),
+        );
+        if let Some(k) = (0..n).find(|&k| !(lu[(k, k)].is_finite() && lu[(k, k)] != 0.0)) {
+            return Err(Error::SolveFailed {
+                reason: format!("the dense LU has a zero pivot at step {k}"),
+            });
+        }
+        Ok(DenseLu {
+            lu,
+            forward,
+            inverse,
+        })
+    }
+
+    /// M⁻¹ B, or M⁻ᵀ B when `transpose`.
+    fn solve(&self, b: &Mat<f64>, transpose: bool) -> Mat<f64> {
+        use faer::linalg::lu::partial_pivoting::solve::{
+            solve_in_place, solve_in_place_scratch, solve_transpose_in_place,
+        };
+        let n = self.lu.nrows();
+        let mut x = b.clone();
+        let perm = faer::perm::PermRef::new_checked(&self.forward, &self.inverse, n);
+        let mut memory =
+            MemBuffer::new(solve_in_place_scratch::<usize, f64>(n, x.ncols(), Par::Seq));
+        let (lu, stack) = (self.lu.as_ref(), MemStack::new(&mut memory));
+        if transpose {
+            solve_transpose_in_place(lu, lu, perm, x.as_mut(), Par::Seq, stack);
+        } else {
+            solve_in_place(lu, lu, perm, x.as_mut(), Par::Seq, stack);
+        }
+        x
+    }
 }
 
 impl Factorization {
@@ -582,6 +678,7 @@ impl Factorization {
         match self {
             Factorization::Faer(lu) => lu.solve(b),
             Factorization::MMatrix(lu) => by_columns(b, |col, work| lu.solve_in_place(col, work)),
+            Factorization::Dense(lu) => lu.solve(b, false),
         }
     }
 
@@ -596,6 +693,7 @@ impl Factorization {
             Factorization::MMatrix(lu) => {
                 by_columns(b, |col, work| lu.solve_transpose_in_place(col, work))
             }
+            Factorization::Dense(lu) => lu.solve(b, true),
         }
     }
 }
