@@ -14,7 +14,7 @@
 //!   (`geometry/radius_graph.rs`) against the input order, at 300k;
 //! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
 //!   the plain wrap, on stars of 27 and 78 points;
-//! - the dense LU against the M-matrix LU (`geometry/solve.rs`, [`AUTO_DENSE`]) on the radius
+//! - the dense LU against the M-matrix LU (`geometry/solve.rs`, `AUTO_DENSE`) on the radius
 //!   graph's whole pattern from 200 to 600 unknowns and on an lpsp system;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;

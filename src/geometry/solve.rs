@@ -3,10 +3,12 @@
 //!
 //! The matrix M = I − Λ_II is non-symmetric, has unit diagonal and is weakly diagonally
 //! dominant by rows; it is nonsingular when every interior point reaches the boundary
-//! (checked before solving). Five solvers:
+//! (checked before solving). Six solvers:
 //!
 //! - **M-matrix LU** ([`super::mmatrix_lu`]): no pivoting, AMD ordering, a cheap symbolic
 //!   analysis.
+//! - **Dense LU** (faer's, partial pivoting): M laid out in full, for small systems whose
+//!   rows are dense ([`AUTO_DENSE`]).
 //! - **faer's sparse LU** (COLAMD ordering, partial pivoting, supernodal when it pays).
 //! - **BiCGSTAB** (van der Vorst 1992), matrix-free over the weight rows, the two
 //!   right-hand sides on two threads, for comparison and as the last resort.
@@ -66,7 +68,8 @@
 //! | 100,000 | radius graph, 37/row         |             |         | 3,075           | 707          |
 //!
 //! (¹ ² from the run before, the same afternoon, when Auto still factored.) [`Solver::Auto`] follows this table
-//! ([`ParameterSystem::auto_choice`]): the M-matrix LU up to [`AUTO_MLU_SPARSE`] unknowns on
+//! ([`ParameterSystem::auto_choice`]): the dense LU up to [`AUTO_DENSE`] unknowns on rows
+//! holding [`AUTO_DENSE_FILL`] of them, the M-matrix LU up to [`AUTO_MLU_SPARSE`] unknowns on
 //! sparse rows and [`AUTO_MLU_SMALL`] on denser ones, the multigrid above; faer's LU is the
 //! multigrid's fallback, ILU(0) and plain BiCGSTAB are kept for the comparison.
 
