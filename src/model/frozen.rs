@@ -27,6 +27,14 @@ use rayon::prelude::*;
 /// Edges per block of the fused edge pass: a block's [BLOCK, 64] rows (256 KiB) stay in L2.
 pub const BLOCK: usize = 1024;
 
+thread_local! {
+    /// A block's output before it is written over its input, kept per thread: rayon's
+    /// `for_each_init` made one per split, up to 16 a layer on the ship hull, and jemalloc
+    /// zeroes each of those 256 KiB callocs (memset was 4 % of that `pargcn` profile).
+    /// The block's work calls no rayon, so no task re-enters it on the same thread.
+    static BLOCK_OUTPUT: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// One Chebyshev convolution, host-side.
 #[derive(Debug, Clone)]
 struct Conv {
@@ -243,14 +251,14 @@ impl Conv {
             x.par_chunks_mut(BLOCK * f_in)
                 .zip(z.par_chunks_mut(BLOCK * hidden))
                 .enumerate()
-                .for_each_init(
-                    || vec![0f32; BLOCK * f_out],
-                    |scratch, (b, (x, z))| {
+                .for_each(|(b, (x, z))| {
+                    BLOCK_OUTPUT.with_borrow_mut(|scratch| {
+                        scratch.resize(scratch.len().max(x.len()), 0.0);
                         let out = &mut scratch[..x.len()];
                         block(b * BLOCK, x, out, z);
                         x.copy_from_slice(out);
-                    },
-                );
+                    })
+                });
             x
         } else {
             let mut out = vec![0f32; incidence.edges() * f_out];
