@@ -39,6 +39,7 @@
 //! ([`breadth_first_order`]), which keeps the sweeps' reads near each other in memory and
 //! the aggregates compact.
 
+use super::dense_lu::DenseLu;
 use super::sparse::{Csr, breadth_first_order, build_rows, push_summed};
 use super::weights::Weights;
 
@@ -125,7 +126,7 @@ impl Amg {
         if a.nrows() > COARSEST_LIMIT {
             return None;
         }
-        let coarsest = DenseLu::new(&a)?;
+        let coarsest = DenseLu::new(dense(&a))?;
         Some(Amg {
             layout: Layout {
                 order,
@@ -176,7 +177,8 @@ impl Amg {
 
     fn cycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
         let Some(l) = self.levels.get(level) else {
-            self.coarsest.solve(b, x);
+            x.copy_from_slice(b);
+            self.coarsest.solve_vector(x);
             return;
         };
         // No smoothing before the coarse correction: from x = 0 it would cost a sweep and a
@@ -360,76 +362,16 @@ fn smoothed_prolongation(
     })
 }
 
-/// A dense LU with partial pivoting of the coarsest level, row-major.
-struct DenseLu {
-    n: usize,
-    lu: Vec<f64>,
-    pivot: Vec<usize>,
-}
-
-impl DenseLu {
-    /// `None` if a pivot vanishes (singular to rounding).
-    fn new(a: &Csr) -> Option<DenseLu> {
-        let n = a.nrows();
-        let mut lu = vec![0.0; n * n];
-        for i in 0..n {
-            let (c, v) = a.row(i);
-            for (&c, &v) in c.iter().zip(v) {
-                lu[i * n + c as usize] += v;
-            }
-        }
-        let scale = lu.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut pivot = vec![0; n];
-        for k in 0..n {
-            let p = (k..n)
-                .max_by(|&x, &y| lu[x * n + k].abs().total_cmp(&lu[y * n + k].abs()))
-                .unwrap();
-            if !(lu[p * n + k].abs() > 1e-14 * scale) {
-                return None;
-            }
-            pivot[k] = p;
-            if p != k {
-                for c in 0..n {
-                    lu.swap(k * n + c, p * n + c);
-                }
-            }
-            let d = lu[k * n + k];
-            let (top, bottom) = lu.split_at_mut((k + 1) * n);
-            let row_k = &top[k * n..];
-            for row in bottom.chunks_exact_mut(n) {
-                let l = row[k] / d;
-                row[k] = l;
-                if l != 0.0 {
-                    for c in k + 1..n {
-                        row[c] -= l * row_k[c];
-                    }
-                }
-            }
-        }
-        Some(DenseLu { n, lu, pivot })
-    }
-
-    fn solve(&self, b: &[f64], x: &mut [f64]) {
-        let n = self.n;
-        x.copy_from_slice(b);
-        for k in 0..n {
-            x.swap(k, self.pivot[k]);
-        }
-        for i in 0..n {
-            let row = &self.lu[i * n..i * n + i];
-            let s: f64 = row.iter().zip(&x[..i]).map(|(l, x)| l * x).sum();
-            x[i] -= s;
-        }
-        for i in (0..n).rev() {
-            let row = &self.lu[i * n..(i + 1) * n];
-            let s: f64 = row[i + 1..]
-                .iter()
-                .zip(&x[i + 1..])
-                .map(|(u, x)| u * x)
-                .sum();
-            x[i] = (x[i] - s) / row[i];
+/// The coarsest level laid out in full, for [`DenseLu`].
+fn dense(a: &Csr) -> faer::Mat<f64> {
+    let mut m = faer::Mat::<f64>::zeros(a.nrows(), a.nrows());
+    for i in 0..a.nrows() {
+        let (c, v) = a.row(i);
+        for (&c, &v) in c.iter().zip(v) {
+            m[(i, c as usize)] += v;
         }
     }
+    m
 }
 
 #[cfg(test)]
@@ -489,25 +431,6 @@ mod tests {
             }
             let rate = (norm(&residual) / start).powf(0.1);
             assert!(rate < 0.5, "k = {k}: rate {rate}");
-        }
-    }
-
-    #[test]
-    fn the_dense_lu_solves_exactly() {
-        let a = Csr {
-            row_ptr: vec![0, 2, 5, 7],
-            col: vec![1, 2, 0, 1, 2, 0, 2],
-            val: vec![2.0, 1.0, 1.0, 3.0, -1.0, 4.0, 1.0],
-            ncols: 3,
-        };
-        let lu = DenseLu::new(&a).unwrap();
-        let exact = [1.0, -2.0, 0.5];
-        let mut b = [0.0; 3];
-        a.apply(&exact, &mut b);
-        let mut x = [0.0; 3];
-        lu.solve(&b, &mut x);
-        for (x, e) in x.iter().zip(exact) {
-            assert!((x - e).abs() < 1e-14);
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod boundary_detection;
 pub mod boundary_polygon;
 pub mod cloud;
 pub mod delaunay;
+pub mod dense_lu;
 pub mod ilu;
 pub mod krylov;
 pub mod least_squares_plane;

@@ -75,16 +75,16 @@
 
 use super::amg::Layout;
 use super::cloud::{Cloud, Role};
+use super::dense_lu::DenseLu;
 use super::krylov::{Preconditioner, bicgstab};
 use super::mmatrix_lu::{MLu, SymbolicMLu};
 use super::sparse::{from_order, to_order};
 use super::weights::Weights;
 use crate::error::{Error, Result};
-use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::Mat;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::{Mat, Par};
 use std::sync::{Arc, OnceLock};
 
 /// Relative residual ‖b − Mx‖₂ / ‖b‖₂ at which BiCGSTAB stops.
@@ -414,7 +414,11 @@ impl ParameterSystem {
                 }
             }
         }
-        Ok(Factorization::Dense(DenseLu::new(m)?))
+        DenseLu::new(m)
+            .map(Factorization::Dense)
+            .ok_or_else(|| Error::SolveFailed {
+                reason: "the dense LU met a vanishing pivot (M is singular to rounding)".into(),
+            })
     }
 
     /// The M-matrix LU of M for `weights`, reusing the symbolic analysis.
@@ -615,73 +619,17 @@ pub enum Factorization {
     Dense(DenseLu),
 }
 
-/// faer's dense LU with partial pivoting, factored and applied on this thread (`Par::Seq`)
-/// whatever faer's global setting, so that the library and the server answer alike.
-pub struct DenseLu {
-    /// L (unit lower, below the diagonal) and U (upper) in one matrix.
-    lu: Mat<f64>,
-    forward: Vec<usize>,
-    inverse: Vec<usize>,
-}
-
-impl DenseLu {
-    fn new(mut lu: Mat<f64>) -> Result<DenseLu> {
-        use faer::linalg::lu::partial_pivoting::factor::{lu_in_place, lu_in_place_scratch};
-        let n = lu.nrows();
-        let (mut forward, mut inverse) = (vec![0usize; n], vec![0usize; n]);
-        let mut memory = MemBuffer::new(lu_in_place_scratch::<usize, f64>(
-            n,
-            n,
-            Par::Seq,
-            Default::default(),
-        ));
-        lu_in_place(
-            lu.as_mut(),
-            &mut forward,
-            &mut inverse,
-            Par::Seq,
-            MemStack::new(&mut memory),
-            Default::default(),
-        );
-        if let Some(k) = (0..n).find(|&k| !(lu[(k, k)].is_finite() && lu[(k, k)] != 0.0)) {
-            return Err(Error::SolveFailed {
-                reason: format!("the dense LU has a zero pivot at step {k}"),
-            });
-        }
-        Ok(DenseLu {
-            lu,
-            forward,
-            inverse,
-        })
-    }
-
-    /// M⁻¹ B, or M⁻ᵀ B when `transpose`.
-    fn solve(&self, b: &Mat<f64>, transpose: bool) -> Mat<f64> {
-        use faer::linalg::lu::partial_pivoting::solve::{
-            solve_in_place, solve_in_place_scratch, solve_transpose_in_place,
-        };
-        let n = self.lu.nrows();
-        let mut x = b.clone();
-        let perm = faer::perm::PermRef::new_checked(&self.forward, &self.inverse, n);
-        let mut memory =
-            MemBuffer::new(solve_in_place_scratch::<usize, f64>(n, x.ncols(), Par::Seq));
-        let (lu, stack) = (self.lu.as_ref(), MemStack::new(&mut memory));
-        if transpose {
-            solve_transpose_in_place(lu, lu, perm, x.as_mut(), Par::Seq, stack);
-        } else {
-            solve_in_place(lu, lu, perm, x.as_mut(), Par::Seq, stack);
-        }
-        x
-    }
-}
-
 impl Factorization {
     /// X = M⁻¹ B.
     pub fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
         match self {
             Factorization::Faer(lu) => lu.solve(b),
             Factorization::MMatrix(lu) => by_columns(b, |col, work| lu.solve_in_place(col, work)),
-            Factorization::Dense(lu) => lu.solve(b, false),
+            Factorization::Dense(lu) => {
+                let mut x = b.clone();
+                lu.solve_in_place(x.as_mut(), false);
+                x
+            }
         }
     }
 
@@ -696,7 +644,11 @@ impl Factorization {
             Factorization::MMatrix(lu) => {
                 by_columns(b, |col, work| lu.solve_transpose_in_place(col, work))
             }
-            Factorization::Dense(lu) => lu.solve(b, true),
+            Factorization::Dense(lu) => {
+                let mut x = b.clone();
+                lu.solve_in_place(x.as_mut(), true);
+                x
+            }
         }
     }
 }
