@@ -71,6 +71,13 @@ impl DenseLu {
         }
     }
 
+    /// A⁻¹ B, or A⁻ᵀ B when `transpose`, as a new matrix.
+    pub fn solve(&self, b: &Mat<f64>, transpose: bool) -> Mat<f64> {
+        let mut x = b.clone();
+        self.solve_in_place(x.as_mut(), transpose);
+        x
+    }
+
     /// x := A⁻¹ x for one vector.
     pub fn solve_vector(&self, x: &mut [f64]) {
         let n = x.len();

@@ -625,11 +625,7 @@ impl Factorization {
         match self {
             Factorization::Faer(lu) => lu.solve(b),
             Factorization::MMatrix(lu) => by_columns(b, |col, work| lu.solve_in_place(col, work)),
-            Factorization::Dense(lu) => {
-                let mut x = b.clone();
-                lu.solve_in_place(x.as_mut(), false);
-                x
-            }
+            Factorization::Dense(lu) => lu.solve(b, false),
         }
     }
 
@@ -644,11 +640,7 @@ impl Factorization {
             Factorization::MMatrix(lu) => {
                 by_columns(b, |col, work| lu.solve_transpose_in_place(col, work))
             }
-            Factorization::Dense(lu) => {
-                let mut x = b.clone();
-                lu.solve_in_place(x.as_mut(), true);
-                x
-            }
+            Factorization::Dense(lu) => lu.solve(b, true),
         }
     }
 }
