@@ -297,6 +297,7 @@ fn bench_prints_its_table() {
         "geometry/radius_graph.rs",
         "geometry/delaunay.rs",
         "geometry/solve.rs",
+        "geometry/sparse.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }
@@ -307,7 +308,8 @@ fn bench_prints_its_table() {
             "{row}"
         );
         if let Some(d) = row["difference"].as_f64() {
-            let exact = row["code"] == "model/line_graph_ops.rs";
+            let exact =
+                row["code"] == "model/line_graph_ops.rs" || row["code"] == "geometry/sparse.rs";
             assert!(if exact { d == 0.0 } else { d < 1e-9 }, "{row}");
         }
     }

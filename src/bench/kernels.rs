@@ -120,6 +120,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(spatial_queries(reps)?);
     rows.extend(ring_filter(reps));
     rows.extend(dense_lu(reps)?);
+    rows.extend(padded_rows(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
     Ok(rows)
@@ -527,6 +528,84 @@ fn dense_lu(reps: usize) -> Result<Vec<KernelRow>, String> {
             alternative: alternative.into(),
             alternative_ms,
             difference: Some(params_difference(&dense, &mlu)),
+        });
+    }
+    Ok(rows)
+}
+
+/// The multigrid's sweeps and products on padded rows against compressed rows
+/// (`geometry/sparse.rs`): ten symmetric Gauss–Seidel sweeps and ten products with M of the
+/// lpsp system, numbered breadth-first as the multigrid numbers it. The two must agree bit
+/// for bit.
+fn padded_rows(reps: usize) -> Result<Vec<KernelRow>, String> {
+    use crate::geometry::amg::gauss_seidel;
+    use crate::geometry::sparse::{Csr, PaddedRows, breadth_first_order};
+    let mut rows = Vec::new();
+    for interior in [20_000, 100_000] {
+        let (cloud, weights) = lpsp_system(interior)?;
+        let slot: Vec<u32> = cloud
+            .roles
+            .iter()
+            .map(|r| match r {
+                crate::geometry::Role::Interior(k) => *k,
+                crate::geometry::Role::Boundary(_) => u32::MAX,
+            })
+            .collect();
+        let n = cloud.interior.len();
+        let m = Csr::from_weights(&weights, &slot, &breadth_first_order(&weights, &slot, n));
+        let padded = PaddedRows::new(&m);
+        let inverse_diagonal: Vec<f64> = m
+            .diagonal_positions()
+            .iter()
+            .map(|&p| 1.0 / m.val[p])
+            .collect();
+        let b: Vec<f64> = (0..n).map(|k| ((k * 37) % 101) as f64 / 50.0 - 1.0).collect();
+        // The sweeps and products a V-cycle and BiCGSTAB run, ten times over.
+        let run_padded = || {
+            let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+            for _ in 0..10 {
+                gauss_seidel(&padded, &inverse_diagonal, &b, &mut x, false);
+                gauss_seidel(&padded, &inverse_diagonal, &b, &mut x, true);
+                padded.apply(&x, &mut y);
+            }
+            (x, y)
+        };
+        let run_compressed = || {
+            let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+            for _ in 0..10 {
+                for backward in [false, true] {
+                    let mut relax = |i: usize| {
+                        let (c, v) = m.row(i);
+                        let ax: f64 = c.iter().zip(v).map(|(&c, &v)| v * x[c as usize]).sum();
+                        x[i] += (b[i] - ax) * inverse_diagonal[i];
+                    };
+                    if backward {
+                        (0..n).rev().for_each(&mut relax);
+                    } else {
+                        (0..n).for_each(&mut relax);
+                    }
+                }
+                m.apply(&x, &mut y);
+            }
+            (x, y)
+        };
+        let ((chosen_ms, ours), (alternative_ms, theirs)) =
+            paired(reps_at(interior, reps), run_padded, run_compressed);
+        rows.push(KernelRow {
+            code: "geometry/sparse.rs".into(),
+            case: format!(
+                "10 sweeps and M x, lpsp, {n} unknowns, {:.1} a row (padded to {})",
+                m.nnz() as f64 / n as f64,
+                padded.width()
+            ),
+            chosen: "padded rows".into(),
+            chosen_ms,
+            alternative: "compressed rows".into(),
+            alternative_ms,
+            difference: Some(max_difference(
+                ours.0.iter().chain(&ours.1).copied(),
+                theirs.0.iter().chain(&theirs.1).copied(),
+            )),
         });
     }
     Ok(rows)

@@ -40,7 +40,7 @@
 //! the aggregates compact.
 
 use super::dense_lu::DenseLu;
-use super::sparse::{Csr, breadth_first_order, build_rows, push_summed};
+use super::sparse::{Csr, PaddedRows, breadth_first_order, build_rows, push_summed};
 use super::weights::Weights;
 
 /// The strength threshold θ (module docs).
@@ -51,14 +51,15 @@ pub const COARSEST: usize = 200;
 /// factors instead): the dense LU of the last level would cost more than the solve.
 pub const COARSEST_LIMIT: usize = 2_000;
 
-/// One level above the coarsest: its matrix and the transfers to the next.
+/// One level above the coarsest: its matrix and the transfers to the next, in the padded
+/// layout the cycle runs fastest on ([`PaddedRows`]).
 struct Level {
-    a: Csr,
+    a: PaddedRows,
     inverse_diagonal: Vec<f64>,
     /// Prolongation from the next coarser level.
-    p: Csr,
+    p: PaddedRows,
     /// Restriction, Pᵀ.
-    r: Csr,
+    r: PaddedRows,
 }
 
 /// What one hierarchy lends the next system on the same points (post-processing's after
@@ -116,10 +117,10 @@ impl Amg {
             let r = p.transpose();
             let coarse = r.multiply(&a.multiply(&p));
             levels.push(Level {
-                a,
+                a: PaddedRows::new(&a),
                 inverse_diagonal,
-                p,
-                r,
+                p: PaddedRows::new(&p),
+                r: PaddedRows::new(&r),
             });
             a = coarse;
         }
@@ -148,12 +149,13 @@ impl Amg {
     pub fn complexity(&self) -> f64 {
         let all: usize =
             self.levels.iter().map(|l| l.a.nnz()).sum::<usize>() + self.coarsest_matrix.nnz();
-        all as f64 / self.fine().nnz() as f64
+        let fine = self
+            .levels
+            .first()
+            .map_or(self.coarsest_matrix.nnz(), |l| l.a.nnz());
+        all as f64 / fine as f64
     }
 
-    fn fine(&self) -> &Csr {
-        self.levels.first().map_or(&self.coarsest_matrix, |l| &l.a)
-    }
 
     /// The interior slot of each fine row.
     pub fn order(&self) -> &[u32] {
@@ -167,7 +169,10 @@ impl Amg {
 
     /// y = M x (rows' numbering).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        self.fine().apply(x, y);
+        match self.levels.first() {
+            Some(l) => l.a.apply(x, y),
+            None => self.coarsest_matrix.apply(x, y),
+        }
     }
 
     /// z ≈ M⁻¹ r: one V-cycle from zero.
@@ -194,10 +199,15 @@ impl Amg {
 }
 
 /// One Gauss–Seidel sweep on A x = b, forward or backward.
-fn gauss_seidel(a: &Csr, inverse_diagonal: &[f64], b: &[f64], x: &mut [f64], backward: bool) {
+pub(crate) fn gauss_seidel(
+    a: &PaddedRows,
+    inverse_diagonal: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    backward: bool,
+) {
     let mut relax = |i: usize| {
-        let (c, v) = a.row(i);
-        let ax: f64 = c.iter().zip(v).map(|(&c, &v)| v * x[c as usize]).sum();
+        let ax = a.row_dot(i, x);
         x[i] += (b[i] - ax) * inverse_diagonal[i];
     };
     if backward {

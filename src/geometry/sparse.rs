@@ -1,7 +1,8 @@
 //! Compressed sparse rows of M = I − Λ_II and the few products on them that the iterative
 //! solves need: the matrix–vector product, the transpose and the sparse product (Gustavson
-//! 1978) that builds the multigrid's coarse systems. One implementation, shared by ILU(0)
-//! ([`super::ilu`]) and the multigrid ([`super::amg`]).
+//! 1978) that builds the multigrid's coarse systems, and the padded-row layout
+//! ([`PaddedRows`]) in which the multigrid's cycle runs them. One implementation, shared by
+//! ILU(0) ([`super::ilu`]) and the multigrid ([`super::amg`]).
 
 use super::weights::Weights;
 use rayon::prelude::*;
@@ -134,6 +135,117 @@ impl Csr {
                 sort_row(&mut col[start..], &mut val[start..]);
             },
         )
+    }
+}
+
+/// A matrix whose rows are padded to one width, for the products the multigrid repeats in
+/// every cycle (its sweeps, transfers and M x).
+///
+/// In compressed rows each row's inner loop ends after a different count, and the branch
+/// that ends it is mispredicted about once a row: on the 100k-point lpsp system (2 to 14
+/// entries a row, 7 on average) that, not the arithmetic, set the pace. Here the first
+/// `width` entries of every row sit in one fixed-size slot, a shorter row padded with zero
+/// values on its own last column (so the padding reads nothing the row does not), and the
+/// few longer rows keep their remaining entries in an overflow list. Each row's sum runs in
+/// the same order as over the compressed row, so every product is bit for bit the same.
+/// The width minimizes a cost model: a stored or overflowing entry costs 1 and a row that
+/// overflows, like every compressed row, [`MISPREDICT`] more (`pargcn bench --kernels`,
+/// row `padded_rows`, times the two layouts).
+#[derive(Debug, Clone, Default)]
+pub struct PaddedRows {
+    width: usize,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    /// Row i's entries beyond `width` are `overflow_col/val[overflow_ptr[i]..overflow_ptr[i + 1]]`.
+    overflow_ptr: Vec<usize>,
+    overflow_col: Vec<u32>,
+    overflow_val: Vec<f64>,
+    nnz: usize,
+}
+
+/// The cost of a row whose loop ends at an unforeseen count, in stored entries (about 15
+/// cycles of a mispredicted branch against 3 of a gathered multiply–add): [`PaddedRows`].
+pub const MISPREDICT: usize = 5;
+
+impl PaddedRows {
+    /// `a` laid out at the width of least modelled cost.
+    pub fn new(a: &Csr) -> PaddedRows {
+        let n = a.nrows();
+        let length = |i: usize| a.row_ptr[i + 1] - a.row_ptr[i];
+        let longest = (0..n).map(length).max().unwrap_or(0);
+        let mut rows_of_length = vec![0usize; longest + 1];
+        (0..n).for_each(|i| rows_of_length[length(i)] += 1);
+        let cost = |w: usize| -> usize {
+            let over: usize = (w + 1..=longest)
+                .map(|l| rows_of_length[l] * (l - w + MISPREDICT))
+                .sum();
+            n * w + over
+        };
+        let width = (1..=longest.max(1)).min_by_key(|&w| cost(w)).unwrap_or(1);
+        let mut out = PaddedRows {
+            width,
+            col: Vec::with_capacity(n * width),
+            val: Vec::with_capacity(n * width),
+            overflow_ptr: Vec::with_capacity(n + 1),
+            overflow_col: Vec::new(),
+            overflow_val: Vec::new(),
+            nnz: a.nnz(),
+        };
+        out.overflow_ptr.push(0);
+        for i in 0..n {
+            let (c, v) = a.row(i);
+            let kept = c.len().min(width);
+            out.col.extend_from_slice(&c[..kept]);
+            out.val.extend_from_slice(&v[..kept]);
+            let pad = c.last().copied().unwrap_or(0);
+            out.col.resize(out.col.len() + width - kept, pad);
+            out.val.resize(out.val.len() + width - kept, 0.0);
+            out.overflow_col.extend_from_slice(&c[kept..]);
+            out.overflow_val.extend_from_slice(&v[kept..]);
+            out.overflow_ptr.push(out.overflow_col.len());
+        }
+        out
+    }
+
+    /// The number of rows.
+    pub fn nrows(&self) -> usize {
+        self.overflow_ptr.len() - 1
+    }
+
+    /// Stored entries of the matrix it was laid out from (padding not counted).
+    pub fn nnz(&self) -> usize {
+        self.nnz
+    }
+
+    /// The width of every row's slot.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Σ_j a_ij x_j, summed in column order.
+    #[inline]
+    pub fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let width = self.width;
+        let slot = i * width..(i + 1) * width;
+        let mut sum: f64 = self.col[slot.clone()]
+            .iter()
+            .zip(&self.val[slot])
+            .map(|(&c, &v)| v * x[c as usize])
+            .sum();
+        let (lo, hi) = (self.overflow_ptr[i], self.overflow_ptr[i + 1]);
+        if lo != hi {
+            for (&c, &v) in self.overflow_col[lo..hi].iter().zip(&self.overflow_val[lo..hi]) {
+                sum += v * x[c as usize];
+            }
+        }
+        sum
+    }
+
+    /// y = A x.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for (i, yi) in y.iter_mut().enumerate() {
+            *yi = self.row_dot(i, x);
+        }
     }
 }
 
@@ -282,6 +394,41 @@ mod tests {
             col,
             val,
             ncols: cols,
+        }
+    }
+
+    /// The padded layout's products equal the compressed rows' bit for bit, whatever width
+    /// the cost model picks: rows of 0 to 20 entries, rectangular, values of both signs.
+    #[test]
+    fn padded_rows_multiply_bit_for_bit_as_compressed_rows_do() {
+        for (rows, cols, seed) in [(40, 30, 0), (60, 12, 3), (25, 80, 5)] {
+            let mut a = sample(rows, cols, seed);
+            // Vary the row lengths more than `sample` does: drop a prefix of some rows.
+            let mut row_ptr = vec![0];
+            let (mut col, mut val) = (Vec::new(), Vec::new());
+            for i in 0..a.nrows() {
+                let (c, v) = a.row(i);
+                let skip = (i * 5) % (c.len() + 1);
+                col.extend_from_slice(&c[skip..]);
+                val.extend(v[skip..].iter().map(|v| v * 0.37 + 1e-3 * i as f64));
+                row_ptr.push(col.len());
+            }
+            a = Csr { row_ptr, col, val, ncols: cols };
+            let p = PaddedRows::new(&a);
+            assert!(p.width() >= 1 && p.nnz() == a.nnz());
+            let x: Vec<f64> = (0..cols).map(|k| ((k * 13) % 7) as f64 - 2.9).collect();
+            let (mut y, mut z) = (vec![0.0; rows], vec![1.0; rows]);
+            a.apply(&x, &mut y);
+            p.apply(&x, &mut z);
+            // Bit for bit, but for the sign of an exact zero (an empty row's sum).
+            for i in 0..rows {
+                assert!(
+                    y[i].to_bits() == z[i].to_bits() || (y[i] == 0.0 && z[i] == 0.0),
+                    "row {i}: {} vs {}",
+                    y[i],
+                    z[i]
+                );
+            }
         }
     }
 
