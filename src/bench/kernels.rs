@@ -559,7 +559,9 @@ fn padded_rows(reps: usize) -> Result<Vec<KernelRow>, String> {
             .iter()
             .map(|&p| 1.0 / m.val[p])
             .collect();
-        let b: Vec<f64> = (0..n).map(|k| ((k * 37) % 101) as f64 / 50.0 - 1.0).collect();
+        let b: Vec<f64> = (0..n)
+            .map(|k| ((k * 37) % 101) as f64 / 50.0 - 1.0)
+            .collect();
         // The sweeps and products a V-cycle and BiCGSTAB run, ten times over.
         let run_padded = || {
             let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);

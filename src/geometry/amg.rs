@@ -156,7 +156,6 @@ impl Amg {
         all as f64 / fine as f64
     }
 
-
     /// The interior slot of each fine row.
     pub fn order(&self) -> &[u32] {
         &self.layout.order

@@ -43,14 +43,26 @@ impl Csr {
         for (new, &old) in order.iter().enumerate() {
             position[old as usize] = new as u32;
         }
+        // Each global index's column, so that a row's entries cost one scattered read each
+        // instead of two dependent ones (at 1M unknowns the rows' reads are most of the time).
+        let column: Vec<u32> = slot
+            .iter()
+            .map(|&s| {
+                if s == u32::MAX {
+                    u32::MAX
+                } else {
+                    position[s as usize]
+                }
+            })
+            .collect();
         build_rows(n, n, Vec::<(u32, f64)>::new, |entries, k, col, val| {
             entries.clear();
             entries.push((k as u32, 1.0));
             let (targets, values) = weights.row(order[k] as usize);
             for (&j, &w) in targets.iter().zip(values) {
-                let s = slot[j as usize];
-                if s != u32::MAX {
-                    entries.push((position[s as usize], -w));
+                let c = column[j as usize];
+                if c != u32::MAX {
+                    entries.push((c, -w));
                 }
             }
             entries.sort_unstable_by_key(|e| e.0);
@@ -182,10 +194,25 @@ impl PaddedRows {
             n * w + over
         };
         let width = (1..=longest.max(1)).min_by_key(|&w| cost(w)).unwrap_or(1);
+        // The slots fill in parallel (at 1M unknowns, a fifth of a second a matrix on one
+        // thread); the few overflowing rows are gathered after.
+        let mut col = vec![0u32; n * width];
+        let mut val = vec![0.0; n * width];
+        col.par_chunks_mut(width)
+            .zip(val.par_chunks_mut(width))
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, (col, val))| {
+                let (c, v) = a.row(i);
+                let kept = c.len().min(width);
+                col[..kept].copy_from_slice(&c[..kept]);
+                val[..kept].copy_from_slice(&v[..kept]);
+                col[kept..].fill(c.last().copied().unwrap_or(0));
+            });
         let mut out = PaddedRows {
             width,
-            col: Vec::with_capacity(n * width),
-            val: Vec::with_capacity(n * width),
+            col,
+            val,
             overflow_ptr: Vec::with_capacity(n + 1),
             overflow_col: Vec::new(),
             overflow_val: Vec::new(),
@@ -194,14 +221,10 @@ impl PaddedRows {
         out.overflow_ptr.push(0);
         for i in 0..n {
             let (c, v) = a.row(i);
-            let kept = c.len().min(width);
-            out.col.extend_from_slice(&c[..kept]);
-            out.val.extend_from_slice(&v[..kept]);
-            let pad = c.last().copied().unwrap_or(0);
-            out.col.resize(out.col.len() + width - kept, pad);
-            out.val.resize(out.val.len() + width - kept, 0.0);
-            out.overflow_col.extend_from_slice(&c[kept..]);
-            out.overflow_val.extend_from_slice(&v[kept..]);
+            if c.len() > width {
+                out.overflow_col.extend_from_slice(&c[width..]);
+                out.overflow_val.extend_from_slice(&v[width..]);
+            }
             out.overflow_ptr.push(out.overflow_col.len());
         }
         out
@@ -223,7 +246,7 @@ impl PaddedRows {
     }
 
     /// Σ_j a_ij x_j, summed in column order.
-    #[inline]
+    #[inline(always)]
     pub fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let width = self.width;
         let slot = i * width..(i + 1) * width;
@@ -234,7 +257,10 @@ impl PaddedRows {
             .sum();
         let (lo, hi) = (self.overflow_ptr[i], self.overflow_ptr[i + 1]);
         if lo != hi {
-            for (&c, &v) in self.overflow_col[lo..hi].iter().zip(&self.overflow_val[lo..hi]) {
+            for (&c, &v) in self.overflow_col[lo..hi]
+                .iter()
+                .zip(&self.overflow_val[lo..hi])
+            {
                 sum += v * x[c as usize];
             }
         }
@@ -413,7 +439,12 @@ mod tests {
                 val.extend(v[skip..].iter().map(|v| v * 0.37 + 1e-3 * i as f64));
                 row_ptr.push(col.len());
             }
-            a = Csr { row_ptr, col, val, ncols: cols };
+            a = Csr {
+                row_ptr,
+                col,
+                val,
+                ncols: cols,
+            };
             let p = PaddedRows::new(&a);
             assert!(p.width() >= 1 && p.nnz() == a.nnz());
             let x: Vec<f64> = (0..cols).map(|k| ((k * 13) % 7) as f64 - 2.9).collect();
