@@ -111,6 +111,16 @@ impl Weights {
 
     /// Assembles rows computed independently (`rows[k]` = (targets, values, fell back)).
     pub fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>, bool)>) -> Weights {
+        use rayon::prelude::*;
+        let repeats = |t: &[u32]| (1..t.len()).any(|k| t[..k].contains(&t[k]));
+        // At 1M rows the check and the freeing of the rows took most of the assembly's
+        // 170 ms on one thread: both run on all cores, the copy alone stays serial.
+        let large = rows.len() >= super::PARALLEL_ROWS;
+        let any_repeat = if large {
+            rows.par_iter().any(|r| repeats(&r.0))
+        } else {
+            rows.iter().any(|r| repeats(&r.0))
+        };
         let nnz = rows.iter().map(|r| r.0.len()).sum();
         let mut w = Weights {
             offsets: Vec::with_capacity(rows.len() + 1),
@@ -119,20 +129,29 @@ impl Weights {
             fallbacks: 0,
         };
         w.offsets.push(0);
-        for (t, v, fell_back) in rows {
-            // A target twice in one row would be two entries at one position of the sparse
-            // matrix; no rule here produces that, but the solve must never see it: merge.
-            let start = w.targets.len();
-            for (k, (&j, &x)) in t.iter().zip(&v).enumerate() {
-                if !t[..k].contains(&j) {
-                    w.targets.push(j);
-                    w.values.push(x);
-                } else if let Some(p) = w.targets[start..].iter().position(|&seen| seen == j) {
-                    w.values[start + p] += x;
+        for (t, v, fell_back) in &rows {
+            if any_repeat {
+                // A target twice in one row would be two entries at one position of the
+                // sparse matrix; no rule here produces that, but the solve must never see
+                // it: merge.
+                let start = w.targets.len();
+                for (k, (&j, &x)) in t.iter().zip(v).enumerate() {
+                    if !t[..k].contains(&j) {
+                        w.targets.push(j);
+                        w.values.push(x);
+                    } else if let Some(p) = w.targets[start..].iter().position(|&seen| seen == j) {
+                        w.values[start + p] += x;
+                    }
                 }
+            } else {
+                w.targets.extend_from_slice(t);
+                w.values.extend_from_slice(v);
             }
             w.offsets.push(w.targets.len());
-            w.fallbacks += fell_back as usize;
+            w.fallbacks += *fell_back as usize;
+        }
+        if large {
+            rows.into_par_iter().for_each(drop);
         }
         w
     }
@@ -260,4 +279,37 @@ pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn normalize(v: &mut [f64]) {
     let s: f64 = v.iter().sum();
     v.iter_mut().for_each(|x| *x /= s);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A target twice in a row is one entry with the summed weight, on the serial and the
+    /// parallel path alike, and rows without one are laid end to end unchanged.
+    #[test]
+    fn assembled_rows_merge_a_repeated_target() {
+        for n in [3, 3 * super::super::PARALLEL_ROWS] {
+            let row = |k: usize| -> (Vec<u32>, Vec<f64>, bool) {
+                let k32 = k as u32;
+                (
+                    vec![k32 + 1, k32 + 2],
+                    vec![0.75, 0.25],
+                    k.is_multiple_of(3),
+                )
+            };
+            let mut rows: Vec<_> = (0..n).map(row).collect();
+            let clean = Weights::from_rows(rows.clone());
+            assert_eq!(clean.offsets.len(), n + 1);
+            assert_eq!(clean.targets.len(), 2 * n);
+            assert_eq!(clean.fallbacks, n.div_ceil(3));
+            for k in 0..n {
+                assert_eq!(clean.row(k), (&rows[k].0[..], &rows[k].1[..]));
+            }
+            rows[n - 1] = (vec![7, 9, 7], vec![0.25, 0.5, 0.25], false);
+            let merged = Weights::from_rows(rows.clone());
+            assert_eq!(merged.row(n - 1), (&[7u32, 9][..], &[0.5, 0.5][..]));
+            assert_eq!(merged.row(0), clean.row(0));
+        }
+    }
 }
