@@ -154,15 +154,17 @@ impl Csr {
 /// every cycle (its sweeps, transfers and M x).
 ///
 /// In compressed rows each row's inner loop ends after a different count, and the branch
-/// that ends it is mispredicted about once a row: on the 100k-point lpsp system (2 to 14
-/// entries a row, 7 on average) that, not the arithmetic, set the pace. Here the first
-/// `width` entries of every row sit in one fixed-size slot, a shorter row padded with zero
-/// values on its own last column (so the padding reads nothing the row does not), and the
-/// few longer rows keep their remaining entries in an overflow list. Each row's sum runs in
-/// the same order as over the compressed row, so every product is bit for bit the same.
+/// that ends it is mispredicted about once a row (perf, on the 100k-point lpsp system's 2 to
+/// 14 entries a row). Here the first `width` entries of every row sit in one fixed-size
+/// slot, a shorter row padded with zero values on its own last column (so the padding reads
+/// nothing the row does not), and the few longer rows keep their remaining entries in an
+/// overflow list. Each row's sum runs in the same order as over the compressed row, so every
+/// product is bit for bit the same.
 /// The width minimizes a cost model: a stored or overflowing entry costs 1 and a row that
-/// overflows, like every compressed row, [`MISPREDICT`] more (`pargcn bench --kernels`,
-/// row `padded_rows`, times the two layouts).
+/// overflows, like every compressed row, [`MISPREDICT`] more. `pargcn bench --kernels`
+/// (row `geometry/sparse.rs`: ten sweeps and M x on the lpsp systems, padded to 8) times the
+/// two layouts: 1.18–1.49× faster at 20k unknowns and 1.14–1.22× at 100k over seven runs
+/// on 2026-12-19 (one at 100k 0.95×).
 #[derive(Debug, Clone, Default)]
 pub struct PaddedRows {
     width: usize,
