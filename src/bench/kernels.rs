@@ -543,14 +543,7 @@ fn padded_rows(reps: usize) -> Result<Vec<KernelRow>, String> {
     let mut rows = Vec::new();
     for interior in [20_000, 100_000] {
         let (cloud, weights) = lpsp_system(interior)?;
-        let slot: Vec<u32> = cloud
-            .roles
-            .iter()
-            .map(|r| match r {
-                crate::geometry::Role::Interior(k) => *k,
-                crate::geometry::Role::Boundary(_) => u32::MAX,
-            })
-            .collect();
+        let slot = cloud.interior_slots();
         let n = cloud.interior.len();
         let m = Csr::from_weights(&weights, &slot, &breadth_first_order(&weights, &slot, n));
         let padded = PaddedRows::new(&m);

@@ -83,6 +83,18 @@ pub struct Cloud {
 }
 
 impl Cloud {
+    /// Each global index's interior slot, `u32::MAX` for boundary points: the numbering of
+    /// the unknowns that the solves' matrices use.
+    pub fn interior_slots(&self) -> Vec<u32> {
+        self.roles
+            .iter()
+            .map(|r| match r {
+                Role::Interior(k) => *k,
+                Role::Boundary(_) => u32::MAX,
+            })
+            .collect()
+    }
+
     /// Validates the caller's input and normalizes it to the unit cube.
     ///
     /// `points` in the caller's coordinates, `indices[k]` the point whose parameter is

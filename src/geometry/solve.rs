@@ -223,14 +223,7 @@ impl ParameterSystem {
     /// The system's pattern for weights with `pattern`'s offsets and targets.
     pub fn new(cloud: &Cloud, pattern: &Weights) -> ParameterSystem {
         let n = cloud.interior.len();
-        let slot: Vec<u32> = cloud
-            .roles
-            .iter()
-            .map(|r| match r {
-                Role::Interior(k) => *k,
-                Role::Boundary(_) => u32::MAX,
-            })
-            .collect();
+        let slot = cloud.interior_slots();
         let boundary_position: Vec<u32> = cloud
             .roles
             .iter()
