@@ -7,6 +7,13 @@
 //! time of `parameterize_with` called directly, the server's latency with one client (p50,
 //! p99; overhead = p50 / library − 1), the pipeline time the server reports for itself, a bare
 //! HTTP round trip for scale, and the throughput with as many clients as workers.
+//!
+//! The throughput has its ceiling beside it: as many threads as clients calling the library
+//! at once, with no server between. On this project's 2-vCPU machines two such threads run
+//! each call about 1.5 times slower than one thread alone (two single-threaded processes
+//! slow down alike, so the cores share their execution units), which makes twice the
+//! single-call rate an ideal no server can reach there. The server's cost under load is its
+//! throughput against that ceiling.
 
 use crate::model::Models;
 use crate::pipeline::{Request, parameterize_with};
@@ -30,6 +37,9 @@ pub struct LoadRow {
     pub overhead: f64,
     /// Requests per second with `clients` clients.
     pub throughput: f64,
+    /// Requests per second of `clients` threads calling the library at once: the ceiling of
+    /// `throughput` on this machine.
+    pub library_throughput: f64,
     pub clients: usize,
 }
 
@@ -154,6 +164,24 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect();
+        let clients = workers;
+        let library_throughput = {
+            let t = Instant::now();
+            let done: usize = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..clients)
+                    .map(|_| {
+                        let (request, models) = (&request, &models);
+                        s.spawn(move || {
+                            (0..requests.div_ceil(clients))
+                                .filter(|_| parameterize_with(request, models).is_ok())
+                                .count()
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap_or(0)).sum()
+            });
+            done as f64 / t.elapsed().as_secs_f64()
+        };
         let client = Client::new(&addr);
         for _ in 0..5 {
             client.post(&body)?;
@@ -171,7 +199,6 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                 serde_json::from_slice(&answer).map_err(|e| e.to_string())?;
             pipeline.push(answer["timings_ms"]["total"].as_f64().unwrap_or(f64::NAN));
         }
-        let clients = workers;
         let t = Instant::now();
         let done: usize = std::thread::scope(|s| {
             let handles: Vec<_> = (0..clients)
@@ -199,6 +226,7 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
             p99_ms: quantile(latencies, 0.99),
             overhead: p50 / library_ms - 1.0,
             throughput,
+            library_throughput,
             clients,
         });
     }
@@ -213,7 +241,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         case.display()
     );
     println!(
-        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>8} {:>13}",
+        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>14} {:>8} {:>13}",
         "method",
         "library ms",
         "server pipe ms",
@@ -221,12 +249,13 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         "p99 ms",
         "overhead",
         "requests/s",
+        "library req/s",
         "clients",
         "HTTP rtt ms"
     );
     for r in rows {
         println!(
-            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>8} {:>13.3}",
+            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>14.1} {:>8} {:>13.3}",
             r.method,
             r.library_ms,
             r.server_pipeline_ms,
@@ -234,6 +263,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
             r.p99_ms,
             100.0 * r.overhead,
             r.throughput,
+            r.library_throughput,
             r.clients,
             r.round_trip_ms
         );

@@ -143,19 +143,32 @@ impl Drop for Job {
 /// Runs `f` (network work on `edges` edges) on the threads that suit it. A large job, or one
 /// with the process to itself (at most one [`Job`], its own), uses the whole current pool:
 /// `pargcn bench --kernels` measured the frozen forward 1.2× faster on two threads than on one
-/// at 8k edges, 1.7× at 82k. A small job beside another runs on a one-thread pool: two
+/// at 8k edges, 1.7× at 82k. A small job beside another keeps to one thread: two
 /// requests on two cores then each keep a core instead of splitting every small op across
 /// both, and the server's throughput is that of one thread per worker. Against the older rule
 /// (one thread for every job under the edge limit), `pargcn bench --server` on the ship hull,
 /// five interleaved rounds, medians: library 31.3 → 21.6 ms, p50 33.6 → 25.7 ms, p99 45.7 →
 /// 37.9 ms, 40 requests/s with two clients either way (41.6 before, 40.2 after, within noise).
 ///
-/// Each such caller (a server worker, say) checks out a pool of its own from a free list, so
-/// that small requests run side by side instead of queueing on one thread; the list grows to
-/// the largest number of concurrent callers and no further.
+/// A caller that is itself a rayon worker (the server's work pool, whose workers each run
+/// one request) stays on its own pool: the pool's other threads are busy with the jobs beside
+/// it and take a share of this one's splits only while they wait on their own. Sending the
+/// work to a one-thread pool instead left the calling worker waiting in rayon's cross-pool
+/// latch, which looks for work and yields before it sleeps, and on two cores that took CPU
+/// from the job next to it. The ship hull's `pargcn` with two clients, three interleaved
+/// rounds: 41.9–48.4 → 52.4–56.3 requests/s against a `pargcn serve` process, 44.4–48.5 →
+/// 48.1–55.1 in `pargcn bench --server`, whose ceiling (two threads calling the library at
+/// once) read 53.9–57.9.
+///
+/// Any other caller checks out a one-thread pool of its own from a free list, so that small
+/// requests run side by side instead of queueing on one thread; the list grows to the
+/// largest number of concurrent callers and no further.
 pub fn on_network_threads<T: Send>(edges: usize, f: impl FnOnce() -> T + Send) -> T {
     static FREE: std::sync::Mutex<Vec<rayon::ThreadPool>> = std::sync::Mutex::new(Vec::new());
     if edges > SINGLE_THREAD_EDGES || RUNNING.load(std::sync::atomic::Ordering::Acquire) <= 1 {
+        return f();
+    }
+    if rayon::current_thread_index().is_some() {
         return f();
     }
     let pool = FREE
