@@ -428,9 +428,10 @@ fn the_soak_and_load_benches_run_and_see_no_unexpected_answer() {
     let rows: serde_json::Value = serde_json::from_slice(&load.stdout).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), 2, "{rows}");
     for row in rows.as_array().unwrap() {
-        // The ceiling beside the server's throughput: the library called from as many threads.
-        let ceiling = row["library_throughput"].as_f64().unwrap();
-        assert!(ceiling.is_finite() && ceiling > 0.0, "{row}");
+        for key in ["throughput", "saturated_throughput", "library_throughput"] {
+            let rate = row[key].as_f64().unwrap();
+            assert!(rate.is_finite() && rate > 0.0, "{key}: {row}");
+        }
     }
 }
 

@@ -6,7 +6,8 @@
 //! are threads holding one keep-alive connection each (ureq). For each method: the library's median
 //! time of `parameterize_with` called directly, the server's latency with one client (p50,
 //! p99; overhead = p50 / library − 1), the pipeline time the server reports for itself, a bare
-//! HTTP round trip for scale, and the throughput with as many clients as workers.
+//! HTTP round trip for scale, and the throughput with as many clients as workers and with
+//! twice as many (saturation).
 //!
 //! The throughput has its ceiling beside it: as many threads as clients calling the library
 //! at once, with no server between. On this project's 2-vCPU machines two such threads run
@@ -37,6 +38,10 @@ pub struct LoadRow {
     pub overhead: f64,
     /// Requests per second with `clients` clients.
     pub throughput: f64,
+    /// Requests per second with 2·`clients` clients: at saturation, a request waiting for
+    /// every worker, so that none sits idle while its client reads the answer and sends the
+    /// next.
+    pub saturated_throughput: f64,
     /// Requests per second of `clients` threads calling the library at once: the ceiling of
     /// `throughput` on this machine.
     pub library_throughput: f64,
@@ -165,23 +170,9 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
             })
             .collect();
         let clients = workers;
-        let library_throughput = {
-            let t = Instant::now();
-            let done: usize = std::thread::scope(|s| {
-                let handles: Vec<_> = (0..clients)
-                    .map(|_| {
-                        let (request, models) = (&request, &models);
-                        s.spawn(move || {
-                            (0..requests.div_ceil(clients))
-                                .filter(|_| parameterize_with(request, models).is_ok())
-                                .count()
-                        })
-                    })
-                    .collect();
-                handles.into_iter().map(|h| h.join().unwrap_or(0)).sum()
-            });
-            done as f64 / t.elapsed().as_secs_f64()
-        };
+        let library_throughput = rate(clients, requests, |_| {
+            parameterize_with(&request, &models).is_ok()
+        });
         let client = Client::new(&addr);
         for _ in 0..5 {
             client.post(&body)?;
@@ -199,22 +190,14 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
                 serde_json::from_slice(&answer).map_err(|e| e.to_string())?;
             pipeline.push(answer["timings_ms"]["total"].as_f64().unwrap_or(f64::NAN));
         }
-        let t = Instant::now();
-        let done: usize = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..clients)
-                .map(|_| {
-                    let (addr, body) = (&addr, &body);
-                    s.spawn(move || {
-                        let client = Client::new(addr);
-                        (0..requests.div_ceil(clients))
-                            .filter(|_| client.post(body).is_ok_and(|(s, _)| s == 200))
-                            .count()
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().unwrap_or(0)).sum()
-        });
-        let throughput = done as f64 / t.elapsed().as_secs_f64();
+        let served = |clients: usize| {
+            let pool: Vec<Client> = (0..clients).map(|_| Client::new(&addr)).collect();
+            rate(clients, requests, |c| {
+                pool[c].post(&body).is_ok_and(|(s, _)| s == 200)
+            })
+        };
+        let throughput = served(clients);
+        let saturated_throughput = served(2 * clients);
         let library_ms = quantile(library, 0.5);
         let p50 = quantile(latencies.clone(), 0.5);
         rows.push(LoadRow {
@@ -226,12 +209,29 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
             p99_ms: quantile(latencies, 0.99),
             overhead: p50 / library_ms - 1.0,
             throughput,
+            saturated_throughput,
             library_throughput,
             clients,
         });
     }
     runtime.shutdown_timeout(Duration::from_secs(1));
     Ok(rows)
+}
+
+/// Requests per second of `threads` threads making `requests` calls between them, thread
+/// `c` calling `call(c)` (true: answered).
+fn rate(threads: usize, requests: usize, call: impl Fn(usize) -> bool + Sync) -> f64 {
+    let t = Instant::now();
+    let done: usize = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|c| {
+                let call = &call;
+                s.spawn(move || (0..requests.div_ceil(threads)).filter(|_| call(c)).count())
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or(0)).sum()
+    });
+    done as f64 / t.elapsed().as_secs_f64()
 }
 
 /// Prints the load table.
@@ -241,7 +241,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         case.display()
     );
     println!(
-        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>14} {:>8} {:>13}",
+        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>12} {:>14} {:>8} {:>13}",
         "method",
         "library ms",
         "server pipe ms",
@@ -249,13 +249,14 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         "p99 ms",
         "overhead",
         "requests/s",
+        "saturated",
         "library req/s",
         "clients",
         "HTTP rtt ms"
     );
     for r in rows {
         println!(
-            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>14.1} {:>8} {:>13.3}",
+            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>12.1} {:>14.1} {:>8} {:>13.3}",
             r.method,
             r.library_ms,
             r.server_pipeline_ms,
@@ -263,6 +264,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
             r.p99_ms,
             100.0 * r.overhead,
             r.throughput,
+            r.saturated_throughput,
             r.library_throughput,
             r.clients,
             r.round_trip_ms
