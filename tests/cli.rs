@@ -290,6 +290,7 @@ fn bench_prints_its_table() {
     for code in [
         "model/line_graph_ops.rs",
         "model/inference.rs",
+        "model/frozen.rs",
         "main.rs",
         "geometry/postprocess.rs",
         "fit/projection.rs",
@@ -310,7 +311,13 @@ fn bench_prints_its_table() {
         if let Some(d) = row["difference"].as_f64() {
             let exact =
                 row["code"] == "model/line_graph_ops.rs" || row["code"] == "geometry/sparse.rs";
-            assert!(if exact { d == 0.0 } else { d < 1e-9 }, "{row}");
+            // The output layer's two summation orders: f32 rounding of 64 terms near 1.
+            let bound = if row["code"] == "model/frozen.rs" {
+                1e-4
+            } else {
+                1e-9
+            };
+            assert!(if exact { d == 0.0 } else { d < bound }, "{row}");
         }
     }
 }

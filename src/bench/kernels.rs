@@ -4,6 +4,8 @@
 //!
 //! - the SIMD line-graph kernels of `model/line_graph_ops.rs` against their one-lane loop;
 //! - the network on both cores when it runs alone (`model/inference.rs`) against one thread;
+//! - the frozen forward's output layer in partial sums (`model/frozen.rs`) against one
+//!   running sum;
 //! - faer on one thread (`main.rs`) against two, on the sparse LU;
 //! - post-processing's reuse of the first ordering (`geometry/postprocess.rs`) against a
 //!   fresh one, below and above the limit, and of the first multigrid's layout against a
@@ -27,9 +29,7 @@
 //! faer's until faer's won, and replaced it.)
 
 use super::median;
-use super::network::{
-    Threads, burn_forward_ms, forward_backward_ms, frozen_ms, network_cloud, untrained,
-};
+use super::network::network_cloud;
 use crate::fit::ppform::Evaluator;
 use crate::fit::projection::{PARALLEL_POINTS, project_free};
 use crate::fit::{FitSpec, fit};
@@ -38,12 +38,11 @@ use crate::geometry::{
     ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve::Reuse,
     solve_params_with_ordering,
 };
-use crate::model::line_graph::incidence;
-use crate::model::line_graph_ops::LineGraphMap;
-use crate::model::{LineGraph, PargcnConfig};
 use crate::synth::{CloudSpec, bezier_cloud};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
+
+mod model;
 
 /// One claim: the chosen way and its alternative on one case, median ms of each.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -110,8 +109,9 @@ fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = 
 
 /// Runs every comparison with `reps` repetitions at the small sizes (fewer at the large).
 pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
-    let mut rows = line_graph_kernels(reps)?;
-    rows.extend(network_threads(reps)?);
+    let mut rows = model::line_graph_kernels(reps)?;
+    rows.extend(model::network_threads(reps)?);
+    rows.extend(model::output_layer(reps)?);
     rows.extend(faer_threads(reps)?);
     rows.extend(ordering_reuse(reps)?);
     rows.extend(layout_reuse(reps)?);
@@ -123,93 +123,6 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(padded_rows(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);
-    Ok(rows)
-}
-
-fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> {
-    const WIDTH: usize = 64;
-    #[cfg(target_arch = "x86_64")]
-    let simd = if pulp::x86::V3::try_new().is_some() {
-        "SIMD (AVX2)"
-    } else {
-        "SIMD (SSE2)"
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let simd = "SIMD";
-    let mut rows = Vec::new();
-    for interior in [200, 2_000] {
-        let (cloud, graph, _) = network_cloud(interior)?;
-        let edges = LineGraph::edges_of(&cloud, &graph);
-        let (incidence, _) = incidence(cloud.len(), &edges);
-        let reps = reps_at(interior, reps);
-        for map in [
-            LineGraphMap::Scatter,
-            LineGraphMap::Gather,
-            LineGraphMap::PointLaplacian,
-        ] {
-            let x: Vec<f32> = (0..map.input_rows(&incidence) * WIDTH)
-                .map(|i| ((i * 7919) % 251) as f32 / 251.0 - 0.5)
-                .collect();
-            // Both on one thread: the kernels alone, not the threading.
-            let ((chosen_ms, ours), (alternative_ms, theirs)) = paired(
-                reps,
-                || Threads::One.run(0, || incidence.apply(map, &x, WIDTH, false)),
-                || incidence.apply_scalar(map, &x, WIDTH, false),
-            );
-            rows.push(KernelRow {
-                code: "model/line_graph_ops.rs".into(),
-                case: format!("{map:?}, {} edges × {WIDTH}, one thread", incidence.edges()),
-                chosen: simd.into(),
-                chosen_ms,
-                alternative: "one lane".into(),
-                alternative_ms,
-                difference: Some(max_difference(
-                    ours.iter().map(|&v| f64::from(v)),
-                    theirs.iter().map(|&v| f64::from(v)),
-                )),
-            });
-        }
-    }
-    Ok(rows)
-}
-
-fn network_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
-    let config = PargcnConfig::new();
-    let mut rows = Vec::new();
-    for interior in [200, 2_000] {
-        let (cloud, graph, radius) = network_cloud(interior)?;
-        let checkpoint = untrained(&config, radius);
-        let reps = reps_at(interior, reps);
-        let edges = graph.edge_count();
-        // Three alternating rounds, each a median of its own: each timing function sets
-        // up its case once, so the alternation is by round rather than by run.
-        let per_round = reps.div_ceil(3);
-        let row = |what: &str, ms: &dyn Fn(Threads, usize) -> f64| {
-            let (mut both, mut one) = (Vec::new(), Vec::new());
-            for _ in 0..3 {
-                both.push(ms(Threads::Global, per_round));
-                one.push(ms(Threads::One, per_round));
-            }
-            KernelRow {
-                code: "model/inference.rs".into(),
-                case: format!("{what}, {edges} edges"),
-                chosen: "both cores".into(),
-                chosen_ms: median(both),
-                alternative: "one thread".into(),
-                alternative_ms: median(one),
-                difference: None,
-            }
-        };
-        rows.push(row("frozen forward", &|t, reps| {
-            frozen_ms(&cloud, &graph, &checkpoint, reps, t)
-        }));
-        rows.push(row("burn forward", &|t, reps| {
-            burn_forward_ms(&cloud, &graph, &checkpoint, reps, t)
-        }));
-        rows.push(row("forward + backward", &|t, reps| {
-            forward_backward_ms(&cloud, &graph, &config, reps, t)
-        }));
-    }
     Ok(rows)
 }
 

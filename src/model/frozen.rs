@@ -168,11 +168,7 @@ impl Frozen {
             .zip(z.par_chunks(BLOCK * hidden))
             .for_each(|(out, z)| {
                 for (y, row) in out.iter_mut().zip(z.chunks(hidden)) {
-                    let mut acc = self.mlp_out_bias;
-                    for ((&zj, &bj), &wj) in row.iter().zip(&self.mlp_in_bias).zip(&self.mlp_out) {
-                        acc += (zj + bj).max(0.0) * wj;
-                    }
-                    *y = acc;
+                    *y = self.mlp_out_bias + relu_dot(row, &self.mlp_in_bias, &self.mlp_out);
                 }
             });
         Some(logits)
@@ -271,6 +267,38 @@ impl Conv {
         }
     }
 }
+
+/// Σ_j max(z_j + b_j, 0)·w_j, the output layer of one edge, summed in [`LANES`] interleaved
+/// partial sums so that it vectorizes: one running sum was a chain of dependent adds, 64 a
+/// row, at the adder's latency. `pargcn bench --kernels` (`model/frozen.rs`) times the two:
+/// on the ship hull's 15.6k edges, one thread, 0.42 against 1.61 ms (one run), of a
+/// `pargcn` request of about 20.
+pub(crate) fn relu_dot(z: &[f32], b: &[f32], w: &[f32]) -> f32 {
+    let mut lanes = [0f32; LANES];
+    let (z8, b8, w8) = (
+        z.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+        w.chunks_exact(LANES),
+    );
+    let mut tail = 0.0;
+    for ((&zj, &bj), &wj) in z8
+        .remainder()
+        .iter()
+        .zip(b8.remainder())
+        .zip(w8.remainder())
+    {
+        tail += (zj + bj).max(0.0) * wj;
+    }
+    for ((z, b), w) in z8.zip(b8).zip(w8) {
+        for l in 0..LANES {
+            lanes[l] += (z[l] + b[l]).max(0.0) * w[l];
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
+/// The partial sums of [`relu_dot`]: one AVX2 register of f32.
+const LANES: usize = 8;
 
 /// out (rows × n) = or += a (rows × k) · b (k × n), all row-major, on this thread.
 fn product(out: &mut [f32], accum: Accum, a: &[f32], b: &[f32], k: usize, n: usize) {
