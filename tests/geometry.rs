@@ -342,6 +342,21 @@ fn the_multigrid_solve_agrees_with_the_lu_on_lpsp_and_post_processing_systems() 
         .solve(&cloud, &post, Solver::Amg, Some(&guess))
         .unwrap();
     assert!(max_param_error(&post_lu, &post_amg) < 1e-10);
+    // Post-processing itself stops at its own, looser tolerance: within it, and near the LU's
+    // answer; a tolerance far looser still is honoured (the iteration stops early).
+    use pargcn::geometry::postprocess::{POSTPROCESS_TOLERANCE, postprocess};
+    for tolerance in [POSTPROCESS_TOLERANCE, 1e-4] {
+        let loose = ParameterSystem::new(&cloud, &post).with_tolerance(tolerance);
+        let x = loose
+            .solve(&cloud, &post, Solver::Amg, Some(&guess))
+            .unwrap();
+        let res = relative_residual(&loose, &cloud, &post, &x);
+        assert!(res <= tolerance && res > 1e-13, "{tolerance:e}: {res:e}");
+    }
+    let mut params = first.clone();
+    postprocess(&cloud, &mut params, Solver::Auto, None).unwrap();
+    let interior: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
+    assert!(max_param_error(&post_lu, &interior) < 1e-7);
 }
 
 #[test]

@@ -58,6 +58,18 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights
 /// The most unknowns for which post-processing reuses the first system's ordering.
 pub const REUSE_ORDERING_LIMIT: usize = 1_000;
 
+/// The relative residual at which the post-processing solve stops when it iterates (from
+/// 12k unknowns; below, an LU solves it to rounding). Its answer feeds only the fit, unlike
+/// the first solve's, which must stay at [`super::solve::BICGSTAB_TOLERANCE`]: the first
+/// parameters are triangulated, where points a few 1e-11 apart can change a ring. On the
+/// bench's clouds, against 1e-13:
+///
+/// | interior points | BiCGSTAB iterations (u, v) | largest parameter change | fit MSE |
+/// |---|---|---|---|
+/// | 100k (3e-3 apart) | 15, 15 → 11, 10 | 5.5e-9 (median 2.6e-10) | 2.8255652e-6 → 2.8255651e-6 |
+/// | 1M (1e-3 apart) | 18, 20 → 12, 13 | 5.4e-8 (median 7.6e-10) | 2.7124531e-6 → 2.7124529e-6 |
+pub const POSTPROCESS_TOLERANCE: f64 = 1e-10;
+
 /// Post-processes `params` (all m points) in place; returns the weights used.
 ///
 /// `reuse`, from the first solve, spares the second one work (the two graphs triangulate the
@@ -77,7 +89,9 @@ pub fn postprocess(
     if cloud.interior.len() > REUSE_ORDERING_LIMIT {
         reuse.ordering = None;
     }
-    let system = ParameterSystem::new(cloud, &weights).with_reuse(reuse);
+    let system = ParameterSystem::new(cloud, &weights)
+        .with_reuse(reuse)
+        .with_tolerance(POSTPROCESS_TOLERANCE);
     let guess: Vec<[f64; 2]> = cloud.interior.iter().map(|&i| params[i as usize]).collect();
     let interior = system.solve(cloud, &weights, solver, Some(&guess))?;
     for (k, &i) in cloud.interior.iter().enumerate() {

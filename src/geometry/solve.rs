@@ -154,6 +154,9 @@ pub struct ParameterSystem {
     layout_in: Option<Arc<Layout>>,
     /// ... and the one this system's multigrid solve made.
     layout_out: OnceLock<Arc<Layout>>,
+    /// The relative residual at which its Krylov solves stop ([`BICGSTAB_TOLERANCE`] unless
+    /// [`ParameterSystem::with_tolerance`] says otherwise).
+    tolerance: f64,
 }
 
 /// What a solve lends the next one on the same points (post-processing after the first
@@ -248,7 +251,15 @@ impl ParameterSystem {
             ordering: None,
             layout_in: None,
             layout_out: OnceLock::new(),
+            tolerance: BICGSTAB_TOLERANCE,
         }
+    }
+
+    /// This system, its Krylov solves stopping at the relative residual `tolerance` (the
+    /// factorizations solve to rounding whatever it is).
+    pub fn with_tolerance(mut self, tolerance: f64) -> ParameterSystem {
+        self.tolerance = tolerance;
+        self
     }
 
     /// M's compressed columns for weights with this system's pattern, built once.
@@ -514,7 +525,7 @@ impl ParameterSystem {
                 &|r, z| z.copy_from_slice(r),
                 &rhs,
                 x0,
-                BICGSTAB_TOLERANCE,
+                self.tolerance,
                 20 * n.max(50),
             )
         })
@@ -560,7 +571,7 @@ impl ParameterSystem {
                 &|r: &[f64], z: &mut [f64]| pre.precondition(r, z),
                 &to_order(pre.order(), &rhs),
                 to_order(pre.order(), &x0),
-                BICGSTAB_TOLERANCE,
+                self.tolerance,
                 max_iterations,
             )
             .map(|x| from_order(pre.order(), &x))
