@@ -10,11 +10,11 @@
 //! twice as many (saturation).
 //!
 //! The throughput has its ceiling beside it: as many threads as clients calling the library
-//! at once, with no server between. On this project's 2-vCPU machines two such threads run
-//! each call about 1.5 times slower than one thread alone (two single-threaded processes
-//! slow down alike, so the cores share their execution units), which makes twice the
-//! single-call rate an ideal no server can reach there. The server's cost under load is its
-//! throughput against that ceiling.
+//! at once, with no server between. On this project's 2-vCPU machines two single-threaded
+//! processes slow each other down (the ship hull's lpsp call, median of 1,000: 1.99 ms
+//! alone, 2.96 with a second process beside it; `pargcn` 21.4 → 22–30 ms), which makes
+//! twice the single-call rate an ideal that no server reaches there. The server's cost under
+//! load is its throughput against that ceiling.
 
 use crate::model::Models;
 use crate::pipeline::{Request, parameterize_with};
