@@ -165,10 +165,10 @@ impl Drop for Job {
 /// largest number of concurrent callers and no further.
 pub fn on_network_threads<T: Send>(edges: usize, f: impl FnOnce() -> T + Send) -> T {
     static FREE: std::sync::Mutex<Vec<rayon::ThreadPool>> = std::sync::Mutex::new(Vec::new());
-    if edges > SINGLE_THREAD_EDGES || RUNNING.load(std::sync::atomic::Ordering::Acquire) <= 1 {
-        return f();
-    }
-    if rayon::current_thread_index().is_some() {
+    if edges > SINGLE_THREAD_EDGES
+        || RUNNING.load(std::sync::atomic::Ordering::Acquire) <= 1
+        || rayon::current_thread_index().is_some()
+    {
         return f();
     }
     let pool = FREE
