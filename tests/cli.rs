@@ -295,7 +295,7 @@ fn bench_prints_its_table() {
         "geometry/postprocess.rs",
         "fit/projection.rs",
         "fit/ppform.rs",
-        "geometry/radius_graph.rs",
+        "geometry/cloud.rs",
         "geometry/delaunay.rs",
         "geometry/solve.rs",
         "geometry/sparse.rs",

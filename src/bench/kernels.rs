@@ -12,8 +12,8 @@
 //!   fresh aggregation;
 //! - projection in parallel from `PARALLEL_POINTS` on (`fit/projection.rs`), and on the
 //!   surface's ppform (`fit/ppform.rs`, conversion included) against its B-form;
-//! - the radius graph's queries in Z-order from `SPATIAL_ORDER_ROWS` interior points
-//!   (`geometry/radius_graph.rs`) against the input order, at 300k;
+//! - the interior slots in Z-order from `SPATIAL_SLOTS` interior points (`geometry/cloud.rs`)
+//!   against the input order: the radius graph and the lpsp weights at 300k;
 //! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
 //!   the plain wrap, on stars of 27 and 78 points;
 //! - the dense LU against the M-matrix LU (`geometry/solve.rs`, `AUTO_DENSE`) on the radius
@@ -35,7 +35,7 @@ use crate::fit::projection::{PARALLEL_POINTS, project_free};
 use crate::fit::{FitSpec, fit};
 use crate::geometry::postprocess::{REUSE_ORDERING_LIMIT, postprocess_weights};
 use crate::geometry::{
-    ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve::Reuse,
+    Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, solve::Reuse,
     solve_params_with_ordering,
 };
 use crate::synth::{CloudSpec, bezier_cloud};
@@ -117,7 +117,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(layout_reuse(reps)?);
     rows.extend(parallel_projection(reps)?);
     rows.extend(ppform_projection(reps)?);
-    rows.extend(spatial_queries(reps)?);
+    rows.extend(spatial_slots(reps)?);
     rows.extend(ring_filter(reps));
     rows.extend(dense_lu(reps)?);
     rows.extend(padded_rows(reps)?);
@@ -321,24 +321,43 @@ fn ppform_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
     Ok(rows)
 }
 
-/// The radius graph of a 300k-point cloud (above `SPATIAL_ORDER_ROWS`), its queries in
-/// Z-order against the input order; the difference is 0 when the two graphs are equal.
-fn spatial_queries(reps: usize) -> Result<Vec<KernelRow>, String> {
+/// The radius graph and the lpsp weights of a 300k-point cloud (above `SPATIAL_SLOTS`), its
+/// interior slots in Z-order against the input order; the difference is 0 when the two give
+/// every point the same row, bit for bit.
+fn spatial_slots(reps: usize) -> Result<Vec<KernelRow>, String> {
     let interior = 300_000;
-    let cloud = super::bench_cloud(3, interior)?;
+    let s = bezier_cloud(
+        &CloudSpec {
+            degree: 3,
+            interior,
+            noise: 0.0,
+        },
+        42,
+    );
+    let cloud = |from| {
+        Cloud::new_in(&s.points, &s.boundary, &s.boundary_uv(), from).map_err(|e| e.to_string())
+    };
+    let (z, input) = (cloud(0)?, cloud(usize::MAX)?);
     let radius = crate::pipeline::scaled_radius(interior);
-    let build = |spatial| RadiusGraph::build_in(&cloud, radius, spatial).map_err(|e| e.to_string());
-    let ((z_ms, z), (input_ms, input)) =
-        paired(reps_at(interior, reps), || build(true), || build(false));
-    let (z, input) = (z?, input?);
+    let compute = |cloud: &Cloud| -> Result<(usize, Weights), String> {
+        let graph = RadiusGraph::build(cloud, radius).map_err(|e| e.to_string())?;
+        Ok((
+            graph.edge_count(),
+            Weights::compute(WeightMethod::Lpsp, cloud, &graph),
+        ))
+    };
+    let ((z_ms, a), (input_ms, b)) =
+        paired(reps_at(interior, reps), || compute(&z), || compute(&input));
+    let ((edges, a), (_, b)) = (a?, b?);
+    let same = a.by_point(&z) == b.by_point(&input);
     Ok(vec![KernelRow {
-        code: "geometry/radius_graph.rs".into(),
-        case: format!("{interior} interior points, {} edges", z.edge_count()),
-        chosen: "Z-order queries".into(),
+        code: "geometry/cloud.rs".into(),
+        case: format!("radius graph + lpsp weights, {interior} interior points, {edges} edges"),
+        chosen: "Z-order slots".into(),
         chosen_ms: z_ms,
         alternative: "input order".into(),
         alternative_ms: input_ms,
-        difference: Some(if z == input { 0.0 } else { 1.0 }),
+        difference: Some(if same { 0.0 } else { 1.0 }),
     }])
 }
 

@@ -65,7 +65,8 @@ pub enum Role {
 /// A validated cloud in the unit-cube frame.
 ///
 /// Indices into `points` are the caller's indices throughout the library ("global" indices);
-/// interior points are numbered 0..n in input order ("interior slots").
+/// interior points are numbered 0..n ("interior slots") in input order, or from
+/// [`SPATIAL_SLOTS`] interior points in Z-order of their positions.
 #[derive(Debug, Clone)]
 pub struct Cloud {
     /// All m points, in the unit-cube frame, in the caller's order.
@@ -74,7 +75,7 @@ pub struct Cloud {
     pub frame: Frame,
     /// For each point, its role.
     pub roles: Vec<Role>,
-    /// Global indices of the interior points, in input order.
+    /// Global indices of the interior points, in slot order.
     pub interior: Vec<u32>,
     /// Global indices of the boundary points, in the caller's boundary order.
     pub boundary: Vec<u32>,
@@ -103,6 +104,17 @@ impl Cloud {
     /// fewer than 3 boundary points, uv range, a boundary polygon that crosses itself,
     /// duplicate points, an extent beyond f64.
     pub fn new(points: &[[f64; 3]], indices: &[usize], uv: &[[f64; 2]]) -> Result<Cloud> {
+        Cloud::new_in(points, indices, uv, SPATIAL_SLOTS)
+    }
+
+    /// [`Cloud::new`], with the interior slots in Z-order from `spatial_from` interior points
+    /// (0: always, `usize::MAX`: never; for tests and `pargcn bench --kernels`).
+    pub(crate) fn new_in(
+        points: &[[f64; 3]],
+        indices: &[usize],
+        uv: &[[f64; 2]],
+        spatial_from: usize,
+    ) -> Result<Cloud> {
         check_finite(points)?;
         if indices.len() != uv.len() {
             return Err(Error::BoundaryLengthMismatch {
@@ -154,8 +166,15 @@ impl Cloud {
                 roles.push(Role::Boundary(fp));
             }
         }
+        let points: Vec<[f64; 3]> = points.iter().map(|&p| frame.to_unit(p)).collect();
+        if interior.len() >= spatial_from {
+            interior = z_order(&points, &interior);
+            for (k, &i) in interior.iter().enumerate() {
+                roles[i as usize] = Role::Interior(k as u32);
+            }
+        }
         Ok(Cloud {
-            points: points.iter().map(|&p| frame.to_unit(p)).collect(),
+            points,
             frame,
             roles,
             interior,
@@ -181,6 +200,55 @@ impl Cloud {
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
+}
+
+/// From this many interior points the interior slots follow the Z-order (Morton order) of the
+/// points instead of the input order, which is random on many scans and on every synthetic
+/// cloud. Every stage walks the slots in order: the radius graph's k-d tree queries, the
+/// weights' reads of each row's neighbours, the assembly of M and post-processing's rows. In
+/// slot order those then touch what the row before touched, instead of missing the cache at
+/// every row once the cloud outgrows it. The lpsp pipeline on the bench's 1M cloud, input
+/// order and Z-order alternating (2026-12-20, a slow day, one run each): 21.8 and 19.3 s
+/// against 17.9 and 17.4 s; graph 2.7–3.3 → 2.2–2.3 s, weights 2.4–3.0 → 1.9–2.0 s,
+/// post-processing 7.5–8.3 → 6.8–7.3 s. At 100k, 1.55–1.65 s either way (graph 164–210 →
+/// 160–174 ms, weights 219–263 → 214–217 ms). `pargcn bench --kernels` times the radius graph
+/// and the lpsp weights at 300k both ways. The solves number their unknowns breadth-first
+/// over M in either case (`sparse::breadth_first_order`): numbered in Z-order instead, the
+/// multigrid's aggregates came out worse and the 1M solves took 1–2 s longer. Parameters are
+/// reported by global index, so the order only moves rounding (see [`Cloud::new_in`]'s test).
+pub const SPATIAL_SLOTS: usize = 50_000;
+
+/// `interior` (global indices) sorted by the Z-order key of their points on the grid of 2²¹
+/// cells a side over the unit cube, ties (points within one cell of 5e-7) in input order.
+fn z_order(points: &[[f64; 3]], interior: &[u32]) -> Vec<u32> {
+    use rayon::prelude::*;
+    let mut keyed: Vec<(u64, u32)> = interior
+        .par_iter()
+        .map(|&i| (z_key(points[i as usize]), i))
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// The Morton key of the cell of `p` (unit-cube frame) on the grid of 2²¹ cells a side: the
+/// cell's coordinates with their bits interleaved, x lowest.
+fn z_key(p: [f64; 3]) -> u64 {
+    const BITS: u32 = 21;
+    // The low 21 bits of x, three apart.
+    fn spread(x: u64) -> u64 {
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
+    }
+    let cells = (1u64 << BITS) as f64;
+    let last = (1u64 << BITS) - 1;
+    // The unit cube's far faces (coordinate 1) belong to the last cell.
+    let c = p.map(|x| ((x * cells).max(0.0) as u64).min(last));
+    spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2
 }
 
 /// The first checks of [`Cloud::new`]: some points, every coordinate finite.
@@ -222,4 +290,80 @@ fn first_duplicate(points: &[[f64; 3]]) -> Option<(usize, usize)> {
         .filter(|w| key(&points[w[0] as usize]) == key(&points[w[1] as usize]))
         .map(|w| (w[0] as usize, w[1] as usize))
         .min_by_key(|&(_, b)| b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{
+        RadiusGraph, Solver, WeightMethod, Weights, postprocess, solve_params_with_ordering,
+    };
+    use crate::synth::{CloudSpec, bezier_cloud};
+
+    /// The same 5,000 interior points with their slots in input order and in Z-order: the
+    /// slots are a permutation in nondecreasing Morton key, the radius graph and the lpsp
+    /// weights are the same bit for bit once rows are named by their points, and the
+    /// parameters (by global index) agree to rounding, post-processed or not.
+    #[test]
+    fn z_order_slots_change_only_rounding() {
+        let spec = CloudSpec {
+            degree: 3,
+            interior: 5_000,
+            noise: 1e-3,
+        };
+        let s = bezier_cloud(&spec, 11);
+        let build = |from| Cloud::new_in(&s.points, &s.boundary, &s.boundary_uv(), from);
+        let (input, z) = (build(usize::MAX).unwrap(), build(0).unwrap());
+        assert_eq!(
+            Cloud::new(&s.points, &s.boundary, &s.boundary_uv())
+                .unwrap()
+                .interior,
+            input.interior
+        );
+        let mut sorted = z.interior.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, input.interior);
+        assert_ne!(
+            z.interior, input.interior,
+            "the orders must differ to test anything"
+        );
+        let keys: Vec<u64> = z
+            .interior
+            .iter()
+            .map(|&i| z_key(z.points[i as usize]))
+            .collect();
+        assert!(keys.windows(2).all(|w| w[0] <= w[1]));
+        for (k, &i) in z.interior.iter().enumerate() {
+            assert_eq!(z.roles[i as usize], Role::Interior(k as u32));
+        }
+
+        let radius = 0.2 * (200.0 / 5_000f64).sqrt();
+        let lpsp = |cloud: &Cloud| {
+            let graph = RadiusGraph::build(cloud, radius).unwrap();
+            Weights::compute(WeightMethod::Lpsp, cloud, &graph)
+        };
+        let (wa, wb) = (lpsp(&input), lpsp(&z));
+        assert_eq!(wa.by_point(&input), wb.by_point(&z));
+
+        let solve = |cloud: &Cloud, weights: &Weights, post: bool| {
+            let (mut params, reuse) =
+                solve_params_with_ordering(cloud, weights, Solver::Auto).unwrap();
+            if post {
+                postprocess(cloud, &mut params, Solver::Auto, Some(reuse)).unwrap();
+            }
+            params
+        };
+        for post in [false, true] {
+            let (pa, pb) = (solve(&input, &wa, post), solve(&z, &wb, post));
+            let largest = pa
+                .iter()
+                .zip(&pb)
+                .flat_map(|(p, q)| [(p[0] - q[0]).abs(), (p[1] - q[1]).abs()])
+                .fold(0.0, f64::max);
+            assert!(
+                largest < 1e-10,
+                "post-processed: {post}, parameters differ by {largest}"
+            );
+        }
+    }
 }

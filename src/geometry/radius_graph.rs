@@ -26,62 +26,14 @@ pub struct RadiusGraph {
     pub targets: Vec<u32>,
 }
 
-/// From this many interior points the queries run in [`spatial_order`], not the input order.
-/// A query walks the k-d tree down to the ball and reads the points there; in the input order
-/// (random, for the synthetic clouds) consecutive queries share nothing, and at 1M points
-/// every one misses the cache. Queries in Z-order of their cells share most of their path and
-/// leaves with the one before. The whole build, input order → Z-order, three interleaved
-/// runs each (2026-12-18, a busy evening): 1M points (37M edges) 2,070–2,330 → 1,525–1,860 ms,
-/// 600k 1,098–1,153 → 749–1,007 ms, 300k 463–659 → 379–508 ms (but 424 → 444 ms on one
-/// `pargcn bench --kernels` run, its row); at 100k, where the tree mostly stays in cache,
-/// 150–220 ms either way, so the sort does not pay below this. The graph is the same either
-/// way: each row is its own query's visiting order, whatever order the queries run in.
-pub const SPATIAL_ORDER_ROWS: usize = 200_000;
-
-/// The interior slots sorted by the Z-order (Morton) key of their points' cells of side
-/// `cell` in the unit cube.
-fn spatial_order(cloud: &Cloud, cell: f64) -> Vec<u32> {
-    use rayon::prelude::*;
-    // The low 21 bits of x, three apart.
-    fn spread(x: u64) -> u64 {
-        let mut x = x & 0x1f_ffff;
-        x = (x | x << 32) & 0x1f_0000_0000_ffff;
-        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
-        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-        x = (x | x << 2) & 0x1249_2492_4924_9249;
-        x
-    }
-    let inverse = 1.0 / cell;
-    let mut keyed: Vec<(u64, u32)> = cloud
-        .interior
-        .par_iter()
-        .enumerate()
-        .map(|(k, &i)| {
-            let p = cloud.points[i as usize];
-            // Saturating casts: the unit cube's cells fit 21 bits down to cells of 5e-7.
-            let c = p.map(|x| (x * inverse).max(0.0) as u64);
-            (
-                spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2,
-                k as u32,
-            )
-        })
-        .collect();
-    keyed.par_sort_unstable();
-    keyed.into_iter().map(|(_, k)| k).collect()
-}
-
 impl RadiusGraph {
     /// Builds the graph with a k-d tree over all m points; queries run in parallel for large clouds.
+    /// They run in slot order, which a large cloud numbers in Z-order
+    /// ([`super::cloud::SPATIAL_SLOTS`]): a query then walks much the path through the tree,
+    /// and reads much the leaves, that the one before did.
     ///
     /// The ball is open (`‖p_i − p_j‖ < r`, exactly as eq. 1), and `j ≠ i` by `0 < ‖·‖`.
     pub fn build(cloud: &Cloud, radius: f64) -> Result<RadiusGraph> {
-        RadiusGraph::build_in(cloud, radius, cloud.interior.len() >= SPATIAL_ORDER_ROWS)
-    }
-
-    /// [`RadiusGraph::build`], the queries in [`spatial_order`] if `spatial` (and the cloud
-    /// large enough to query in parallel).
-    pub(crate) fn build_in(cloud: &Cloud, radius: f64, spatial: bool) -> Result<RadiusGraph> {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(Error::InvalidOption {
                 field: "radius",
@@ -132,22 +84,7 @@ impl RadiusGraph {
                 }
                 v
             };
-            let rows: Vec<Vec<u32>> = if !spatial {
-                super::map_rows(n, || (), |_, k| one(k))
-            } else {
-                use rayon::prelude::*;
-                let order = spatial_order(cloud, radius);
-                let mut rows = vec![Vec::new(); n];
-                let found: Vec<(u32, Vec<u32>)> = order
-                    .par_iter()
-                    .with_min_len(256)
-                    .map(|&k| (k, one(k as usize)))
-                    .collect();
-                for (k, v) in found {
-                    rows[k as usize] = v;
-                }
-                rows
-            };
+            let rows: Vec<Vec<u32>> = super::map_rows(n, || (), |_, k| one(k));
             targets.reserve(rows.iter().map(Vec::len).sum());
             for r in rows {
                 targets.extend_from_slice(&r);
@@ -267,34 +204,4 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
             .all(|&g| matches!(cloud.roles[g], Role::Interior(_)))
     );
     cut
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::synth::{CloudSpec, bezier_cloud};
-
-    /// Queries in Z-order give the graph of queries in input order, edge for edge.
-    #[test]
-    fn the_spatial_query_order_builds_the_same_graph() {
-        let spec = CloudSpec {
-            degree: 3,
-            interior: 5_000,
-            noise: 1e-3,
-        };
-        let cloud = bezier_cloud(&spec, 7).to_cloud().unwrap();
-        let radius = 0.2 * (200.0 / 5_000f64).sqrt();
-        let plain = RadiusGraph::build_in(&cloud, radius, false).unwrap();
-        let spatial = RadiusGraph::build_in(&cloud, radius, true).unwrap();
-        assert!(plain.edge_count() > 100_000);
-        assert_eq!(plain, spatial);
-        let order = spatial_order(&cloud, radius);
-        let mut sorted = order.clone();
-        sorted.sort_unstable();
-        assert_eq!(sorted, (0..5_000).collect::<Vec<u32>>());
-        assert_ne!(
-            order, sorted,
-            "the order must differ from the input's to test anything"
-        );
-    }
 }

@@ -178,6 +178,21 @@ impl Weights {
         let r = self.offsets[k]..self.offsets[k + 1];
         (&self.targets[r.clone()], &self.values[r])
     }
+
+    /// Every row named by its interior point's global index, the values as bits, sorted by
+    /// point: equal for two slot orders of one cloud exactly when they give each point the
+    /// same row (the check of [`super::cloud::SPATIAL_SLOTS`]).
+    pub(crate) fn by_point(&self, cloud: &Cloud) -> Vec<(u32, Vec<u32>, Vec<u64>)> {
+        let mut rows: Vec<_> = (0..self.offsets.len() - 1)
+            .map(|k| {
+                let (targets, values) = self.row(k);
+                let bits = values.iter().map(|w| w.to_bits()).collect();
+                (cloud.interior[k], targets.to_vec(), bits)
+            })
+            .collect();
+        rows.sort_unstable();
+        rows
+    }
 }
 
 /// Scratch buffers reused across the points handled by one thread.
