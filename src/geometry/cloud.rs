@@ -208,14 +208,15 @@ impl Cloud {
 /// weights' reads of each row's neighbours, the assembly of M and post-processing's rows. In
 /// slot order those then touch what the row before touched, instead of missing the cache at
 /// every row once the cloud outgrows it. The lpsp pipeline on the bench's 1M cloud, input
-/// order and Z-order alternating (2026-12-20, a slow day, one run each): 21.8 and 19.3 s
-/// against 17.9 and 17.4 s; graph 2.7–3.3 → 2.2–2.3 s, weights 2.4–3.0 → 1.9–2.0 s,
-/// post-processing 7.5–8.3 → 6.8–7.3 s. At 100k, 1.55–1.65 s either way (graph 164–210 →
-/// 160–174 ms, weights 219–263 → 214–217 ms). `pargcn bench --kernels` times the radius graph
-/// and the lpsp weights at 300k both ways. The solves number their unknowns breadth-first
-/// over M in either case (`sparse::breadth_first_order`): numbered in Z-order instead, the
-/// multigrid's aggregates came out worse and the 1M solves took 1–2 s longer. Parameters are
-/// reported by global index, so the order only moves rounding (see [`Cloud::new_in`]'s test).
+/// order and Z-order alternating, four runs each (2026-12-20, a slow day): 18.7–21.8 s
+/// against 17.4–18.3 s; graph 2.6–3.3 → 1.6–2.3 s, weights 2.4–3.1 → 1.8–2.0 s,
+/// post-processing 6.8–8.3 → 6.8–7.6 s, the solve 5.4–6.7 s either way. At 100k, 1.55–1.65 s
+/// either way (graph 164–210 → 160–174 ms, weights 219–263 → 214–217 ms). `pargcn bench
+/// --kernels` times the radius graph and the lpsp weights at 300k both ways. The solves
+/// number their unknowns breadth-first over M in either case (`sparse::breadth_first_order`):
+/// numbered in Z-order instead, the multigrid's aggregates came out worse and the 1M solves
+/// took 1–2 s longer. Parameters are reported by global index, so the order only moves
+/// rounding (the unit test below).
 pub const SPATIAL_SLOTS: usize = 50_000;
 
 /// `interior` (global indices) sorted by the Z-order key of their points on the grid of 2²¹
