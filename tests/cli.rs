@@ -296,6 +296,7 @@ fn bench_prints_its_table() {
         "fit/projection.rs",
         "fit/ppform.rs",
         "geometry/cloud.rs",
+        "geometry/mmatrix_lu.rs",
         "geometry/delaunay.rs",
         "geometry/solve.rs",
         "geometry/sparse.rs",

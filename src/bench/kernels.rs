@@ -16,6 +16,8 @@
 //!   against the input order: the radius graph and the lpsp weights at 300k;
 //! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
 //!   the plain wrap, on stars of 27 and 78 points;
+//! - the M-matrix LU's AMD ordering against a geometric nested dissection
+//!   (`geometry/mmatrix_lu.rs`), at 2k and 12k unknowns;
 //! - the dense LU against the M-matrix LU (`geometry/solve.rs`, `AUTO_DENSE`) on the radius
 //!   graph's whole pattern from 200 to 600 unknowns and on an lpsp system;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
@@ -43,6 +45,7 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 mod model;
+mod ordering;
 
 /// One claim: the chosen way and its alternative on one case, median ms of each.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -120,6 +123,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(spatial_slots(reps)?);
     rows.extend(ring_filter(reps));
     rows.extend(dense_lu(reps)?);
+    rows.extend(ordering::nested_dissection(reps)?);
     rows.extend(padded_rows(reps)?);
     rows.extend(symbolic_share(reps)?);
     rows.extend(work_threads(reps)?);

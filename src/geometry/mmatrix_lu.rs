@@ -7,7 +7,12 @@
 //! microseconds instead of the hundreds that a general pivoting LU spends analysing.
 //!
 //! Steps (Davis, *Direct Methods for Sparse Linear Systems*, ch. 4 and 6):
-//! 1. **Ordering**: approximate minimum degree (faer's AMD) on the pattern of M + Mᵀ.
+//! 1. **Ordering**: approximate minimum degree (faer's AMD) on the pattern of M + Mᵀ. A
+//!    geometric nested dissection (each set split at the median of its widest unit-cube
+//!    coordinate, the lower half's points next to the upper half as separator, leaves of 32)
+//!    took 1.5–1.6× AMD's time for the whole first lpsp solve at 2k and 12k unknowns
+//!    (`pargcn bench --kernels`, 2026-12-20) and 1.6–1.8× at 50k and 100k (one run each):
+//!    AMD stays.
 //! 2. **Symbolic**: the elimination tree of the permuted symmetric pattern; row k of L and
 //!    column k of U share the pattern ereach(k), the nodes of the row subtree of k, listed
 //!    in topological order (no sort needed).
