@@ -77,6 +77,8 @@ pub struct Cloud {
     pub roles: Vec<Role>,
     /// Global indices of the interior points, in slot order.
     pub interior: Vec<u32>,
+    /// Whether the slots follow the Z-order of the points ([`SPATIAL_SLOTS`]).
+    pub spatial_slots: bool,
     /// Global indices of the boundary points, in the caller's boundary order.
     pub boundary: Vec<u32>,
     /// The fixed parameters of the boundary points, parallel to `boundary`.
@@ -167,7 +169,8 @@ impl Cloud {
             }
         }
         let points: Vec<[f64; 3]> = points.iter().map(|&p| frame.to_unit(p)).collect();
-        if interior.len() >= spatial_from {
+        let spatial_slots = interior.len() >= spatial_from;
+        if spatial_slots {
             interior = z_order(&points, &interior);
             for (k, &i) in interior.iter().enumerate() {
                 roles[i as usize] = Role::Interior(k as u32);
@@ -178,6 +181,7 @@ impl Cloud {
             frame,
             roles,
             interior,
+            spatial_slots,
             boundary: indices.iter().map(|&i| i as u32).collect(),
             boundary_uv: uv.to_vec(),
         })
@@ -205,7 +209,8 @@ impl Cloud {
 /// From this many interior points the interior slots follow the Z-order (Morton order) of the
 /// points instead of the input order, which is random on many scans and on every synthetic
 /// cloud. Every stage walks the slots in order: the radius graph's k-d tree queries, the
-/// weights' reads of each row's neighbours, the assembly of M and post-processing's rows. In
+/// weights' reads of each row's neighbours, the assembly of M and post-processing's rows
+/// (whose triangulation takes the points in slot order too, `postprocess_weights`). In
 /// slot order those then touch what the row before touched, instead of missing the cache at
 /// every row once the cloud outgrows it. The lpsp pipeline on the bench's 1M cloud, input
 /// order and Z-order alternating, four runs each (2026-12-20, a slow day): 18.7–21.8 s

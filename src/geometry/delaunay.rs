@@ -73,6 +73,20 @@ impl Triangulation {
     pub fn new(
         positions: impl ExactSizeIterator<Item = [f64; 2]>,
     ) -> Result<Triangulation, TriangulationError> {
+        Triangulation::new_in_order(positions, None)
+    }
+
+    /// [`Triangulation::new`], the vertices handed to spade in `order` (a permutation of
+    /// the indices) instead of index order; of duplicate positions the first in `order` is
+    /// kept. spade's bulk load inserts in its own sweep order but keeps its vertex records
+    /// in ours, so an order that follows space keeps the records that one insertion reads
+    /// near each other in memory: the bench's 1M lpsp parameters, in the cloud's Z-ordered
+    /// slots instead of input order, took 1.1–1.7 s instead of 1.6–2.4 s (two runs each,
+    /// 2026-12-20), the same parameters after post-processing.
+    pub fn new_in_order(
+        positions: impl ExactSizeIterator<Item = [f64; 2]>,
+        order: Option<&[u32]>,
+    ) -> Result<Triangulation, TriangulationError> {
         let len = positions.len();
         let mut vertices: Vec<Indexed> = Vec::with_capacity(len);
         for (k, p) in positions.enumerate() {
@@ -84,6 +98,9 @@ impl Triangulation {
                 position: Point2::new(p[0], p[1]),
                 index: k as u32,
             });
+        }
+        if let Some(order) = order.filter(|o| o.len() == len) {
+            vertices = order.iter().map(|&k| vertices[k as usize]).collect();
         }
         let dt = DelaunayTriangulation::bulk_load_stable(vertices)
             .map_err(|_| TriangulationError { vertex: 0 })?;
@@ -392,6 +409,50 @@ mod tests {
         Ring {
             neighbours: n,
             closed: r.closed,
+        }
+    }
+
+    /// The insertion order changes no triangle of points in general position, and of two
+    /// points at one position the one first in the order is kept (both ways round).
+    #[test]
+    fn the_insertion_order_keeps_the_triangulation() {
+        let mut rng = Rng::new(9);
+        let mut pts: Vec<[f64; 2]> = (0..2_000).map(|_| [rng.uniform(), rng.uniform()]).collect();
+        let (a, b) = (17u32, pts.len() as u32);
+        pts.push(pts[a as usize]);
+        let mut shuffled: Vec<u32> = (0..=b).collect();
+        for k in (1..shuffled.len()).rev() {
+            shuffled.swap(k, (rng.uniform() * (k + 1) as f64) as usize % (k + 1));
+        }
+        let mut reversed = shuffled.clone();
+        reversed.reverse();
+        // The triangles as sorted index triples, `from` renamed `to`.
+        let triangles = |t: &Triangulation, from: u32, to: u32| {
+            let mut v: Vec<[u32; 3]> = t
+                .triangles()
+                .into_iter()
+                .map(|f| {
+                    let mut f = f.map(|k| if k == from { to } else { k });
+                    f.sort_unstable();
+                    f
+                })
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        let plain = Triangulation::new(pts.iter().copied()).unwrap();
+        assert!(plain.vertex_of(a as usize).is_some() && plain.vertex_of(b as usize).is_none());
+        let expected = triangles(&plain, u32::MAX, 0);
+        for order in [&shuffled, &reversed] {
+            let t = Triangulation::new_in_order(pts.iter().copied(), Some(order)).unwrap();
+            let (kept, dropped) = match order.iter().find(|&&k| k == a || k == b) {
+                Some(&k) if k == a => (a, b),
+                _ => (b, a),
+            };
+            assert!(t.vertex_of(kept as usize).is_some());
+            assert!(t.vertex_of(dropped as usize).is_none());
+            assert_eq!(t.index_at(pts[a as usize]), Some(kept));
+            assert_eq!(triangles(&t, b, a), expected);
         }
     }
 

@@ -21,7 +21,17 @@ type Row = (Vec<u32>, Vec<f64>, bool);
 
 /// The post-processing weights for parameters `params` (all m points, input order).
 pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights> {
-    let tri = Triangulation::new(params.iter().copied()).map_err(|e| Error::SolveFailed {
+    // A large cloud's slots follow space: spade's bulk load then reads its records in cache.
+    let order: Option<Vec<u32>> = cloud.spatial_slots.then(|| {
+        cloud
+            .interior
+            .iter()
+            .chain(&cloud.boundary)
+            .copied()
+            .collect()
+    });
+    let tri = Triangulation::new_in_order(params.iter().copied(), order.as_deref());
+    let tri = tri.map_err(|e| Error::SolveFailed {
         reason: format!(
             "the parameter of point {} is {:?}, which cannot be triangulated for post-processing",
             e.vertex, params[e.vertex]
