@@ -220,7 +220,7 @@ impl Cloud {
 /// --kernels` times the radius graph and the lpsp weights at 300k both ways. The solves
 /// number their unknowns breadth-first over M in either case (`sparse::breadth_first_order`):
 /// numbered in Z-order instead, the multigrid's aggregates came out worse and the 1M solves
-/// took 1–2 s longer. Parameters are reported by global index, so the order only moves
+/// took 2.4–3.4 s longer. Parameters are reported by global index, so the order only moves
 /// rounding (the unit test below), but rounding is what decides a collapsed cluster's
 /// post-processing triangulation (points whose first-solve parameters agree to 1e-11): on
 /// the bench's 100k cloud, which has one, the fit MSE went from 2.82557e-6 to 2.82856e-6,
