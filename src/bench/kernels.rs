@@ -103,6 +103,14 @@ fn params_difference(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     max_difference(a.iter().flatten().copied(), b.iter().flatten().copied())
 }
 
+/// [`max_difference`] of two f32 outputs (the network's kernels).
+fn f32_difference(a: &[f32], b: &[f32]) -> f64 {
+    max_difference(
+        a.iter().map(|&v| f64::from(v)),
+        b.iter().map(|&v| f64::from(v)),
+    )
+}
+
 fn max_difference(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
     a.into_iter()
         .zip(b)

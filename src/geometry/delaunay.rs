@@ -99,6 +99,10 @@ impl Triangulation {
                 index: k as u32,
             });
         }
+        debug_assert!(
+            order.is_none_or(|o| o.len() == len),
+            "an order of every index"
+        );
         if let Some(order) = order.filter(|o| o.len() == len) {
             vertices = order.iter().map(|&k| vertices[k as usize]).collect();
         }

@@ -2,7 +2,7 @@
 //! kernels against one lane, the frozen forward on both cores against one thread, and its
 //! output layer in partial sums against one running sum.
 
-use super::{KernelRow, max_difference, paired, reps_at};
+use super::{KernelRow, f32_difference, paired, reps_at};
 use crate::bench::median;
 use crate::bench::network::{
     Threads, burn_forward_ms, forward_backward_ms, frozen_ms, network_cloud, untrained,
@@ -48,10 +48,7 @@ pub(super) fn line_graph_kernels(reps: usize) -> Result<Vec<KernelRow>, String> 
                 chosen_ms,
                 alternative: "one lane".into(),
                 alternative_ms,
-                difference: Some(max_difference(
-                    ours.iter().map(|&v| f64::from(v)),
-                    theirs.iter().map(|&v| f64::from(v)),
-                )),
+                difference: Some(f32_difference(&ours, &theirs)),
             });
         }
     }
@@ -138,10 +135,7 @@ pub(super) fn output_layer(reps: usize) -> Result<Vec<KernelRow>, String> {
             chosen_ms,
             alternative: "one running sum".into(),
             alternative_ms,
-            difference: Some(max_difference(
-                ours.iter().map(|&v| f64::from(v)),
-                theirs.iter().map(|&v| f64::from(v)),
-            )),
+            difference: Some(f32_difference(&ours, &theirs)),
         });
     }
     Ok(rows)

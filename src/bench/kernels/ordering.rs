@@ -3,7 +3,7 @@
 //! issue 15 asked to try. The dissection lives here, beside the row, because it lost: it is
 //! the alternative the row times, not a solver of the library.
 
-use super::{KernelRow, lpsp_system, max_difference, paired, reps_at};
+use super::{KernelRow, lpsp_system, paired, params_difference, reps_at};
 use crate::geometry::{Cloud, ParameterSystem, Role, Solver, Weights};
 
 /// Leaves of the dissection: sets this small are eliminated in slot order.
@@ -35,10 +35,7 @@ pub(super) fn nested_dissection(reps: usize) -> Result<Vec<KernelRow>, String> {
             chosen_ms,
             alternative: "geometric nested dissection".into(),
             alternative_ms,
-            difference: Some(max_difference(
-                amd.iter().flatten().copied(),
-                nd.iter().flatten().copied(),
-            )),
+            difference: Some(params_difference(&amd, &nd)),
         });
     }
     Ok(rows)
@@ -164,7 +161,7 @@ mod tests {
                 .unwrap()
         };
         let (amd, nd) = (solve(None), solve(Some(order)));
-        let largest = max_difference(amd.iter().flatten().copied(), nd.iter().flatten().copied());
+        let largest = params_difference(&amd, &nd);
         assert!(largest < 1e-12, "{largest}");
     }
 }
