@@ -2,12 +2,14 @@
 //! timeout, a client's disconnect or shutdown) and the pipeline reads between stages and
 //! inside every loop that can run long (correction, the network's layers, BiCGSTAB).
 //!
-//! A check is one relaxed atomic load, so loops check once per iteration; the longest stretch
-//! between two checks is one factorization or one least-squares fit.
+//! A check is one relaxed atomic load (and a clock read on a token with a deadline), so loops
+//! check once per iteration; the longest stretch between two checks is one factorization or
+//! one least-squares fit.
 
 use crate::error::{Error, Result};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 /// A cancellation token: clones share the flag. The default token is never cancelled.
 #[derive(Debug, Clone, Default)]
@@ -15,6 +17,9 @@ pub struct Cancel {
     own: Option<Arc<AtomicBool>>,
     /// A second flag that also cancels this token (a server-wide abort on shutdown).
     parent: Option<Arc<AtomicBool>>,
+    /// From this instant on the token reads as cancelled: the time limit of a job that runs
+    /// where no timer can fire (the server's inline jobs, `service::state`).
+    deadline: Option<Instant>,
 }
 
 impl Cancel {
@@ -23,6 +28,7 @@ impl Cancel {
         Cancel {
             own: Some(Arc::new(AtomicBool::new(false))),
             parent: None,
+            deadline: None,
         }
     }
 
@@ -31,6 +37,15 @@ impl Cancel {
         Cancel {
             own: Some(Arc::new(AtomicBool::new(false))),
             parent: parent.own.clone(),
+            deadline: None,
+        }
+    }
+
+    /// This token, also cancelled once `deadline` passes.
+    pub fn until(self, deadline: Instant) -> Cancel {
+        Cancel {
+            deadline: Some(deadline),
+            ..self
         }
     }
 
@@ -44,7 +59,7 @@ impl Cancel {
     pub fn is_cancelled(&self) -> bool {
         let set =
             |f: &Option<Arc<AtomicBool>>| f.as_ref().is_some_and(|f| f.load(Ordering::Relaxed));
-        set(&self.own) || set(&self.parent)
+        set(&self.own) || set(&self.parent) || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// `Err(Error::Cancelled)` once the token is cancelled.
@@ -65,7 +80,9 @@ impl PartialEq for Cancel {
             (None, None) => true,
             _ => false,
         };
-        same(&self.own, &other.own) && same(&self.parent, &other.parent)
+        same(&self.own, &other.own)
+            && same(&self.parent, &other.parent)
+            && self.deadline == other.deadline
     }
 }
 
@@ -98,5 +115,17 @@ mod tests {
         assert!(other.is_cancelled());
         assert!(!Cancel::default().is_cancelled());
         Cancel::default().cancel();
+    }
+
+    #[test]
+    fn a_token_with_a_deadline_reads_cancelled_once_it_passes() {
+        let now = Instant::now();
+        let later = Cancel::new().until(now + std::time::Duration::from_secs(3600));
+        assert!(later.check().is_ok());
+        let past = Cancel::new().until(now);
+        assert_eq!(past.check(), Err(Error::Cancelled));
+        // The deadline leaves the flag alone: a clone without it is still running.
+        let shared = Cancel::new();
+        assert!(shared.clone().until(now).is_cancelled() && !shared.is_cancelled());
     }
 }

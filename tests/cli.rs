@@ -300,9 +300,16 @@ fn bench_prints_its_table() {
         "geometry/delaunay.rs",
         "geometry/solve.rs",
         "geometry/sparse.rs",
+        "service/state.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
     }
+    // The server's light requests run inline, against the work pool.
+    assert!(
+        rows.iter()
+            .any(|r| r["code"] == "service/state.rs" && r["chosen"] == "inline"),
+        "{rows:?}"
+    );
     for row in rows {
         assert!(
             row["chosen_ms"].as_f64().unwrap() > 0.0

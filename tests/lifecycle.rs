@@ -94,6 +94,46 @@ fn work_is_bounded_by_the_timeout() {
     assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
 }
 
+/// A light request (`Request::is_light`: lpsp on about 2,000 points, the default bicubic fit), which
+/// the server runs inline where no timer can fire, still answers 504 past the time limit: its
+/// token carries the deadline.
+#[test]
+fn an_inline_request_keeps_the_time_limit() {
+    let s = pargcn::synth::bezier_cloud(
+        &pargcn::synth::CloudSpec {
+            degree: 3,
+            interior: 1_800,
+            noise: 0.0,
+        },
+        3,
+    );
+    let light = serde_json::json!({
+        "points": s.points,
+        "boundary": {"indices": s.boundary, "uv": s.boundary_uv()},
+        "method": "lpsp",
+    })
+    .to_string();
+    let request: pargcn::pipeline::Request = serde_json::from_str(&light).unwrap();
+    assert!(request.is_light(), "{} points", request.points.len());
+    // Tens of milliseconds of work against a 1 ms limit.
+    let server = Server::start(&["--workers", "1", "--timeout", "0.001"]);
+    let reply = server.post_json(&light);
+    assert_eq!(reply.status, 504, "{}", reply.text());
+    assert_eq!(
+        reply.json()["type"],
+        "urn:pargcn:problem:timeout",
+        "{}",
+        reply.text()
+    );
+    assert_eq!(
+        metric(&server, "pargcn_timed_out_requests_total"),
+        Some(1.0)
+    );
+    drop(server);
+    let server = Server::start(&["--workers", "1"]);
+    assert_eq!(server.post_json(&light).status, 200);
+}
+
 #[test]
 fn sigterm_answers_queued_and_running_work() {
     let mut server = Server::start(&["--workers", "2", "--queue", "16", "--drain-seconds", "2"]);

@@ -22,7 +22,8 @@
 //!   graph's whole pattern from 200 to 600 unknowns and on an lpsp system;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
-//! - the server's long-lived work threads against tokio's `spawn_blocking`
+//! - the server's light requests inline against its work threads, and those long-lived work
+//!   threads against tokio's `spawn_blocking`
 //!   (`service/state.rs`), one and two m = 264 requests at once.
 //!
 //! Each row also says how far the two answers differ, so that a faster wrong kernel shows.
@@ -594,8 +595,20 @@ fn symbolic_share(reps: usize) -> Result<Vec<KernelRow>, String> {
     }])
 }
 
-/// One m = 264 lpsp request after another, each handed from a tokio worker to a long-lived
-/// rayon thread (the server's [`crate::service`] work pool) or to tokio's `spawn_blocking`.
+/// How a tokio task runs a request in [`work_threads`].
+#[derive(Clone, Copy)]
+enum WorkThread {
+    /// On the task's own worker, inside `block_in_place` (the server's light requests).
+    Inline,
+    /// Handed to a long-lived rayon thread (the server's work pool).
+    Pool,
+    /// Handed to tokio's `spawn_blocking`.
+    Blocking,
+}
+
+/// One m = 264 lpsp request after another, each run from a tokio task inline, on a
+/// long-lived rayon thread (the server's [`crate::service`] work pool) or on tokio's
+/// `spawn_blocking`.
 fn work_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
     let body = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -619,21 +632,23 @@ fn work_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
     let run = |request: &crate::Request| crate::pipeline::parameterize(request).map(|r| r.params);
     // `concurrent` requests at once, each from a task of its own on a tokio worker, as the
     // server's handlers are; the answer of the first.
-    let batch = |concurrent: usize, on_pool: bool| {
+    let batch = |concurrent: usize, how: WorkThread| {
         let tasks: Vec<_> = (0..concurrent)
             .map(|_| {
                 let (request, pool) = (request.clone(), pool.clone());
                 runtime.spawn(async move {
-                    if on_pool {
-                        let (tx, rx) = tokio::sync::oneshot::channel();
-                        pool.spawn(move || {
-                            let _ = tx.send(run(&request));
-                        });
-                        rx.await.map_err(|e| e.to_string())
-                    } else {
-                        tokio::task::spawn_blocking(move || run(&request))
+                    match how {
+                        WorkThread::Inline => Ok(tokio::task::block_in_place(|| run(&request))),
+                        WorkThread::Pool => {
+                            let (tx, rx) = tokio::sync::oneshot::channel();
+                            pool.spawn(move || {
+                                let _ = tx.send(run(&request));
+                            });
+                            rx.await.map_err(|e| e.to_string())
+                        }
+                        WorkThread::Blocking => tokio::task::spawn_blocking(move || run(&request))
                             .await
-                            .map_err(|e| e.to_string())
+                            .map_err(|e| e.to_string()),
                     }
                 })
             })
@@ -648,23 +663,39 @@ fn work_threads(reps: usize) -> Result<Vec<KernelRow>, String> {
         })
     };
     let mut rows = Vec::new();
-    for concurrent in [1, 2] {
-        let ((pool_ms, ours), (blocking_ms, theirs)) = paired(
-            reps * 10,
-            || batch(concurrent, true),
-            || batch(concurrent, false),
-        );
-        let ours = ours??.map_err(|e| e.to_string())?;
-        let theirs = theirs??.map_err(|e| e.to_string())?;
-        rows.push(KernelRow {
-            code: "service/state.rs".into(),
-            case: format!("{concurrent} lpsp request(s) at once, m = 264, from tokio tasks"),
-            chosen: "rayon threads".into(),
-            chosen_ms: pool_ms,
-            alternative: "spawn_blocking".into(),
-            alternative_ms: blocking_ms,
-            difference: Some(params_difference(&ours, &theirs)),
-        });
+    let pairs = [
+        (
+            WorkThread::Inline,
+            "inline",
+            WorkThread::Pool,
+            "rayon threads",
+        ),
+        (
+            WorkThread::Pool,
+            "rayon threads",
+            WorkThread::Blocking,
+            "spawn_blocking",
+        ),
+    ];
+    for (chosen, chosen_name, alternative, alternative_name) in pairs {
+        for concurrent in [1, 2] {
+            let ((chosen_ms, ours), (alternative_ms, theirs)) = paired(
+                reps * 10,
+                || batch(concurrent, chosen),
+                || batch(concurrent, alternative),
+            );
+            let ours = ours??.map_err(|e| e.to_string())?;
+            let theirs = theirs??.map_err(|e| e.to_string())?;
+            rows.push(KernelRow {
+                code: "service/state.rs".into(),
+                case: format!("{concurrent} lpsp request(s) at once, m = 264, from tokio tasks"),
+                chosen: chosen_name.into(),
+                chosen_ms,
+                alternative: alternative_name.into(),
+                alternative_ms,
+                difference: Some(params_difference(&ours, &theirs)),
+            });
+        }
     }
     Ok(rows)
 }

@@ -5,7 +5,7 @@
 //! The server runs in this process on a free loopback port with the embedded model; clients
 //! are threads holding one keep-alive connection each (ureq). For each method: the library's median
 //! time of `parameterize_with` called directly, the server's latency with one client (p50,
-//! p99; overhead = p50 / library − 1), the pipeline time the server reports for itself, a bare
+//! p99; overhead = p50 / library − 1, the two measured in alternation), the pipeline time the server reports for itself, a bare
 //! HTTP round trip for scale, and the throughput with as many clients as workers and with
 //! twice as many (saturation).
 //!
@@ -162,13 +162,6 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         for _ in 0..5 {
             parameterize_with(&request, &models).map_err(|e| e.to_string())?;
         }
-        let library: Vec<f64> = (0..requests)
-            .map(|_| {
-                let t = Instant::now();
-                let _ = parameterize_with(&request, &models);
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
         let clients = workers;
         let library_throughput = rate(clients, requests, |_| {
             parameterize_with(&request, &models).is_ok()
@@ -177,9 +170,15 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         for _ in 0..5 {
             client.post(&body)?;
         }
+        // The library call and the request alternate, so that the overhead compares the two
+        // in the same seconds: this machine's speed drifts by half within a minute.
+        let mut library = Vec::with_capacity(requests);
         let mut latencies = Vec::with_capacity(requests);
         let mut pipeline = Vec::with_capacity(requests);
         for _ in 0..requests {
+            let t = Instant::now();
+            let _ = parameterize_with(&request, &models);
+            library.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
             let (status, answer) = client.post(&body)?;
             latencies.push(t.elapsed().as_secs_f64() * 1e3);

@@ -14,7 +14,6 @@ use super::delaunay::{Ring, Triangulation};
 use super::solve::{ParameterSystem, Reuse, Solver};
 use super::weights::{StarScratch, Weights, star_weights};
 use crate::error::{Error, Result};
-use rayon::prelude::*;
 
 /// One row of post-processing weights: (targets, values, fell back).
 type Row = (Vec<u32>, Vec<f64>, bool);
@@ -37,31 +36,26 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights
             e.vertex, params[e.vertex]
         ),
     })?;
-    let rows: Vec<Result<Row>> = cloud
-        .interior
-        .par_iter()
-        .with_min_len(256)
-        .map_init(
-            || (StarScratch::default(), Ring::default()),
-            |(scratch, ring), &i| {
-                let i = i as usize;
-                if tri.vertex_of(i).is_none() {
-                    return match tri.index_at(params[i]) {
-                        Some(twin) if twin as usize != i => Ok((vec![twin], vec![1.0], true)),
-                        _ => Err(Error::SolveFailed {
-                            reason: format!(
-                                "the parameter of point {i} was dropped from the post-processing triangulation without a twin"
-                            ),
-                        }),
-                    };
-                }
-                tri.ring_into(i, ring);
-                let (values, fell_back) =
-                    star_weights(&cloud.points, cloud.points[i], ring, scratch);
-                Ok((ring.neighbours.clone(), values, fell_back))
-            },
-        )
-        .collect();
+    let rows: Vec<Result<Row>> = super::map_rows(
+        cloud.interior.len(),
+        || (StarScratch::default(), Ring::default()),
+        |(scratch, ring), k| {
+            let i = cloud.interior[k] as usize;
+            if tri.vertex_of(i).is_none() {
+                return match tri.index_at(params[i]) {
+                    Some(twin) if twin as usize != i => Ok((vec![twin], vec![1.0], true)),
+                    _ => Err(Error::SolveFailed {
+                        reason: format!(
+                            "the parameter of point {i} was dropped from the post-processing triangulation without a twin"
+                        ),
+                    }),
+                };
+            }
+            tri.ring_into(i, ring);
+            let (values, fell_back) = star_weights(&cloud.points, cloud.points[i], ring, scratch);
+            Ok((ring.neighbours.clone(), values, fell_back))
+        },
+    );
     Ok(Weights::from_rows(rows.into_iter().collect::<Result<_>>()?))
 }
 

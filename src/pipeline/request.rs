@@ -151,6 +151,9 @@ pub enum BoundaryMode {
 
 /// The default number of correction iterations.
 pub const DEFAULT_CORRECTION_ITERATIONS: usize = 20;
+/// The highest Bézier degree of a light request ([`Request::is_light`]): at most 36 control
+/// points.
+pub const LIGHT_DEGREE: usize = 5;
 /// The default relative-improvement tolerance of correction.
 pub const DEFAULT_CORRECTION_TOLERANCE: f64 = 1e-4;
 
@@ -470,6 +473,33 @@ pub struct BoundaryUsed {
 }
 
 impl Request {
+    /// Whether this request is light: the pipeline runs it on the calling thread alone,
+    /// rayon untouched, and in milliseconds. That is a closed-form method on fewer points
+    /// than any stage parallelizes from ([`crate::geometry::PARALLEL_ROWS`] rows,
+    /// [`crate::fit::projection::PARALLEL_POINTS`] projections), with no fit or a plain
+    /// Bézier fit of degree at most [`LIGHT_DEGREE`], and at most the default number of
+    /// corrections. A B-spline fit (its levels or tolerance can ask for thousands of control
+    /// points), a robust fit and a long correction can take minutes on few points. The
+    /// server runs light requests inline (`service::state::WorkPool::run`).
+    pub fn is_light(&self) -> bool {
+        let parallel_from =
+            crate::geometry::PARALLEL_ROWS.min(crate::fit::projection::PARALLEL_POINTS);
+        let light_fit = match &self.fit {
+            None => true,
+            Some(FitRequest::Bezier { degree, outliers }) => {
+                outliers.is_none() && degree.iter().all(|&d| d <= LIGHT_DEGREE)
+            }
+            Some(_) => false,
+        };
+        let light_correction = self.correction.as_ref().is_none_or(|c| {
+            c.iterations.unwrap_or(DEFAULT_CORRECTION_ITERATIONS) <= DEFAULT_CORRECTION_ITERATIONS
+        });
+        self.method != MethodName::Pargcn
+            && self.points.len() < parallel_from
+            && light_fit
+            && light_correction
+    }
+
     /// The validated cloud and the options of this request.
     pub fn prepare(&self) -> Result<Prepared> {
         let radius = match self.radius {
@@ -587,5 +617,42 @@ impl Request {
             options,
             boundary,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Only requests that stay on one thread and take milliseconds are light: the server
+    /// runs those where neither a disconnect nor its timer can stop them.
+    #[test]
+    fn light_requests_are_small_closed_form_runs_with_a_small_fit() {
+        let with = |extra: serde_json::Value, points: usize| -> Request {
+            let cloud: Vec<[f64; 3]> = (0..points)
+                .map(|k| [k as f64, (k * k % 7) as f64, 0.0])
+                .collect();
+            let mut v = serde_json::json!({"points": cloud, "method": "lpsp"});
+            for (key, value) in extra.as_object().unwrap() {
+                v[key] = value.clone();
+            }
+            serde_json::from_value(v).unwrap()
+        };
+        let none = serde_json::json!({});
+        assert!(with(none.clone(), 264).is_light());
+        assert!(with(none.clone(), 2047).is_light());
+        assert!(!with(none.clone(), 2048).is_light());
+        assert!(!with(serde_json::json!({"method": "pargcn"}), 264).is_light());
+        assert!(with(serde_json::json!({"method": "uniform"}), 264).is_light());
+        let fit = |f: serde_json::Value| with(serde_json::json!({ "fit": f }), 264);
+        assert!(fit(serde_json::json!({"kind": "bezier", "degree": [5, 5]})).is_light());
+        assert!(!fit(serde_json::json!({"kind": "bezier", "degree": [6, 3]})).is_light());
+        assert!(!fit(serde_json::json!({"kind": "bezier", "outliers": 0.1})).is_light());
+        assert!(!fit(serde_json::json!({"kind": "bspline", "degree": [3, 3]})).is_light());
+        let corrections =
+            |n: usize| with(serde_json::json!({"correction": {"iterations": n}}), 264).is_light();
+        assert!(corrections(DEFAULT_CORRECTION_ITERATIONS));
+        assert!(!corrections(DEFAULT_CORRECTION_ITERATIONS + 1));
+        assert!(with(serde_json::json!({"correction": {}}), 264).is_light());
     }
 }

@@ -191,9 +191,20 @@ impl WorkPool {
     /// Runs `f` on a worker thread once a worker is free: 503 at once if the queue is
     /// full or the pool is closing, 504 if the answer is not ready within the time limit
     /// (queueing included). A panic in `f` is a 500, and the server stays up.
+    ///
+    /// A `small` job (the caller's word: milliseconds of work on one thread) that finds a
+    /// worker free runs inline instead, on the task's own tokio worker inside
+    /// `block_in_place`, which hands that worker's other tasks to another thread. It skips
+    /// the two cross-thread handoffs (to the pool, and the answer back) that cost a small
+    /// request about 0.3 ms, a tenth of the ship hull's lpsp request (the table in the
+    /// README's "The server path"). It still holds a worker permit, so at most `workers` jobs
+    /// of either kind run at once. No timer can fire while it runs, so its token carries the
+    /// deadline ([`Cancel::until`]): past the time limit it stops at the pipeline's next
+    /// check and answers 504. A client that goes away is noticed only once it ends.
     pub async fn run<T: Send + 'static>(
         &self,
         metrics: &Metrics,
+        small: bool,
         f: impl FnOnce(Cancel) -> T + Send + 'static,
     ) -> Result<T, Problem> {
         let mut closing = self.closing.subscribe();
@@ -205,6 +216,24 @@ impl WorkPool {
             return Err(Problem::overloaded(1));
         };
         let token = Cancel::child_of(&self.abort);
+        // block_in_place needs tokio's multi-threaded scheduler (tests may drive the router
+        // from a current-thread one).
+        let inline_here = small
+            && tokio::runtime::Handle::current().runtime_flavor()
+                == tokio::runtime::RuntimeFlavor::MultiThread;
+        if inline_here && let Ok(permit) = self.running.clone().try_acquire_owned() {
+            let started = std::time::Instant::now();
+            let job_token = token.until(started + self.timeout);
+            let outcome = tokio::task::block_in_place(move || {
+                let _held = (admission, permit);
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job_token)))
+            });
+            return match outcome {
+                Ok(value) if started.elapsed() < self.timeout => Ok(value),
+                Ok(_) => Err(self.timed_out(metrics)),
+                Err(_) => Err(failed("panicked")),
+            };
+        }
         // Dropped with this future: a client that goes away cancels its job.
         let mut on_drop = CancelOnDrop(Some(token.clone()));
         let running = self.running.clone();
@@ -240,30 +269,38 @@ impl WorkPool {
         match outcome {
             Ok(Ok(value)) => Ok(value),
             Ok(Err(JobEnd::Closing)) => Err(Problem::shutting_down()),
-            Ok(Err(JobEnd::Failed(join))) => {
-                tracing::error!(error = %join, "parameterization failed");
-                Err(Problem::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "internal",
-                    "Internal error",
-                    "the parameterization failed unexpectedly; the server logged it",
-                ))
-            }
+            Ok(Err(JobEnd::Failed(join))) => Err(failed(&join)),
             Err(_) => {
                 token.cancel();
-                metrics.timeouts.inc();
-                Err(Problem::new(
-                    StatusCode::GATEWAY_TIMEOUT,
-                    "timeout",
-                    "Time limit exceeded",
-                    format!(
-                        "no answer within {:.1} s; send a smaller cloud or raise the server's --timeout",
-                        self.timeout.as_secs_f64()
-                    ),
-                ))
+                Err(self.timed_out(metrics))
             }
         }
     }
+
+    /// The 504 of a job past the time limit, counted.
+    fn timed_out(&self, metrics: &Metrics) -> Problem {
+        metrics.timeouts.inc();
+        Problem::new(
+            StatusCode::GATEWAY_TIMEOUT,
+            "timeout",
+            "Time limit exceeded",
+            format!(
+                "no answer within {:.1} s; send a smaller cloud or raise the server's --timeout",
+                self.timeout.as_secs_f64()
+            ),
+        )
+    }
+}
+
+/// The 500 of a job that panicked or lost its worker; the reason goes to the log only.
+fn failed(reason: &str) -> Problem {
+    tracing::error!(error = %reason, "parameterization failed");
+    Problem::new(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        "internal",
+        "Internal error",
+        "the parameterization failed unexpectedly; the server logged it",
+    )
 }
 
 /// The limits a request must respect.
