@@ -203,6 +203,8 @@ pub(crate) fn origin_ring_in(
         index,
         hull,
         candidates,
+        cx,
+        cy,
     } = scratch;
     x.clear();
     y.clear();
@@ -233,6 +235,12 @@ pub(crate) fn origin_ring_in(
     let inner = if filter { inner_radius(x, y) } else { 0.0 };
     let inner2 = inner * inner;
     candidates.extend((0..n).filter(|&i| x[i] * x[i] + y[i] * y[i] >= inner2));
+    // The candidates' coordinates side by side: each step of the wrap is then one pass over
+    // two slices, with no index to follow.
+    cx.clear();
+    cy.clear();
+    cx.extend(candidates.iter().map(|&i| x[i]));
+    cy.extend(candidates.iter().map(|&i| y[i]));
     // Gift wrapping from the farthest inverted point (the nearest neighbour, `start`, always a
     // hull vertex: a point of largest norm lies inside no segment of the others), counter-clockwise:
     // the next vertex has no point strictly to its right; on a tie (collinear, orientation
@@ -249,33 +257,35 @@ pub(crate) fn origin_ring_in(
             return; // unreachable with an exact predicate; the caller's fallback rule applies
         }
         hull.push(current);
-        let (cx, cy) = (x[current], y[current]);
-        let mut next = usize::MAX;
-        let (mut nx, mut ny) = (0.0, 0.0);
-        for &i in candidates.iter() {
-            let (sx, sy) = (x[i] - cx, y[i] - cy);
-            if i == current || (sx == 0.0 && sy == 0.0) {
-                continue;
-            }
-            if next == usize::MAX {
-                (next, nx, ny) = (i, sx, sy);
-                continue;
-            }
+        let (px, py) = (x[current], y[current]);
+        // The first candidate off the current position (the current point itself among
+        // them: its offset is exactly zero), then every later one against the best so far.
+        let Some(first) = (0..cx.len()).find(|&k| cx[k] != px || cy[k] != py) else {
+            break;
+        };
+        let (mut best, mut nx, mut ny) = (first, cx[first] - px, cy[first] - py);
+        for (k, (&qx, &qy)) in cx.iter().zip(cy.iter()).enumerate().skip(first + 1) {
+            let (sx, sy) = (qx - px, qy - py);
             // Shewchuk's filter: the float determinant where its sign is certain, the exact
-            // predicate where it is not (ties among cocircular neighbours).
+            // predicate where it is not (ties among cocircular neighbours, and a point on
+            // the current position, whose determinant is exactly 0).
             let (left, right) = (nx * sy, ny * sx);
             let det = left - right;
-            let turn = if det.abs() > ORIENT_BOUND * (left.abs() + right.abs()) {
-                det
+            let better = if det.abs() > ORIENT_BOUND * (left.abs() + right.abs()) {
+                det < 0.0
+            } else if sx == 0.0 && sy == 0.0 {
+                false
             } else {
-                robust::orient2d(at(current), at(next), at(i))
+                let turn = robust::orient2d(at(current), at(candidates[best]), at(candidates[k]));
+                turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny)
             };
-            if turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny) {
-                (next, nx, ny) = (i, sx, sy);
+            if better {
+                (best, nx, ny) = (k, sx, sy);
             }
         }
+        let next = candidates[best];
         // Back at the start (or at a point on its very position, which the start shadows).
-        if next == usize::MAX || (x[next] == x[start] && y[next] == y[start]) {
+        if x[next] == x[start] && y[next] == y[start] {
             break;
         }
         current = next;
@@ -390,6 +400,9 @@ pub struct InvertedPoints {
     hull: Vec<usize>,
     /// The points the wrap considers: all but those inside [`inner_radius`]'s disk.
     candidates: Vec<usize>,
+    /// The candidates' coordinates.
+    cx: Vec<f64>,
+    cy: Vec<f64>,
 }
 
 #[cfg(test)]
