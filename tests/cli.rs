@@ -300,6 +300,7 @@ fn bench_prints_its_table() {
         "geometry/delaunay.rs",
         "geometry/solve.rs",
         "geometry/sparse.rs",
+        "geometry/radius_graph.rs",
         "service/state.rs",
     ] {
         assert!(rows.iter().any(|r| r["code"] == code), "{code}: {rows:?}");
@@ -317,8 +318,9 @@ fn bench_prints_its_table() {
             "{row}"
         );
         if let Some(d) = row["difference"].as_f64() {
-            let exact =
-                row["code"] == "model/line_graph_ops.rs" || row["code"] == "geometry/sparse.rs";
+            let exact = row["code"] == "model/line_graph_ops.rs"
+                || row["code"] == "geometry/sparse.rs"
+                || row["code"] == "geometry/radius_graph.rs";
             // The output layer's two summation orders: f32 rounding of 64 terms near 1.
             let bound = if row["code"] == "model/frozen.rs" {
                 1e-4

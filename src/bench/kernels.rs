@@ -22,6 +22,8 @@
 //!   graph's whole pattern from 200 to 600 unknowns and on an lpsp system;
 //! - the symbolic analysis run ahead of the solve on the radius graph's whole pattern
 //!   (`geometry/solve.rs`): its share of faer's LU there;
+//! - the radius graph from a grid of cells against the k-d tree (`geometry/radius_graph.rs`),
+//!   on clouds either side of `GRID_POINTS`;
 //! - the server's light requests inline against its work threads, and those long-lived work
 //!   threads against tokio's `spawn_blocking`
 //!   (`service/state.rs`), one and two m = 264 requests at once.
@@ -131,6 +133,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(ppform_projection(reps)?);
     rows.extend(spatial_slots(reps)?);
     rows.extend(ring_filter(reps));
+    rows.extend(radius_grid(reps)?);
     rows.extend(dense_lu(reps)?);
     rows.extend(ordering::nested_dissection(reps)?);
     rows.extend(padded_rows(reps)?);
@@ -245,6 +248,77 @@ fn layout_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
         alternative_ms: fresh_ms,
         difference: Some(params_difference(&reused, &fresh)),
     }])
+}
+
+/// The radius graph of the bench's clouds (bicubic Bézier, the scaled radius) from the grid
+/// of cells and from the k-d tree, on either side of
+/// [`GRID_POINTS`](crate::geometry::radius_graph::GRID_POINTS). Each timing covers eight
+/// clouds of one size, as a server sees different clouds one after another: on one cloud
+/// over and over the branch predictor learns the tree walk's every turn, and the tree
+/// timed up to twice as fast as in a pipeline run. The difference is the number of rows
+/// whose neighbour sets differ.
+fn radius_grid(reps: usize) -> Result<Vec<KernelRow>, String> {
+    use crate::geometry::radius_graph::{GRID_POINTS, rows_by_grid, rows_by_tree};
+    let mut rows = Vec::new();
+    for interior in [200, 1_900, 7_800, 16_000] {
+        let clouds = (0..8)
+            .map(|seed| {
+                bezier_cloud(
+                    &CloudSpec {
+                        degree: 3,
+                        interior,
+                        noise: 0.0,
+                    },
+                    40 + seed,
+                )
+                .to_cloud()
+                .map_err(|e| e.to_string())
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        let radius = crate::pipeline::scaled_radius(interior);
+        let ((grid_ms, grid), (tree_ms, tree)) = paired(
+            reps_at(interior, reps * 10),
+            || {
+                let graphs: Vec<_> = clouds.iter().map(|c| rows_by_grid(c, radius)).collect();
+                graphs
+            },
+            || {
+                let graphs: Result<Vec<_>, _> =
+                    clouds.iter().map(|c| rows_by_tree(c, radius)).collect();
+                graphs
+            },
+        );
+        let tree = tree.map_err(|e| e.to_string())?;
+        let set = |(offsets, targets): &(Vec<usize>, Vec<u32>), k: usize| {
+            let mut row = targets[offsets[k]..offsets[k + 1]].to_vec();
+            row.sort_unstable();
+            row
+        };
+        let differ = clouds
+            .iter()
+            .enumerate()
+            .map(|(c, cloud)| {
+                (0..cloud.interior.len())
+                    .filter(|&k| set(&grid[c], k) != set(&tree[c], k))
+                    .count()
+            })
+            .sum::<usize>();
+        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
+            clouds[0].len() <= GRID_POINTS,
+            ("grid of cells", grid_ms),
+            ("k-d tree", tree_ms),
+        );
+        rows.push(KernelRow {
+            code: "geometry/radius_graph.rs".into(),
+            case: format!("8 clouds of {} points, radius {radius:.3}", clouds[0].len()),
+            chosen: chosen.into(),
+            chosen_ms,
+            alternative: alternative.into(),
+            alternative_ms,
+            difference: Some(differ as f64),
+        });
+    }
+    Ok(rows)
 }
 
 fn parallel_projection(reps: usize) -> Result<Vec<KernelRow>, String> {
