@@ -195,9 +195,11 @@ impl WorkPool {
     /// A `small` job (the caller's word: milliseconds of work on one thread) that finds a
     /// worker free runs inline instead, on the task's own tokio worker inside
     /// `block_in_place`, which hands that worker's other tasks to another thread. It skips
-    /// the two cross-thread handoffs (to the pool, and the answer back) that cost a small
-    /// request about 0.3 ms, a tenth of the ship hull's lpsp request (the table in the
-    /// README's "The server path"). It still holds a worker permit, so at most `workers` jobs
+    /// the two cross-thread handoffs (to the pool, and the answer back): 0.22–0.29 ms of the
+    /// ship hull's lpsp request over real TCP, two server processes of either kind with one
+    /// client alternating between them (the README's "The server path and the small
+    /// cloud"); `pargcn bench --kernels` times the two ways from tokio tasks without HTTP,
+    /// where they come out within noise. It still holds a worker permit, so at most `workers` jobs
     /// of either kind run at once. No timer can fire while it runs, so its token carries the
     /// deadline ([`Cancel::until`]): past the time limit it stops at the pipeline's next
     /// check and answers 504. A client that goes away is noticed only once it ends.
