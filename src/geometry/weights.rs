@@ -181,7 +181,9 @@ impl Weights {
 
     /// Every row named by its interior point's global index, the values as bits, sorted by
     /// point: equal for two slot orders of one cloud exactly when they give each point the
-    /// same row (the check of [`super::cloud::SPATIAL_SLOTS`]).
+    /// same row (the check of [`super::cloud::SPATIAL_SLOTS`]). For the tests and the bench
+    /// only.
+    #[cfg(any(test, all(feature = "server", feature = "train")))]
     pub(crate) fn by_point(&self, cloud: &Cloud) -> Vec<(u32, Vec<u32>, Vec<u64>)> {
         let mut rows: Vec<_> = (0..self.offsets.len() - 1)
             .map(|k| {
