@@ -258,7 +258,7 @@ fn layout_reuse(reps: usize) -> Result<Vec<KernelRow>, String> {
 /// timed up to twice as fast as in a pipeline run. The difference is the number of rows
 /// whose neighbour sets differ.
 fn radius_grid(reps: usize) -> Result<Vec<KernelRow>, String> {
-    use crate::geometry::radius_graph::{GRID_POINTS, rows_by_grid, rows_by_tree};
+    use crate::geometry::radius_graph::{GRID_POINTS, neighbour_sets, rows_by_grid, rows_by_tree};
     let mut rows = Vec::new();
     for interior in [200, 1_900, 7_800, 16_000] {
         let clouds = (0..8)
@@ -279,30 +279,27 @@ fn radius_grid(reps: usize) -> Result<Vec<KernelRow>, String> {
         let ((grid_ms, grid), (tree_ms, tree)) = paired(
             reps_at(interior, reps * 10),
             || {
-                let graphs: Vec<_> = clouds.iter().map(|c| rows_by_grid(c, radius)).collect();
-                graphs
+                clouds
+                    .iter()
+                    .map(|c| rows_by_grid(c, radius))
+                    .collect::<Vec<_>>()
             },
             || {
-                let graphs: Result<Vec<_>, _> =
-                    clouds.iter().map(|c| rows_by_tree(c, radius)).collect();
-                graphs
+                clouds
+                    .iter()
+                    .map(|c| rows_by_tree(c, radius))
+                    .collect::<Result<Vec<_>, _>>()
             },
         );
         let tree = tree.map_err(|e| e.to_string())?;
-        let set = |(offsets, targets): &(Vec<usize>, Vec<u32>), k: usize| {
-            let mut row = targets[offsets[k]..offsets[k + 1]].to_vec();
-            row.sort_unstable();
-            row
-        };
-        let differ = clouds
+        let differ: usize = grid
             .iter()
-            .enumerate()
-            .map(|(c, cloud)| {
-                (0..cloud.interior.len())
-                    .filter(|&k| set(&grid[c], k) != set(&tree[c], k))
-                    .count()
+            .zip(&tree)
+            .map(|((go, gt), (to, tt))| {
+                let (a, b) = (neighbour_sets(go, gt), neighbour_sets(to, tt));
+                a.iter().zip(&b).filter(|(x, y)| x != y).count()
             })
-            .sum::<usize>();
+            .sum();
         let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
             clouds[0].len() <= GRID_POINTS,
             ("grid of cells", grid_ms),

@@ -85,10 +85,10 @@ pub(crate) fn rows_by_grid(cloud: &Cloud, radius: f64) -> (Vec<usize>, Vec<u32>)
         let p = points[i as usize];
         let at = [coordinate(&p, 0), coordinate(&p, 1), coordinate(&p, 2)];
         let around = |d: usize| at[d].saturating_sub(1)..=(at[d] + 1).min(dims[d] - 1);
+        let (x0, x1) = around(0).into_inner();
         for z in around(2) {
             for y in around(1) {
                 let row = (z * dims[1] + y) * dims[0];
-                let (x0, x1) = (at[0].saturating_sub(1), (at[0] + 1).min(dims[0] - 1));
                 // The cells x0..=x1 of this row are adjacent in `sorted`.
                 let span = &sorted[starts[row + x0] as usize..starts[row + x1 + 1] as usize];
                 // Every candidate is written and the end moves past the ones inside the
@@ -173,6 +173,20 @@ pub(crate) fn rows_by_tree(cloud: &Cloud, radius: f64) -> Result<(Vec<usize>, Ve
         return Err(too_many_edges(cloud, radius));
     }
     Ok((offsets, targets))
+}
+
+/// Each row of CSR rows `offsets`/`targets` as a sorted set: how the tests and the bench
+/// compare two searches, whose orders within a row differ.
+#[cfg(any(test, all(feature = "server", feature = "train")))]
+pub(crate) fn neighbour_sets(offsets: &[usize], targets: &[u32]) -> Vec<Vec<u32>> {
+    offsets
+        .windows(2)
+        .map(|w| {
+            let mut row = targets[w[0]..w[1]].to_vec();
+            row.sort_unstable();
+            row
+        })
+        .collect()
 }
 
 /// Directed edges (i, j), i interior, in CSR form over interior slots.
@@ -315,18 +329,6 @@ mod tests {
     use super::*;
     use crate::synth::Rng;
 
-    /// Each row's neighbours as a sorted set.
-    fn rows(offsets: &[usize], targets: &[u32]) -> Vec<Vec<u32>> {
-        offsets
-            .windows(2)
-            .map(|w| {
-                let mut row = targets[w[0]..w[1]].to_vec();
-                row.sort_unstable();
-                row
-            })
-            .collect()
-    }
-
     /// The grid finds the k-d tree's neighbours exactly: on random points, on a regular grid
     /// whose spacing is the radius (pairs at distance r up to rounding, on the open ball's
     /// edge), and at radii from below the spacing to beyond the cloud.
@@ -357,7 +359,11 @@ mod tests {
             for radius in radii {
                 let (go, gt) = rows_by_grid(&cloud, radius);
                 let (to, tt) = rows_by_tree(&cloud, radius).unwrap();
-                assert_eq!(rows(&go, &gt), rows(&to, &tt), "m = {m}, radius {radius}");
+                assert_eq!(
+                    neighbour_sets(&go, &gt),
+                    neighbour_sets(&to, &tt),
+                    "m = {m}, radius {radius}"
+                );
                 assert_eq!(go.len(), cloud.interior.len() + 1);
             }
         }

@@ -341,12 +341,12 @@ pub async fn parameterize(
         .with_field("points"));
     }
     let models = state.registry.models();
-    let small = request.is_light();
+    let light = request.is_light();
     let result = {
         let _in_flight = InFlight::enter(&state.metrics);
         state
             .pool
-            .run(&state.metrics, small, move |cancel| {
+            .run(&state.metrics, light, move |cancel| {
                 let memory = limits.memory.clone();
                 let bounds = Bounds {
                     cancel,

@@ -192,21 +192,22 @@ impl WorkPool {
     /// full or the pool is closing, 504 if the answer is not ready within the time limit
     /// (queueing included). A panic in `f` is a 500, and the server stays up.
     ///
-    /// A `small` job (the caller's word: milliseconds of work on one thread) that finds a
-    /// worker free runs inline instead, on the task's own tokio worker inside
-    /// `block_in_place`, which hands that worker's other tasks to another thread. It skips
-    /// the two cross-thread handoffs (to the pool, and the answer back): 0.22–0.29 ms of the
-    /// ship hull's lpsp request over real TCP, two server processes of either kind with one
-    /// client alternating between them (the README's "The server path and the small
-    /// cloud"); `pargcn bench --kernels` times the two ways from tokio tasks without HTTP,
-    /// where they come out within noise. It still holds a worker permit, so at most `workers` jobs
-    /// of either kind run at once. No timer can fire while it runs, so its token carries the
-    /// deadline ([`Cancel::until`]): past the time limit it stops at the pipeline's next
-    /// check and answers 504. A client that goes away is noticed only once it ends.
+    /// A `light` job (the caller's word, `Request::is_light`: milliseconds of work on one
+    /// thread) that finds a worker free runs inline instead, on the task's own tokio worker
+    /// inside `block_in_place`, which hands that worker's other tasks to another thread. It
+    /// skips the two cross-thread handoffs (to the pool, and the answer back): 0.22–0.29 ms
+    /// of the ship hull's lpsp request over real TCP, two server processes of either kind
+    /// with one client alternating between them (the README's "The server path and the
+    /// small cloud"); `pargcn bench --kernels` times the two ways from tokio tasks without
+    /// HTTP, where they come out within noise. It still holds a worker permit, so at most
+    /// `workers` jobs of either kind run at once. No timer can fire while it runs, so its
+    /// token carries the deadline ([`Cancel::until`]): past the time limit it stops at the
+    /// pipeline's next check and answers 504. A client that goes away is noticed only once
+    /// it ends.
     pub async fn run<T: Send + 'static>(
         &self,
         metrics: &Metrics,
-        small: bool,
+        light: bool,
         f: impl FnOnce(Cancel) -> T + Send + 'static,
     ) -> Result<T, Problem> {
         let mut closing = self.closing.subscribe();
@@ -220,7 +221,7 @@ impl WorkPool {
         let token = Cancel::child_of(&self.abort);
         // block_in_place needs tokio's multi-threaded scheduler (tests may drive the router
         // from a current-thread one).
-        let inline_here = small
+        let inline_here = light
             && tokio::runtime::Handle::current().runtime_flavor()
                 == tokio::runtime::RuntimeFlavor::MultiThread;
         if inline_here && let Ok(permit) = self.running.clone().try_acquire_owned() {
