@@ -289,7 +289,8 @@ components:
       type: array
       items:
         type: integer
-        minimum: 0
+        minimum: 1
+        maximum: 10
       minItems: 2
       maxItems: 2
     Fit:
@@ -320,9 +321,11 @@ components:
             levels:
               type: integer
               minimum: 0
+              maximum: 6
               description: Levels of uniform refinement L (2^L intervals per direction), default 4.
             smoothing:
               type: number
+              minimum: 0
               description: Weight of the thin-plate energy, default 1e-6.
             tolerance:
               type: number
@@ -360,6 +363,7 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Point3'
+          minItems: 1
           description: The cloud, caller's coordinates.
         boundary:
           type: object
@@ -402,6 +406,7 @@ components:
           description: '`name` or `name@version` (default: the promoted default model - the server''s --default-model, else the DEFAULT file of its model directory, else the embedded pargcn-d2@1; the highest version of a name when no version is given).'
         radius:
           type: number
+          exclusiveMinimum: 0
           description: Radius of the neighbourhood graph, unit-cube frame; absent, 0.2·√(264/m).
         postprocess:
           type: boolean
@@ -419,9 +424,11 @@ components:
             iterations:
               type: integer
               minimum: 0
+              maximum: 1000
               default: 20
             tolerance:
               type: number
+              minimum: 0
               default: 1.0e-4
             boundary:
               type: string

@@ -255,3 +255,112 @@ fn the_spec_and_the_protobuf_schema_agree() {
     };
     assert_eq!(sorted(proto_fields(&proto, "Boundary")), boundary);
 }
+
+/// The request schema's bounds are the server's own: a value just past each bound is refused
+/// by the schema and answered 422 naming that field by the server, and a value on the bound
+/// passes the schema (and, where it is cheap, the server). A bound that the spec leaves out
+/// makes generated clients (and schemathesis) send requests that can only fail.
+#[test]
+fn the_request_bounds_are_the_servers() {
+    let spec = spec();
+    let schema = &spec["paths"]["/v1/parameterize"]["post"]["requestBody"]["content"]["application/json"]
+        ["schema"];
+    let base: Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
+    let with = |key: &str, value: Value| {
+        let mut v = base.clone();
+        v[key] = value;
+        v
+    };
+    let bspline = |extra: Value| {
+        let mut fit = serde_json::json!({"kind": "bspline", "degree": [3, 3], "levels": 1});
+        fit.as_object_mut()
+            .unwrap()
+            .extend(extra.as_object().unwrap().clone());
+        with("fit", fit)
+    };
+    let correction = |extra: Value| with("correction", extra);
+    let max_degree = pargcn::fit::least_squares::MAX_DEGREE;
+    let max_levels = pargcn::fit::least_squares::MAX_LEVELS;
+    let max_iterations = pargcn::fit::correction::MAX_ITERATIONS;
+    // (the field the server names, past the bound, on it, whether the server answers it
+    // quickly enough to check here)
+    let cases = [
+        (
+            "radius",
+            with("radius", 0.0.into()),
+            with("radius", 0.3.into()),
+            true,
+        ),
+        (
+            "fit.degree",
+            with(
+                "fit",
+                serde_json::json!({"kind": "bezier", "degree": [0, 3]}),
+            ),
+            with(
+                "fit",
+                serde_json::json!({"kind": "bezier", "degree": [1, 3]}),
+            ),
+            true,
+        ),
+        (
+            "fit.degree",
+            with(
+                "fit",
+                serde_json::json!({"kind": "bezier", "degree": [3, max_degree + 1]}),
+            ),
+            with(
+                "fit",
+                serde_json::json!({"kind": "bezier", "degree": [3, max_degree]}),
+            ),
+            false,
+        ),
+        (
+            "fit.levels",
+            bspline(serde_json::json!({"levels": max_levels + 1})),
+            bspline(serde_json::json!({"levels": max_levels})),
+            false,
+        ),
+        (
+            "fit.smoothing",
+            bspline(serde_json::json!({"smoothing": -1e-9})),
+            bspline(serde_json::json!({"smoothing": 0.0})),
+            true,
+        ),
+        (
+            "correction.iterations",
+            correction(serde_json::json!({"iterations": max_iterations + 1})),
+            correction(serde_json::json!({"iterations": max_iterations})),
+            false,
+        ),
+        (
+            "correction.tolerance",
+            correction(serde_json::json!({"iterations": 1, "tolerance": -1e-9})),
+            correction(serde_json::json!({"iterations": 1, "tolerance": 0.0})),
+            true,
+        ),
+        (
+            "points",
+            with("points", serde_json::json!([])),
+            base.clone(),
+            true,
+        ),
+    ];
+    let server = Server::start(&[]);
+    for (field, past, on, answer) in &cases {
+        assert!(
+            validate(&spec, schema, past, "$").is_err(),
+            "the spec accepts {field} past its bound"
+        );
+        let reply = server.post_json(&past.to_string());
+        assert_eq!(reply.status, 422, "{field}: {}", reply.text());
+        assert_eq!(reply.json()["field"], *field, "{}", reply.text());
+        if let Err(e) = validate(&spec, schema, on, "$") {
+            panic!("the spec refuses {field} on its bound: {e}");
+        }
+        if *answer {
+            let reply = server.post_json(&on.to_string());
+            assert_eq!(reply.status, 200, "{field} on its bound: {}", reply.text());
+        }
+    }
+}
