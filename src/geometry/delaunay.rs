@@ -233,14 +233,23 @@ pub(crate) fn origin_ring_in(
     }
     candidates.clear();
     let inner = if filter { inner_radius(x, y) } else { 0.0 };
-    let inner2 = inner * inner;
-    candidates.extend((0..n).filter(|&i| x[i] * x[i] + y[i] * y[i] >= inner2));
-    // The candidates' coordinates side by side: each step of the wrap is then one pass over
-    // two slices, with no index to follow.
-    cx.clear();
-    cy.clear();
-    cx.extend(candidates.iter().map(|&i| x[i]));
-    cy.extend(candidates.iter().map(|&i| y[i]));
+    // With a disk, the candidates' coordinates side by side: each step of the wrap is then
+    // one pass over two slices, with no index to follow. Without one (below
+    // INNER_DISK_MIN_POINTS, most stars) every point is a candidate and the wrap passes over
+    // x and y themselves: copying them cost the m = 264 weights stage 7 % (b6c6936 and
+    // 255906c against their parents, 3,000-run medians).
+    let (cx, cy): (&[f64], &[f64]) = if inner > 0.0 {
+        let inner2 = inner * inner;
+        candidates.extend((0..n).filter(|&i| x[i] * x[i] + y[i] * y[i] >= inner2));
+        cx.clear();
+        cy.clear();
+        cx.extend(candidates.iter().map(|&i| x[i]));
+        cy.extend(candidates.iter().map(|&i| y[i]));
+        (cx, cy)
+    } else {
+        (x, y)
+    };
+    let candidate = |k: usize| if inner > 0.0 { candidates[k] } else { k };
     // Gift wrapping from the farthest inverted point (the nearest neighbour, `start`, always a
     // hull vertex: a point of largest norm lies inside no segment of the others), counter-clockwise:
     // the next vertex has no point strictly to its right; on a tie (collinear, orientation
@@ -276,14 +285,14 @@ pub(crate) fn origin_ring_in(
             } else if sx == 0.0 && sy == 0.0 {
                 false
             } else {
-                let turn = robust::orient2d(at(current), at(candidates[best]), at(candidates[k]));
+                let turn = robust::orient2d(at(current), at(candidate(best)), at(candidate(k)));
                 turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny)
             };
             if better {
                 (best, nx, ny) = (k, sx, sy);
             }
         }
-        let next = candidates[best];
+        let next = candidate(best);
         // Back at the start (or at a point on its very position, which the start shadows).
         if x[next] == x[start] && y[next] == y[start] {
             break;
@@ -398,9 +407,10 @@ pub struct InvertedPoints {
     y: Vec<f64>,
     index: Vec<u32>,
     hull: Vec<usize>,
-    /// The points the wrap considers: all but those inside [`inner_radius`]'s disk.
+    /// The points the wrap considers when [`inner_radius`] finds a disk: all but those
+    /// inside it (without a disk the wrap takes every point, from `x` and `y`).
     candidates: Vec<usize>,
-    /// The candidates' coordinates.
+    /// The candidates' coordinates, with a disk.
     cx: Vec<f64>,
     cy: Vec<f64>,
 }
