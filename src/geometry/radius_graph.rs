@@ -42,8 +42,9 @@ fn too_many_edges(cloud: &Cloud, radius: f64) -> Error {
 
 /// The rows of a small cloud's radius graph from a grid of cubic cells at least `radius` a
 /// side over the points' bounding box: a point's neighbours lie in its own cell and the 26
-/// around it. A row lists them cell by cell (z, then y, then x), each cell's points in
-/// index order. On a few hundred points this does in one pass over a few candidates what
+/// around it. A row lists them cell by cell: the point's own row of three cells (along x)
+/// first, then the other eight rows in (z, y) order, each cell's points in index order. On
+/// a few hundred points this does in one pass over a few candidates what
 /// the k-d tree does with a tree walk per query, and needs no tree.
 pub(crate) fn rows_by_grid(cloud: &Cloud, radius: f64) -> (Vec<usize>, Vec<u32>) {
     let points = &cloud.points;
@@ -86,23 +87,29 @@ pub(crate) fn rows_by_grid(cloud: &Cloud, radius: f64) -> (Vec<usize>, Vec<u32>)
         let at = [coordinate(&p, 0), coordinate(&p, 1), coordinate(&p, 2)];
         let around = |d: usize| at[d].saturating_sub(1)..=(at[d] + 1).min(dims[d] - 1);
         let (x0, x1) = around(0).into_inner();
-        for z in around(2) {
-            for y in around(1) {
-                let row = (z * dims[1] + y) * dims[0];
-                // The cells x0..=x1 of this row are adjacent in `sorted`.
-                let span = &sorted[starts[row + x0] as usize..starts[row + x1 + 1] as usize];
-                // Every candidate is written and the end moves past the ones inside the
-                // ball: about a third of them are, a branch on it would be mispredicted.
-                let mut end = targets.len();
-                targets.resize(end + span.len(), 0);
-                for &j in span {
-                    let q = points[j as usize];
-                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                    targets[end] = j;
-                    end += (d2 < r2 && d2 > 0.0) as usize;
-                }
-                targets.truncate(end);
+        // The point's own row of cells first: its nearer neighbours lead the row, and the
+        // Delaunay ring's gift wrap, which pays a mispredicted branch for each new best
+        // candidate, meets its likely ring early (the m = 264 weights stage 0.481–0.482 →
+        // 0.466–0.470 ms, 3,000-run medians; rows sorted by distance gave 0.43 but the sort
+        // cost 0.21 ms, and the edge rows before the corner rows gave nothing more).
+        let others = around(2)
+            .flat_map(|z| around(1).map(move |y| (z, y)))
+            .filter(|&zy| zy != (at[2], at[1]));
+        for (z, y) in std::iter::once((at[2], at[1])).chain(others) {
+            let row = (z * dims[1] + y) * dims[0];
+            // The cells x0..=x1 of this row are adjacent in `sorted`.
+            let span = &sorted[starts[row + x0] as usize..starts[row + x1 + 1] as usize];
+            // Every candidate is written and the end moves past the ones inside the
+            // ball: about a third of them are, a branch on it would be mispredicted.
+            let mut end = targets.len();
+            targets.resize(end + span.len(), 0);
+            for &j in span {
+                let q = points[j as usize];
+                let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                targets[end] = j;
+                end += (d2 < r2 && d2 > 0.0) as usize;
             }
+            targets.truncate(end);
         }
         offsets.push(targets.len());
         if targets.len() > MAX_EDGES {
