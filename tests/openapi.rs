@@ -278,6 +278,12 @@ fn the_request_bounds_are_the_servers() {
             .extend(extra.as_object().unwrap().clone());
         with("fit", fit)
     };
+    let bezier = |degree: [usize; 2]| {
+        with(
+            "fit",
+            serde_json::json!({"kind": "bezier", "degree": degree}),
+        )
+    };
     let correction = |extra: Value| with("correction", extra);
     let max_degree = pargcn::fit::least_squares::MAX_DEGREE;
     let max_levels = pargcn::fit::least_squares::MAX_LEVELS;
@@ -291,28 +297,11 @@ fn the_request_bounds_are_the_servers() {
             with("radius", 0.3.into()),
             true,
         ),
+        ("fit.degree", bezier([0, 3]), bezier([1, 3]), true),
         (
             "fit.degree",
-            with(
-                "fit",
-                serde_json::json!({"kind": "bezier", "degree": [0, 3]}),
-            ),
-            with(
-                "fit",
-                serde_json::json!({"kind": "bezier", "degree": [1, 3]}),
-            ),
-            true,
-        ),
-        (
-            "fit.degree",
-            with(
-                "fit",
-                serde_json::json!({"kind": "bezier", "degree": [3, max_degree + 1]}),
-            ),
-            with(
-                "fit",
-                serde_json::json!({"kind": "bezier", "degree": [3, max_degree]}),
-            ),
+            bezier([3, max_degree + 1]),
+            bezier([3, max_degree]),
             false,
         ),
         (
