@@ -73,9 +73,14 @@ pub(crate) fn rows_by_grid(cloud: &Cloud, radius: f64) -> (Vec<usize>, Vec<u32>)
     }
     let mut fill = starts.clone();
     let mut sorted = vec![0u32; points.len()];
+    // The points themselves in cell order too: a row's candidates are then read in one pass
+    // over adjacent memory, with no index to follow (the m = 264 graph stage 0.147–0.151 →
+    // 0.112 ms, `pargcn bench`'s 200-point row, three rounds of 6,000-run medians).
+    let mut sorted_points = vec![[0.0; 3]; points.len()];
     for (j, p) in points.iter().enumerate() {
         let c = cell_of(p);
         sorted[fill[c] as usize] = j as u32;
+        sorted_points[fill[c] as usize] = *p;
         fill[c] += 1;
     }
     let r2 = radius * radius;
@@ -98,13 +103,12 @@ pub(crate) fn rows_by_grid(cloud: &Cloud, radius: f64) -> (Vec<usize>, Vec<u32>)
         for (z, y) in std::iter::once((at[2], at[1])).chain(others) {
             let row = (z * dims[1] + y) * dims[0];
             // The cells x0..=x1 of this row are adjacent in `sorted`.
-            let span = &sorted[starts[row + x0] as usize..starts[row + x1 + 1] as usize];
+            let span = starts[row + x0] as usize..starts[row + x1 + 1] as usize;
             // Every candidate is written and the end moves past the ones inside the
             // ball: about a third of them are, a branch on it would be mispredicted.
             let mut end = targets.len();
             targets.resize(end + span.len(), 0);
-            for &j in span {
-                let q = points[j as usize];
+            for (&j, q) in sorted[span.clone()].iter().zip(&sorted_points[span]) {
                 let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
                 targets[end] = j;
                 end += (d2 < r2 && d2 > 0.0) as usize;
