@@ -443,9 +443,21 @@ fn the_soak_and_load_benches_run_and_see_no_unexpected_answer() {
         "--json",
     ]);
     let rows: serde_json::Value = serde_json::from_slice(&load.stdout).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 2, "{rows}");
+    let methods: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["lpsp", "lpsp (protobuf)", "pargcn"], "{rows}");
     for row in rows.as_array().unwrap() {
-        for key in ["throughput", "saturated_throughput", "library_throughput"] {
+        // Each answer was decoded in its own encoding: the pipeline time the server reports.
+        for key in [
+            "throughput",
+            "saturated_throughput",
+            "library_throughput",
+            "server_pipeline_ms",
+        ] {
             let rate = row[key].as_f64().unwrap();
             assert!(rate.is_finite() && rate > 0.0, "{key}: {row}");
         }

@@ -9,6 +9,10 @@
 //! HTTP round trip for scale, and the throughput with as many clients as workers and with
 //! twice as many (saturation).
 //!
+//! lpsp runs twice: in JSON, the answer gzipped (what ureq, like most HTTP clients, asks
+//! for), and in protobuf both ways without compression, as a binary client would: the
+//! server's own cost is then little more than the round trip.
+//!
 //! The throughput has its ceiling beside it: as many threads as clients calling the library
 //! at once, with no server between. On this project's 2-vCPU machines two single-threaded
 //! processes slow each other down (the ship hull's lpsp call, median of 1,000: 1.99 ms
@@ -70,14 +74,18 @@ impl Client {
         }
     }
 
-    /// One POST of a JSON request: (status, body).
-    fn post(&self, body: &[u8]) -> Result<(u16, Vec<u8>), String> {
-        let mut answer = self
-            .agent
-            .post(format!("{}/v1/parameterize", self.base))
-            .header("Content-Type", "application/json")
-            .send(body)
-            .map_err(|e| e.to_string())?;
+    /// One POST of a request in `wire`'s encoding: (status, body).
+    fn post(&self, body: &[u8], wire: Wire) -> Result<(u16, Vec<u8>), String> {
+        let request = self.agent.post(format!("{}/v1/parameterize", self.base));
+        let request = match wire {
+            Wire::Json => request.header("Content-Type", "application/json"),
+            // As a binary client would: no gzip, which packed doubles hardly shrink under.
+            Wire::Protobuf => request
+                .header("Content-Type", "application/protobuf")
+                .header("Accept", "application/protobuf")
+                .header("Accept-Encoding", "identity"),
+        };
+        let mut answer = request.send(body).map_err(|e| e.to_string())?;
         let status = answer.status().as_u16();
         let body = answer
             .body_mut()
@@ -98,6 +106,32 @@ impl Client {
         let _ = answer.body_mut().read_to_vec();
         Ok(answer.status().as_u16())
     }
+}
+
+/// How a row's requests and answers travel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Wire {
+    /// JSON both ways, the answer gzipped (ureq asks for it, as most HTTP clients do).
+    Json,
+    /// Protobuf both ways, uncompressed.
+    Protobuf,
+}
+
+/// The pipeline time that a server's answer reports (`timings_ms.total`).
+fn reported_total(answer: &[u8], wire: Wire) -> Result<f64, String> {
+    Ok(match wire {
+        Wire::Json => {
+            let answer: serde_json::Value =
+                serde_json::from_slice(answer).map_err(|e| e.to_string())?;
+            answer["timings_ms"]["total"].as_f64().unwrap_or(f64::NAN)
+        }
+        Wire::Protobuf => {
+            use prost::Message;
+            let answer = crate::service::proto::v1::ParameterizeResponse::decode(answer)
+                .map_err(|e| e.to_string())?;
+            answer.timings_ms.map_or(f64::NAN, |t| t.total)
+        }
+    })
 }
 
 /// Runs the load benchmark with `requests` requests per measurement.
@@ -155,10 +189,26 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
     let (models, _) = Models::with_embedded(None, &crate::model::inference_device());
 
     let mut rows = Vec::new();
-    for method in ["lpsp", "pargcn"] {
+    let rows_to_run = [
+        ("lpsp", Wire::Json),
+        ("lpsp", Wire::Protobuf),
+        ("pargcn", Wire::Json),
+    ];
+    for (method, wire) in rows_to_run {
         base["method"] = method.into();
-        let body = base.to_string().into_bytes();
-        let request: Request = serde_json::from_slice(&body).map_err(|e| e.to_string())?;
+        let json = base.to_string().into_bytes();
+        let request: Request = serde_json::from_slice(&json).map_err(|e| e.to_string())?;
+        let body = match wire {
+            Wire::Json => json,
+            Wire::Protobuf => {
+                use prost::Message;
+                crate::service::proto::request_to_proto(&request).encode_to_vec()
+            }
+        };
+        let label = match wire {
+            Wire::Json => method.to_string(),
+            Wire::Protobuf => format!("{method} (protobuf)"),
+        };
         for _ in 0..5 {
             parameterize_with(&request, &models).map_err(|e| e.to_string())?;
         }
@@ -168,7 +218,7 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         });
         let client = Client::new(&addr);
         for _ in 0..5 {
-            client.post(&body)?;
+            client.post(&body, wire)?;
         }
         // The library call and the request alternate, so that the overhead compares the two
         // in the same seconds: this machine's speed drifts by half within a minute.
@@ -180,19 +230,17 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
             let _ = parameterize_with(&request, &models);
             library.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            let (status, answer) = client.post(&body)?;
+            let (status, answer) = client.post(&body, wire)?;
             latencies.push(t.elapsed().as_secs_f64() * 1e3);
             if status != 200 {
-                return Err(format!("{method}: the server answered {status}"));
+                return Err(format!("{label}: the server answered {status}"));
             }
-            let answer: serde_json::Value =
-                serde_json::from_slice(&answer).map_err(|e| e.to_string())?;
-            pipeline.push(answer["timings_ms"]["total"].as_f64().unwrap_or(f64::NAN));
+            pipeline.push(reported_total(&answer, wire)?);
         }
         let served = |clients: usize| {
             let pool: Vec<Client> = (0..clients).map(|_| Client::new(&addr)).collect();
             rate(clients, requests, |c| {
-                pool[c].post(&body).is_ok_and(|(s, _)| s == 200)
+                pool[c].post(&body, wire).is_ok_and(|(s, _)| s == 200)
             })
         };
         let throughput = served(clients);
@@ -200,7 +248,7 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         let library_ms = quantile(library, 0.5);
         let p50 = quantile(latencies.clone(), 0.5);
         rows.push(LoadRow {
-            method: method.into(),
+            method: label,
             library_ms,
             server_pipeline_ms: quantile(pipeline, 0.5),
             round_trip_ms,
@@ -240,7 +288,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
         case.display()
     );
     println!(
-        "{:>8} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>12} {:>14} {:>8} {:>13}",
+        "{:>15} {:>12} {:>14} {:>10} {:>10} {:>10} {:>12} {:>12} {:>14} {:>8} {:>13}",
         "method",
         "library ms",
         "server pipe ms",
@@ -255,7 +303,7 @@ pub fn print(rows: &[LoadRow], case: &std::path::Path) {
     );
     for r in rows {
         println!(
-            "{:>8} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>12.1} {:>14.1} {:>8} {:>13.3}",
+            "{:>15} {:>12.2} {:>14.2} {:>10.2} {:>10.2} {:>9.1}% {:>12.1} {:>12.1} {:>14.1} {:>8} {:>13.3}",
             r.method,
             r.library_ms,
             r.server_pipeline_ms,
