@@ -12,11 +12,8 @@
 use super::cloud::Cloud;
 use super::delaunay::{Ring, Triangulation};
 use super::solve::{ParameterSystem, Reuse, Solver};
-use super::weights::{StarScratch, Weights, star_weights};
+use super::weights::{StarScratch, Weights, star_weights, weights_by_rows};
 use crate::error::{Error, Result};
-
-/// One row of post-processing weights: (targets, values, fell back).
-type Row = (Vec<u32>, Vec<f64>, bool);
 
 /// The post-processing weights for parameters `params` (all m points, input order).
 pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights> {
@@ -36,14 +33,18 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights
             e.vertex, params[e.vertex]
         ),
     })?;
-    let rows: Vec<Result<Row>> = super::map_rows(
+    weights_by_rows(
         cloud.interior.len(),
         || (StarScratch::default(), Ring::default()),
-        |(scratch, ring), k| {
+        |(scratch, ring), k, targets, values| {
             let i = cloud.interior[k] as usize;
             if tri.vertex_of(i).is_none() {
                 return match tri.index_at(params[i]) {
-                    Some(twin) if twin as usize != i => Ok((vec![twin], vec![1.0], true)),
+                    Some(twin) if twin as usize != i => {
+                        targets.push(twin);
+                        values.push(1.0);
+                        Ok(true)
+                    }
                     _ => Err(Error::SolveFailed {
                         reason: format!(
                             "the parameter of point {i} was dropped from the post-processing triangulation without a twin"
@@ -52,11 +53,11 @@ pub fn postprocess_weights(cloud: &Cloud, params: &[[f64; 2]]) -> Result<Weights
                 };
             }
             tri.ring_into(i, ring);
-            let (values, fell_back) = star_weights(&cloud.points, cloud.points[i], ring, scratch);
-            Ok((ring.neighbours.clone(), values, fell_back))
+            let fell_back = star_weights(&cloud.points, cloud.points[i], ring, scratch, values);
+            targets.extend_from_slice(&ring.neighbours);
+            Ok(fell_back)
         },
-    );
-    Ok(Weights::from_rows(rows.into_iter().collect::<Result<_>>()?))
+    )
 }
 
 /// The most unknowns for which post-processing reuses the first system's ordering.

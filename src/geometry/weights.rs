@@ -21,6 +21,7 @@ use super::delaunay::{InvertedPoints, Ring, origin_ring};
 use super::least_squares_plane::Plane;
 use super::radius_graph::RadiusGraph;
 use super::shape_preserving::{StarBuffers, shape_preserving_weights};
+use crate::error::Result;
 
 /// The closed-form weight rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -209,14 +210,16 @@ pub(crate) struct StarScratch {
     inverted: InvertedPoints,
 }
 
-/// Shape-preserving weights for the star (`centre`, ring given by global indices into
-/// `points`), with the open-ring rule of the module docs. Returns (values, fell back).
+/// Appends to `values` the shape-preserving weights for the star (`centre`, ring given by
+/// global indices into `points`), with the open-ring rule of the module docs. Returns
+/// whether it fell back.
 pub(crate) fn star_weights(
     points: &[[f64; 3]],
     centre: [f64; 3],
     ring: &Ring,
     scratch: &mut StarScratch,
-) -> (Vec<f64>, bool) {
+    values: &mut Vec<f64>,
+) -> bool {
     scratch.ring_points.clear();
     scratch
         .ring_points
@@ -229,31 +232,95 @@ pub(crate) fn star_weights(
     )
     .is_ok();
     if ok {
-        return (scratch.weights.clone(), !ring.closed);
+        values.extend_from_slice(&scratch.weights);
+        return !ring.closed;
     }
-    let mut values: Vec<f64> = scratch
-        .ring_points
-        .iter()
-        .map(|&q| 1.0 / dist(centre, q))
-        .collect();
-    normalize(&mut values);
-    (values, true)
+    let start = values.len();
+    values.extend(scratch.ring_points.iter().map(|&q| 1.0 / dist(centre, q)));
+    normalize(&mut values[start..]);
+    true
+}
+
+/// One row computed apart: (targets, values, fell back).
+type Row = (Vec<u32>, Vec<f64>, bool);
+
+/// Weights whose row k is appended by `row(state, k, targets, values)`, which returns whether
+/// it fell back; `state` comes from `init`, one per thread. Below
+/// [`super::PARALLEL_ROWS`] the rows are appended in place, in one pass: 264 points' two
+/// rows of small vectors each, allocated, copied and freed, cost a few percent of the m = 264
+/// call. From there on rows are computed on all cores and assembled by
+/// [`Weights::from_rows`]. Either way a target repeated in a row is merged, as there.
+pub(crate) fn weights_by_rows<S, I, F>(n: usize, init: I, row: F) -> Result<Weights>
+where
+    I: Fn() -> S + Sync + Send,
+    F: Fn(&mut S, usize, &mut Vec<u32>, &mut Vec<f64>) -> Result<bool> + Sync + Send,
+{
+    if n >= super::PARALLEL_ROWS {
+        let rows: Vec<Result<Row>> = super::map_rows(n, init, |s, k| {
+            let (mut targets, mut values) = (Vec::new(), Vec::new());
+            let fell_back = row(s, k, &mut targets, &mut values)?;
+            Ok((targets, values, fell_back))
+        });
+        return Ok(Weights::from_rows(rows.into_iter().collect::<Result<_>>()?));
+    }
+    let mut state = init();
+    let mut w = Weights {
+        offsets: Vec::with_capacity(n + 1),
+        targets: Vec::new(),
+        values: Vec::new(),
+        fallbacks: 0,
+    };
+    w.offsets.push(0);
+    for k in 0..n {
+        let start = w.targets.len();
+        let fell_back = row(&mut state, k, &mut w.targets, &mut w.values)?;
+        merge_repeats(&mut w.targets, &mut w.values, start);
+        w.offsets.push(w.targets.len());
+        w.fallbacks += fell_back as usize;
+    }
+    Ok(w)
+}
+
+/// Merges the repeated targets of the row `targets[start..]` as [`Weights::from_rows`] does:
+/// each target at its first position, with the sum of its values.
+fn merge_repeats(targets: &mut Vec<u32>, values: &mut Vec<f64>, start: usize) {
+    let row = &targets[start..];
+    if !(1..row.len()).any(|k| row[..k].contains(&row[k])) {
+        return;
+    }
+    let (t, v) = (targets.split_off(start), values.split_off(start));
+    for (k, (&j, &x)) in t.iter().zip(&v).enumerate() {
+        if !t[..k].contains(&j) {
+            targets.push(j);
+            values.push(x);
+        } else if let Some(p) = targets[start..].iter().position(|&seen| seen == j) {
+            values[start + p] += x;
+        }
+    }
 }
 
 fn local_projection_weights(cloud: &Cloud, graph: &RadiusGraph) -> Weights {
-    let rows: Vec<(Vec<u32>, Vec<f64>, bool)> =
-        super::map_rows(cloud.interior.len(), StarScratch::default, |scratch, k| {
+    let by_distance =
+        |centre: [f64; 3], nbrs: &[u32], targets: &mut Vec<u32>, values: &mut Vec<f64>| {
+            targets.extend_from_slice(nbrs);
+            let start = values.len();
+            values.extend(
+                nbrs.iter()
+                    .map(|&j| 1.0 / dist(centre, cloud.points[j as usize])),
+            );
+            normalize(&mut values[start..]);
+        };
+    let weights = weights_by_rows(
+        cloud.interior.len(),
+        StarScratch::default,
+        |scratch, k, targets, values| {
             let i = cloud.interior[k];
             let centre = cloud.points[i as usize];
             let nbrs = graph.neighbours(k);
             if nbrs.len() <= 2 {
                 // One or two neighbours: the only sensible convex combination is by distance.
-                let mut v: Vec<f64> = nbrs
-                    .iter()
-                    .map(|&j| 1.0 / dist(centre, cloud.points[j as usize]))
-                    .collect();
-                normalize(&mut v);
-                return (nbrs.to_vec(), v, nbrs.len() == 2);
+                by_distance(centre, nbrs, targets, values);
+                return Ok(nbrs.len() == 2);
             }
             // The neighbourhood relative to p_i, gathered once for the plane and the projection.
             scratch.local.clear();
@@ -270,23 +337,20 @@ fn local_projection_weights(cloud: &Cloud, graph: &RadiusGraph) -> Weights {
             }));
             origin_ring(&scratch.projected, &mut scratch.ring, &mut scratch.inverted);
             if scratch.ring.neighbours.is_empty() {
-                let mut v: Vec<f64> = nbrs
-                    .iter()
-                    .map(|&j| 1.0 / dist(centre, cloud.points[j as usize]))
-                    .collect();
-                normalize(&mut v);
-                return (nbrs.to_vec(), v, true);
+                by_distance(centre, nbrs, targets, values);
+                return Ok(true);
             }
             for t in scratch.ring.neighbours.iter_mut() {
                 *t = nbrs[*t as usize];
             }
             let ring = std::mem::take(&mut scratch.ring);
-            let (values, fell_back) = star_weights(&cloud.points, centre, &ring, scratch);
-            let targets = ring.neighbours.clone();
+            let fell_back = star_weights(&cloud.points, centre, &ring, scratch, values);
+            targets.extend_from_slice(&ring.neighbours);
             scratch.ring = ring;
-            (targets, values, fell_back)
-        });
-    Weights::from_rows(rows)
+            Ok(fell_back)
+        },
+    );
+    weights.expect("the lpsp rows do not fail")
 }
 
 pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -301,6 +365,54 @@ fn normalize(v: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Rows appended in place (below `PARALLEL_ROWS`) or computed apart (from there) are the
+    /// rows that `from_rows` assembles, a repeated target merged the same way, and an error
+    /// in any row is the whole call's.
+    #[test]
+    fn rows_appended_in_place_are_the_assembled_rows() {
+        for n in [5, 2 * super::super::PARALLEL_ROWS + 1] {
+            let row = |k: usize| -> (Vec<u32>, Vec<f64>, bool) {
+                let k32 = k as u32;
+                if k % 4 == 1 {
+                    (vec![k32, 9, k32, 9], vec![0.125, 0.25, 0.5, 0.125], true)
+                } else {
+                    (vec![k32 + 1, k32 + 2], vec![0.75, 0.25], false)
+                }
+            };
+            let expected = Weights::from_rows((0..n).map(row).collect());
+            let appended = weights_by_rows(
+                n,
+                || (),
+                |_, k, targets, values| {
+                    let (t, v, fell_back) = row(k);
+                    targets.extend(t);
+                    values.extend(v);
+                    Ok(fell_back)
+                },
+            )
+            .unwrap();
+            assert_eq!(appended.offsets, expected.offsets);
+            assert_eq!(appended.targets, expected.targets);
+            assert_eq!(appended.values, expected.values);
+            assert_eq!(appended.fallbacks, expected.fallbacks);
+            assert_eq!(appended.row(1), (&[1u32, 9][..], &[0.625, 0.375][..]));
+            let failed = weights_by_rows(
+                n,
+                || (),
+                |_, k, _, _| {
+                    if k == n - 1 {
+                        Err(crate::error::Error::SolveFailed {
+                            reason: "row".into(),
+                        })
+                    } else {
+                        Ok(false)
+                    }
+                },
+            );
+            assert!(failed.is_err());
+        }
+    }
 
     /// A target twice in a row is one entry with the summed weight, on the serial and the
     /// parallel path alike, and rows without one are laid end to end unchanged.
