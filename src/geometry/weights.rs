@@ -113,14 +113,13 @@ impl Weights {
     /// Assembles rows computed independently (`rows[k]` = (targets, values, fell back)).
     pub fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>, bool)>) -> Weights {
         use rayon::prelude::*;
-        let repeats = |t: &[u32]| (1..t.len()).any(|k| t[..k].contains(&t[k]));
         // At 1M rows the check and the freeing of the rows took most of the assembly's
         // 170 ms on one thread: both run on all cores, the copy alone stays serial.
         let large = rows.len() >= super::PARALLEL_ROWS;
         let any_repeat = if large {
-            rows.par_iter().any(|r| repeats(&r.0))
+            rows.par_iter().any(|r| has_repeat(&r.0))
         } else {
-            rows.iter().any(|r| repeats(&r.0))
+            rows.iter().any(|r| has_repeat(&r.0))
         };
         let nnz = rows.iter().map(|r| r.0.len()).sum();
         let mut w = Weights {
@@ -131,22 +130,11 @@ impl Weights {
         };
         w.offsets.push(0);
         for (t, v, fell_back) in &rows {
+            let start = w.targets.len();
+            w.targets.extend_from_slice(t);
+            w.values.extend_from_slice(v);
             if any_repeat {
-                // A target twice in one row would be two entries at one position of the
-                // sparse matrix; no rule here produces that, but the solve must never see
-                // it: merge.
-                let start = w.targets.len();
-                for (k, (&j, &x)) in t.iter().zip(v).enumerate() {
-                    if !t[..k].contains(&j) {
-                        w.targets.push(j);
-                        w.values.push(x);
-                    } else if let Some(p) = w.targets[start..].iter().position(|&seen| seen == j) {
-                        w.values[start + p] += x;
-                    }
-                }
-            } else {
-                w.targets.extend_from_slice(t);
-                w.values.extend_from_slice(v);
+                merge_repeats(&mut w.targets, &mut w.values, start);
             }
             w.offsets.push(w.targets.len());
             w.fallbacks += *fell_back as usize;
@@ -249,7 +237,7 @@ type Row = (Vec<u32>, Vec<f64>, bool);
 /// [`super::PARALLEL_ROWS`] the rows are appended in place, in one pass: 264 points' two
 /// rows of small vectors each, allocated, copied and freed, cost a few percent of the m = 264
 /// call. From there on rows are computed on all cores and assembled by
-/// [`Weights::from_rows`]. Either way a target repeated in a row is merged, as there.
+/// [`Weights::from_rows`]. Either way a target repeated in a row is merged ([`merge_repeats`]).
 pub(crate) fn weights_by_rows<S, I, F>(n: usize, init: I, row: F) -> Result<Weights>
 where
     I: Fn() -> S + Sync + Send,
@@ -281,11 +269,16 @@ where
     Ok(w)
 }
 
-/// Merges the repeated targets of the row `targets[start..]` as [`Weights::from_rows`] does:
-/// each target at its first position, with the sum of its values.
+/// Whether a row names a target twice.
+fn has_repeat(targets: &[u32]) -> bool {
+    (1..targets.len()).any(|k| targets[..k].contains(&targets[k]))
+}
+
+/// Merges the repeated targets of the row `targets[start..]`, each at its first position with
+/// the sum of its values. A target twice in one row would be two entries at one position of
+/// the sparse matrix; no rule here produces that, but the solve must never see it.
 fn merge_repeats(targets: &mut Vec<u32>, values: &mut Vec<f64>, start: usize) {
-    let row = &targets[start..];
-    if !(1..row.len()).any(|k| row[..k].contains(&row[k])) {
+    if !has_repeat(&targets[start..]) {
         return;
     }
     let (t, v) = (targets.split_off(start), values.split_off(start));
