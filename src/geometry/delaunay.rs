@@ -213,17 +213,40 @@ pub(crate) fn origin_ring_in(
     x.push(0.0);
     y.push(0.0);
     index.push(u32::MAX);
-    let (mut start, mut nearest) = (0, f64::INFINITY);
-    for (k, q) in points.iter().enumerate() {
-        let r2 = q[0] * q[0] + q[1] * q[1];
-        let (ix, iy) = (q[0] / r2, q[1] / r2);
-        if r2 > 0.0 && ix.is_finite() && iy.is_finite() {
-            if r2 < nearest {
-                (start, nearest) = (x.len(), r2);
+    // Almost every neighbourhood inverts whole: the coordinates are then computed in
+    // passes without a branch (the divisions two at a time), and checked after.
+    let r2 = |q: &[f64; 2]| q[0] * q[0] + q[1] * q[1];
+    x.extend(points.iter().map(|q| q[0] / r2(q)));
+    y.extend(points.iter().map(|q| q[1] / r2(q)));
+    // Checked without a short circuit, so that the check too runs without a branch a point.
+    let whole = x
+        .iter()
+        .zip(y.iter())
+        .fold(true, |whole, (a, b)| whole & a.is_finite() & b.is_finite());
+    let mut start = 0;
+    if whole {
+        index.extend(0..points.len() as u32);
+        let mut nearest = f64::INFINITY;
+        for (k, q) in points.iter().enumerate() {
+            if r2(q) < nearest {
+                (start, nearest) = (k + 1, r2(q));
             }
-            x.push(ix);
-            y.push(iy);
-            index.push(k as u32);
+        }
+    } else {
+        x.truncate(1);
+        y.truncate(1);
+        let mut nearest = f64::INFINITY;
+        for (k, q) in points.iter().enumerate() {
+            let r2 = r2(q);
+            let (ix, iy) = (q[0] / r2, q[1] / r2);
+            if r2 > 0.0 && ix.is_finite() && iy.is_finite() {
+                if r2 < nearest {
+                    (start, nearest) = (x.len(), r2);
+                }
+                x.push(ix);
+                y.push(iy);
+                index.push(k as u32);
+            }
         }
     }
     let n = x.len();
@@ -254,11 +277,18 @@ pub(crate) fn origin_ring_in(
     // hull vertex: a point of largest norm lies inside no segment of the others), counter-clockwise:
     // the next vertex has no point strictly to its right; on a tie (collinear, orientation
     // exactly 0) the farther one, so hull edges hold no vertex in their middle. The
-    // orientation test is exact, so the wrap is a true convex polygon and comes back to its
-    // start within n steps; the bound is only a guard.
+    // orientation test is exact ([`next_vertex`]), so the wrap is a true convex polygon and
+    // comes back to its start within n steps; the bound is only a guard.
     let at = |i: usize| robust::Coord { x: x[i], y: y[i] };
     hull.clear();
     let mut current = start;
+    // Every coordinate, and so every offset between two points, is at most the start's
+    // norm ρ in magnitude (2ρ, less one rounding): so the terms of every orientation
+    // determinant of the wrap are at most 4ρ² each, and Shewchuk's bound on the error of
+    // its float value at most `ORIENT_BOUND` × 8ρ² (with a margin for the roundings of the
+    // offsets and of ρ² itself). One bound for the whole wrap instead of one a determinant
+    // halves the work of a step: most determinants are far beyond it.
+    let bound = ORIENT_BOUND * 8.0 * (x[start] * x[start] + y[start] * y[start]) * (1.0 + 1e-9);
     loop {
         if hull.len() > n {
             hull.clear();
@@ -266,33 +296,11 @@ pub(crate) fn origin_ring_in(
             return; // unreachable with an exact predicate; the caller's fallback rule applies
         }
         hull.push(current);
-        let (px, py) = (x[current], y[current]);
-        // The first candidate off the current position (the current point itself among
-        // them: its offset is exactly zero), then every later one against the best so far.
-        let Some(first) = (0..cx.len()).find(|&k| cx[k] != px || cy[k] != py) else {
+        let from = (x[current], y[current]);
+        let Some(step) = next_vertex(cx, cy, from, bound, |k| at(candidate(k))) else {
             break;
         };
-        let (mut best, mut nx, mut ny) = (first, cx[first] - px, cy[first] - py);
-        for (k, (&qx, &qy)) in cx.iter().zip(cy.iter()).enumerate().skip(first + 1) {
-            let (sx, sy) = (qx - px, qy - py);
-            // Shewchuk's filter: the float determinant where its sign is certain, the exact
-            // predicate where it is not (ties among cocircular neighbours, and a point on
-            // the current position, whose determinant is exactly 0).
-            let (left, right) = (nx * sy, ny * sx);
-            let det = left - right;
-            let better = if det.abs() > ORIENT_BOUND * (left.abs() + right.abs()) {
-                det < 0.0
-            } else if sx == 0.0 && sy == 0.0 {
-                false
-            } else {
-                let turn = robust::orient2d(at(current), at(candidate(best)), at(candidate(k)));
-                turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny)
-            };
-            if better {
-                (best, nx, ny) = (k, sx, sy);
-            }
-        }
-        let next = candidate(best);
+        let next = candidate(step);
         // Back at the start (or at a point on its very position, which the start shadows).
         if x[next] == x[start] && y[next] == y[start] {
             break;
@@ -326,6 +334,48 @@ pub(crate) fn origin_ring_in(
                 .extend((1..len).map(|t| index[hull[(o + t) % len]]));
         }
     }
+}
+
+/// The next hull vertex after `from`, as an index into the candidates `cx`, `cy` (whose
+/// positions `at` gives as `robust` takes them): the candidate off `from` with no other
+/// strictly to the right of the edge to it, the farther on a tie. None when every candidate
+/// lies on `from`. A determinant beyond `bound` (an upper bound on Shewchuk's error bound
+/// for every determinant of these points) has its float sign; within it, the exact
+/// predicate decides.
+fn next_vertex(
+    cx: &[f64],
+    cy: &[f64],
+    (px, py): (f64, f64),
+    bound: f64,
+    at: impl Fn(usize) -> robust::Coord<f64>,
+) -> Option<usize> {
+    // The first candidate off the current position (the current point itself among
+    // them: its offset is exactly zero), then every later one against the best so far.
+    let first = (0..cx.len()).find(|&k| cx[k] != px || cy[k] != py)?;
+    let from = robust::Coord { x: px, y: py };
+    let (mut best, mut nx, mut ny) = (first, cx[first] - px, cy[first] - py);
+    for (k, (&qx, &qy)) in cx.iter().zip(cy.iter()).enumerate().skip(first + 1) {
+        let (sx, sy) = (qx - px, qy - py);
+        let det = nx * sy - ny * sx;
+        // Most candidates lie certainly left of the edge to the best so far.
+        if det > bound {
+            continue;
+        }
+        let better = if det < -bound {
+            true
+        } else if sx == 0.0 && sy == 0.0 {
+            // On the current position (the current point itself): never the next vertex.
+            false
+        } else {
+            // A tie or a near tie, as among cocircular neighbours: the exact predicate.
+            let turn = robust::orient2d(from, at(best), at(k));
+            turn < 0.0 || (turn == 0.0 && sx * sx + sy * sy > nx * nx + ny * ny)
+        };
+        if better {
+            (best, nx, ny) = (k, sx, sy);
+        }
+    }
+    Some(best)
 }
 
 /// The radius of a disk about the origin that lies strictly inside the convex hull of the

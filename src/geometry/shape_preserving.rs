@@ -28,6 +28,7 @@ pub struct StarBuffers {
     lengths: Vec<f64>,
     angles: Vec<f64>,
     flat: Vec<[f64; 2]>,
+    edges: Vec<f64>,
 }
 
 /// Writes the shape-preserving weights of the closed star (`centre`, `ring`) into `weights`
@@ -49,6 +50,7 @@ pub fn shape_preserving_weights(
         lengths,
         angles,
         flat: scratch,
+        edges,
     } = buffers;
     rel.clear();
     rel.extend(ring.iter().map(|q| sub(*q, centre)));
@@ -76,34 +78,40 @@ pub fn shape_preserving_weights(
         phi += angles[k] * scale;
     }
     let u = &scratch[..];
+    let next = |l: usize| if l + 1 == d { 0 } else { l + 1 };
+    // Twice the area of the triangle (origin, ũ_l, ũ_{l+1}), once per segment: with the
+    // cross products of ũ_k against the ring it gives every barycentric coordinate of the
+    // search below without a division, which is left for the one triangle found.
+    edges.clear();
+    edges.extend((0..d).map(|l| cross2(u[l], u[next(l)])));
 
     let mut used = 0usize;
     for k in 0..d {
         // The segment [ũ_l, ũ_{l+1}] crossed by the ray from ũ_k through the origin is the
         // one whose endpoints lie on opposite sides of the line through ũ_k and the origin.
+        // In the triangle (ũ_k, ũ_l, ũ_{l+1}) of doubled area A the origin's barycentric
+        // coordinates are (e_l, −s_{l+1}, s_l) / A, with s_j = ũ_k × ũ_j and A = e_l + s_l −
+        // s_{l+1}.
         let a = u[k];
+        let mut l = next(k);
+        let mut s_l = cross2(a, u[l]);
         let mut found = false;
-        for step in 1..d - 1 {
-            let l = (k + step) % d;
-            let l1 = (l + 1) % d;
-            let (b, c) = (u[l], u[l1]);
-            let area = cross2(sub2(b, a), sub2(c, a));
-            if area <= 0.0 {
-                continue;
-            }
-            let tau_a = cross2(b, c) / area;
-            let tau_b = cross2(c, a) / area;
-            let tau_c = cross2(a, b) / area;
-            let eps = -1e-12;
-            if tau_a > 0.0 && tau_b >= eps && tau_c >= eps {
-                let (tb, tc) = (tau_b.max(0.0), tau_c.max(0.0));
-                let s = tau_a + tb + tc;
-                weights[k] += tau_a / s;
-                weights[l] += tb / s;
-                weights[l1] += tc / s;
+        for _ in 1..d - 1 {
+            let l1 = next(l);
+            let s_l1 = cross2(a, u[l1]);
+            let (e, area) = (edges[l], edges[l] + s_l - s_l1);
+            // A barycentric coordinate down to −10⁻¹² counts as 0: the ray through a vertex.
+            let slack = -1e-12 * area;
+            if area > 0.0 && e > 0.0 && -s_l1 >= slack && s_l >= slack {
+                let (tb, tc) = ((-s_l1).max(0.0), s_l.max(0.0));
+                let inv = 1.0 / (e + tb + tc);
+                weights[k] += e * inv;
+                weights[l] += tb * inv;
+                weights[l1] += tc * inv;
                 found = true;
                 break;
             }
+            (l, s_l) = (l1, s_l1);
         }
         used += found as usize;
     }
@@ -131,9 +139,6 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
-}
-fn sub2(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
-    [a[0] - b[0], a[1] - b[1]]
 }
 fn cross2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[1] - a[1] * b[0]
