@@ -351,11 +351,14 @@ fn next_vertex(
 ) -> Option<usize> {
     // The first candidate off the current position (the current point itself among
     // them: its offset is exactly zero), then every later one against the best so far.
-    let first = (0..cx.len()).find(|&k| cx[k] != px || cy[k] != py)?;
+    let n = cx.len().min(cy.len());
+    let (cx, cy) = (&cx[..n], &cy[..n]);
+    let first = (0..n).find(|&k| cx[k] != px || cy[k] != py)?;
     let from = robust::Coord { x: px, y: py };
     let (mut best, mut nx, mut ny) = (first, cx[first] - px, cy[first] - py);
-    for (k, (&qx, &qy)) in cx.iter().zip(cy.iter()).enumerate().skip(first + 1) {
-        let (sx, sy) = (qx - px, qy - py);
+    // A plain index loop: `enumerate().skip()` kept a counter and a test a step.
+    for k in first + 1..n {
+        let (sx, sy) = (cx[k] - px, cy[k] - py);
         let det = nx * sy - ny * sx;
         // Most candidates lie certainly left of the edge to the best so far.
         if det > bound {
