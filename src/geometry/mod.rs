@@ -17,6 +17,7 @@ pub mod radius_graph;
 pub mod shape_preserving;
 pub mod solve;
 pub mod sparse;
+mod trig;
 pub mod weights;
 
 pub use cloud::{Cloud, Frame, Role};

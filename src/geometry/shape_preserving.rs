@@ -11,6 +11,8 @@
 //! A planar star flattens isometrically, so the weights then reproduce p exactly:
 //! Σ λ_k q_k = p (linear precision).
 
+use super::trig::{cos_sin_in_turn, half_turn_angle};
+
 /// Why a star has no shape-preserving weights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StarFailure {
@@ -29,6 +31,7 @@ pub struct StarBuffers {
     angles: Vec<f64>,
     flat: Vec<[f64; 2]>,
     edges: Vec<f64>,
+    sines: Vec<f64>,
 }
 
 /// Writes the shape-preserving weights of the closed star (`centre`, `ring`) into `weights`
@@ -51,6 +54,7 @@ pub fn shape_preserving_weights(
         angles,
         flat: scratch,
         edges,
+        sines,
     } = buffers;
     rel.clear();
     rel.extend(ring.iter().map(|q| sub(*q, centre)));
@@ -59,24 +63,37 @@ pub fn shape_preserving_weights(
     if lengths.iter().any(|&l| l <= 0.0) {
         return Err(StarFailure::OriginOutside);
     }
-    let mut total = 0.0;
+    // The angles between consecutive neighbours, and the flattened ring's directions, in
+    // passes the compiler vectorizes (`trig.rs`).
     angles.clear();
+    sines.clear();
     for k in 0..d {
-        let (a, b) = (rel[k], rel[(k + 1) % d]);
-        let angle = norm(cross(a, b)).atan2(dot(a, b));
-        angles.push(angle);
-        total += angle;
+        let (a, b) = (rel[k], rel[if k + 1 == d { 0 } else { k + 1 }]);
+        // atan2's arguments, |a × b| ≥ 0 and a · b, the second in place for now.
+        let c = cross(a, b);
+        sines.push(dot(c, c).sqrt());
+        angles.push(dot(a, b));
     }
+    for (angle, &sine) in angles.iter_mut().zip(sines.iter()) {
+        *angle = half_turn_angle(sine, *angle);
+    }
+    let total: f64 = angles.iter().sum();
     if total <= 0.0 {
         return Err(StarFailure::OriginOutside);
     }
     let scale = std::f64::consts::TAU / total;
-    scratch.clear();
+    // φ_k, the scaled angles' partial sums, in place of the angles.
     let mut phi = 0.0f64;
-    for k in 0..d {
-        scratch.push([lengths[k] * phi.cos(), lengths[k] * phi.sin()]);
-        phi += angles[k] * scale;
+    for angle in angles.iter_mut() {
+        let next = phi + *angle * scale;
+        *angle = phi;
+        phi = next;
     }
+    scratch.clear();
+    scratch.extend(angles.iter().zip(lengths.iter()).map(|(&phi, &length)| {
+        let (cos, sin) = cos_sin_in_turn(phi);
+        [length * cos, length * sin]
+    }));
     let u = &scratch[..];
     let next = |l: usize| if l + 1 == d { 0 } else { l + 1 };
     // Twice the area of the triangle (origin, ũ_l, ũ_{l+1}), once per segment: with the
