@@ -160,6 +160,25 @@ impl KnotVector {
     /// unrolls its loops.
     #[inline(always)]
     fn values_of(&self, p: usize, t: f64, out: &mut [f64]) -> usize {
+        if self.knots.len() == 2 * p + 2 {
+            // One interval [a, b] (a Bézier fit): the Bernstein polynomials of
+            // u = (t − a)/(b − a), the same recurrence with every denominator b − a
+            // divided out once. Cox–de Boor's six divisions a cubic were most of the
+            // Bézier fit's basis time.
+            let (a, b) = (self.knots[0], self.knots[2 * p + 1]);
+            let (u, v) = ((t - a) / (b - a), (b - t) / (b - a));
+            out[0] = 1.0;
+            for j in 1..=p {
+                let mut saved = 0.0;
+                for r in 0..j {
+                    let temp = out[r];
+                    out[r] = saved + v * temp;
+                    saved = u * temp;
+                }
+                out[j] = saved;
+            }
+            return 0;
+        }
         let s = self.span(t);
         let mut left = [0.0; 16];
         let mut right = [0.0; 16];
@@ -294,6 +313,25 @@ mod tests {
                 for i in 0..=d {
                     let b = binomial(d, i) * t.powi(i as i32) * (1.0 - t).powi((d - i) as i32);
                     assert!((out[i] - b).abs() < 1e-14, "d={d} t={t} i={i}");
+                }
+            }
+        }
+    }
+
+    /// The one-interval shortcut of `values` against Cox–de Boor's recurrence (what
+    /// `derivatives` runs) on an interval other than [0, 1].
+    #[test]
+    fn one_interval_values_are_cox_de_boor() {
+        for d in 1..=5 {
+            let kv = KnotVector {
+                degree: d,
+                knots: [vec![2.0; d + 1], vec![5.0; d + 1]].concat(),
+            };
+            for &t in &[2.0, 2.3, 3.5, 4.9, 5.0] {
+                let (mut out, mut ders) = ([0.0; 16], [[0.0; 16]; MAX_DERIVATIVE + 1]);
+                assert_eq!(kv.values(t, &mut out), kv.derivatives(t, 0, &mut ders));
+                for i in 0..=d {
+                    assert!((out[i] - ders[0][i]).abs() < 1e-15, "d={d} t={t} i={i}");
                 }
             }
         }

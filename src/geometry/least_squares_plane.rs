@@ -15,24 +15,35 @@ impl Plane {
     /// The least-squares plane of `points` (at least one point; with fewer than three, or
     /// collinear points, some plane through them).
     pub fn fit(points: impl Iterator<Item = [f64; 3]> + Clone) -> Plane {
-        let mut c = [0.0; 3];
-        let mut count = 0.0f64;
-        for p in points.clone() {
+        // One pass over the points, relative to the first (so that the sums do not cancel
+        // for a small neighbourhood far from the origin): their sum and the six distinct
+        // sums of products, the covariance then Σ d dᵀ − n d̄ d̄ᵀ. Two passes (centroid, then
+        // covariance) read the neighbourhood twice, for 3 % of the m = 264 call.
+        let mut points = points.peekable();
+        let first = points.peek().copied().unwrap_or([0.0; 3]);
+        let (mut sum, mut products, mut count) = ([0.0; 3], [0.0; 6], 0.0f64);
+        for p in points {
+            let d = [p[0] - first[0], p[1] - first[1], p[2] - first[2]];
             for a in 0..3 {
-                c[a] += p[a];
+                sum[a] += d[a];
             }
+            products[0] += d[0] * d[0];
+            products[1] += d[0] * d[1];
+            products[2] += d[0] * d[2];
+            products[3] += d[1] * d[1];
+            products[4] += d[1] * d[2];
+            products[5] += d[2] * d[2];
             count += 1.0;
         }
-        let c = c.map(|x| x / count.max(1.0));
-        let mut cov = [[0.0; 3]; 3];
-        for p in points {
-            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
-            for a in 0..3 {
-                for b in 0..3 {
-                    cov[a][b] += d[a] * d[b];
-                }
-            }
-        }
+        let mean = sum.map(|x| x / count.max(1.0));
+        let c = [first[0] + mean[0], first[1] + mean[1], first[2] + mean[2]];
+        let entry = |k: usize, a: usize, b: usize| products[k] - sum[a] * mean[b];
+        let (xy, xz, yz) = (entry(1, 0, 1), entry(2, 0, 2), entry(4, 1, 2));
+        let cov = [
+            [entry(0, 0, 0), xy, xz],
+            [xy, entry(3, 1, 1), yz],
+            [xz, yz, entry(5, 2, 2)],
+        ];
         let normal = smallest_eigenvector(cov);
         let (e1, e2) = complete_basis(normal);
         Plane {
@@ -198,19 +209,34 @@ mod tests {
         }
     }
 
+    /// A tilted planar set, near the origin and as a millimetre patch a kilometre away (a
+    /// scan in site coordinates), whose sums of products must not cancel: the normal, the
+    /// frame and the centroid.
     #[test]
     fn normal_of_a_tilted_planar_set_is_found() {
         let n = normalize([1.0, 2.0, 3.0]);
         let (e1, e2) = complete_basis(n);
-        let pts: Vec<[f64; 3]> = (0..20)
-            .map(|k| {
-                let (s, t) = ((k as f64 * 0.37).sin(), (k as f64 * 0.91).cos());
-                std::array::from_fn(|a| 0.5 + s * e1[a] + t * e2[a])
-            })
-            .collect();
-        let plane = Plane::fit(pts.iter().copied());
-        assert!((dot(plane.normal, n).abs() - 1.0).abs() < 1e-12);
-        assert!(dot(plane.e1, plane.normal).abs() < 1e-12);
-        assert!(dot(plane.e2, plane.normal).abs() < 1e-12);
+        for (offset, size, tolerance) in [(0.5, 1.0, 1e-12), (1.0e3, 1.0e-3, 1e-9)] {
+            let pts: Vec<[f64; 3]> = (0..20)
+                .map(|k| {
+                    let (s, t) = ((k as f64 * 0.37).sin(), (k as f64 * 0.91).cos());
+                    std::array::from_fn(|a| offset + size * (s * e1[a] + t * e2[a]))
+                })
+                .collect();
+            let plane = Plane::fit(pts.iter().copied());
+            assert!(
+                (dot(plane.normal, n).abs() - 1.0).abs() < tolerance,
+                "{offset}"
+            );
+            assert!(dot(plane.e1, plane.normal).abs() < 1e-12);
+            assert!(dot(plane.e2, plane.normal).abs() < 1e-12);
+            for a in 0..3 {
+                let mean = pts.iter().map(|p| p[a]).sum::<f64>() / pts.len() as f64;
+                assert!(
+                    (plane.origin[a] - mean).abs() < 1e-12 * offset.max(1.0),
+                    "{offset}"
+                );
+            }
+        }
     }
 }
