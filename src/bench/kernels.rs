@@ -14,8 +14,8 @@
 //!   surface's ppform (`fit/ppform.rs`, conversion included) against its B-form;
 //! - the interior slots in Z-order from `SPATIAL_SLOTS` interior points (`geometry/cloud.rs`)
 //!   against the input order: the radius graph and the lpsp weights at 300k;
-//! - the inner-disk filter of the Delaunay ring's gift wrap (`geometry/delaunay.rs`) against
-//!   the plain wrap, on stars of 27 and 78 points;
+//! - the Delaunay ring by inversion and gift wrap (`geometry/delaunay.rs`) against spade's
+//!   triangulation of the star, on stars of 27, 78 and 400 points;
 //! - the M-matrix LU's AMD ordering against a geometric nested dissection
 //!   (`geometry/mmatrix_lu.rs`), at 2k and 12k unknowns;
 //! - the dense LU against the M-matrix LU (`geometry/solve.rs`, `AUTO_DENSE`) on the radius
@@ -132,7 +132,7 @@ pub fn run(reps: usize) -> Result<Vec<KernelRow>, String> {
     rows.extend(parallel_projection(reps)?);
     rows.extend(ppform_projection(reps)?);
     rows.extend(spatial_slots(reps)?);
-    rows.extend(ring_filter(reps));
+    rows.extend(ring_by_inversion(reps));
     rows.extend(radius_grid(reps)?);
     rows.extend(dense_lu(reps)?);
     rows.extend(ordering::nested_dissection(reps)?);
@@ -446,14 +446,23 @@ fn spatial_slots(reps: usize) -> Result<Vec<KernelRow>, String> {
 }
 
 /// The Delaunay rings of 200 stars of `k` uniform points in the unit disk (LPSP's local
-/// projection at m = 264 has stars of about 27 points on the bench's cloud and 78 on the ship
-/// hull), with and without the inner-disk filter; the difference is the number of rings that
-/// differ.
-fn ring_filter(reps: usize) -> Vec<KernelRow> {
-    use crate::geometry::delaunay::{InvertedPoints, Ring, origin_ring_in};
+/// projection at m = 264 has stars of about 36 points on the bench's cloud and 78 on the ship
+/// hull), by inversion and gift wrap and from spade's triangulation of the star; the
+/// difference is the number of rings that differ (closed rings compared from their least
+/// index).
+fn ring_by_inversion(reps: usize) -> Vec<KernelRow> {
+    use crate::geometry::delaunay::{InvertedPoints, Ring, Triangulation, origin_ring};
     let mut rng = crate::synth::Rng::new(5);
     let mut rows = Vec::new();
-    for k in [27, 78] {
+    let canonical = |mut r: Ring| {
+        if r.closed
+            && let Some(m) = (0..r.neighbours.len()).min_by_key(|&t| r.neighbours[t])
+        {
+            r.neighbours.rotate_left(m);
+        }
+        r
+    };
+    for k in [27, 78, 400] {
         let stars: Vec<Vec<[f64; 2]>> = (0..200)
             .map(|_| {
                 let mut star = Vec::with_capacity(k);
@@ -466,32 +475,39 @@ fn ring_filter(reps: usize) -> Vec<KernelRow> {
                 star
             })
             .collect();
-        let rings = |filter| {
+        let by_inversion = || {
             let mut scratch = InvertedPoints::default();
             stars
                 .iter()
                 .map(|star| {
                     let mut ring = Ring::default();
-                    origin_ring_in(star, &mut ring, &mut scratch, filter);
-                    ring
+                    origin_ring(star, &mut ring, &mut scratch);
+                    canonical(ring)
                 })
                 .collect::<Vec<_>>()
         };
-        let ((with_ms, with), (without_ms, without)) =
-            paired(reps.max(5), || rings(true), || rings(false));
-        let differ = with.iter().zip(&without).filter(|(a, b)| a != b).count();
-        let filtered = k >= crate::geometry::delaunay::INNER_DISK_MIN_POINTS;
-        let [(chosen, chosen_ms), (alternative, alternative_ms)] = as_chosen(
-            filtered,
-            ("inner-disk filter", with_ms),
-            ("plain gift wrap", without_ms),
-        );
+        let by_spade = || {
+            stars
+                .iter()
+                .map(|star| {
+                    let points = std::iter::once([0.0, 0.0]).chain(star.iter().copied());
+                    let triangulation = Triangulation::new(points.collect::<Vec<_>>().into_iter())
+                        .expect("points in the unit disk");
+                    let mut ring = triangulation.ring(0);
+                    ring.neighbours.iter_mut().for_each(|t| *t -= 1);
+                    canonical(ring)
+                })
+                .collect::<Vec<_>>()
+        };
+        let ((chosen_ms, ours), (alternative_ms, spade)) =
+            paired(reps.max(5), by_inversion, by_spade);
+        let differ = ours.iter().zip(&spade).filter(|(a, b)| a != b).count();
         rows.push(KernelRow {
             code: "geometry/delaunay.rs".into(),
             case: format!("200 stars of {k} points"),
-            chosen: chosen.into(),
+            chosen: "inversion + gift wrap".into(),
             chosen_ms,
-            alternative: alternative.into(),
+            alternative: "spade's triangulation".into(),
             alternative_ms,
             difference: Some(differ as f64),
         });

@@ -183,29 +183,16 @@ impl Triangulation {
 /// arithmetic can loop or skip. Points exactly on a hull edge are left out (one valid choice
 /// among the equal Delaunay triangulations). When the origin lies on a hull edge without being
 /// a vertex (its neighbourhood lies in a closed half-plane), the ring is open at that edge.
+///
+/// The wrap passes over every point: with its one error bound a step costs a few cycles a
+/// point, and a throw-away filter before it (the disk inscribed in the octagon of extreme
+/// points, used from 48 points until 2026-12-23, or the quadrilateral of the four extremes)
+/// costs more than the passes it shortens at every size, because a star's hull has about six
+/// vertices whatever its size (`pargcn bench --kernels` times the wrap against spade).
 pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedPoints) {
-    origin_ring_in(points, ring, scratch, true);
-}
-
-/// [`origin_ring`], with the inner-disk filter on or off (off only to test that it changes
-/// nothing, and for `pargcn bench --kernels`).
-pub(crate) fn origin_ring_in(
-    points: &[[f64; 2]],
-    ring: &mut Ring,
-    scratch: &mut InvertedPoints,
-    filter: bool,
-) {
     ring.neighbours.clear();
     ring.closed = false;
-    let InvertedPoints {
-        x,
-        y,
-        index,
-        hull,
-        candidates,
-        cx,
-        cy,
-    } = scratch;
+    let InvertedPoints { x, y, index, hull } = scratch;
     x.clear();
     y.clear();
     index.clear();
@@ -254,25 +241,6 @@ pub(crate) fn origin_ring_in(
         ring.neighbours.extend(index.iter().skip(1));
         return;
     }
-    candidates.clear();
-    let inner = if filter { inner_radius(x, y) } else { 0.0 };
-    // With a disk, the candidates' coordinates side by side: each step of the wrap is then
-    // one pass over two slices, with no index to follow. Without one (below
-    // INNER_DISK_MIN_POINTS, most stars) every point is a candidate and the wrap passes over
-    // x and y themselves: copying them cost the m = 264 weights stage 7 % (b6c6936 and
-    // 255906c against their parents, 3,000-run medians).
-    let (cx, cy): (&[f64], &[f64]) = if inner > 0.0 {
-        let inner2 = inner * inner;
-        candidates.extend((0..n).filter(|&i| x[i] * x[i] + y[i] * y[i] >= inner2));
-        cx.clear();
-        cy.clear();
-        cx.extend(candidates.iter().map(|&i| x[i]));
-        cy.extend(candidates.iter().map(|&i| y[i]));
-        (cx, cy)
-    } else {
-        (x, y)
-    };
-    let candidate = |k: usize| if inner > 0.0 { candidates[k] } else { k };
     // Gift wrapping from the farthest inverted point (the nearest neighbour, `start`, always a
     // hull vertex: a point of largest norm lies inside no segment of the others), counter-clockwise:
     // the next vertex has no point strictly to its right; on a tie (collinear, orientation
@@ -297,10 +265,10 @@ pub(crate) fn origin_ring_in(
         }
         hull.push(current);
         let from = (x[current], y[current]);
-        let Some(step) = next_vertex(cx, cy, from, bound, |k| at(candidate(k))) else {
+        let Some(step) = next_vertex(x, y, from, bound, at) else {
             break;
         };
-        let next = candidate(step);
+        let next = step;
         // Back at the start (or at a point on its very position, which the start shadows).
         if x[next] == x[start] && y[next] == y[start] {
             break;
@@ -381,74 +349,6 @@ fn next_vertex(
     Some(best)
 }
 
-/// The radius of a disk about the origin that lies strictly inside the convex hull of the
-/// inverted points, or 0: the points inside it are neither hull vertices nor on hull edges,
-/// so the wrap can skip them without changing its answer (Akl and Toussaint's throw-away
-/// step, with a disk so that the per-point test is one norm). The far neighbours invert to
-/// points near the origin: of the ship hull's stars of about 78 neighbours it leaves 30 % to
-/// the wrap, whose cost is neighbours × hull vertices.
-///
-/// The disk is the one inscribed about the origin in the polygon of the extreme points in
-/// eight directions. Any polygon of the set's points does: a point strictly left of each of
-/// its edges is wound around, so strictly inside the set's hull. The orientation of the
-/// origin against each edge is bounded below by its float value less Shewchuk's error
-/// bound, so rounding can only shrink the disk.
-fn inner_radius(x: &[f64], y: &[f64]) -> f64 {
-    const DIRECTIONS: [[f64; 2]; 8] = [
-        [1.0, 0.0],
-        [1.0, 1.0],
-        [0.0, 1.0],
-        [-1.0, 1.0],
-        [-1.0, 0.0],
-        [-1.0, -1.0],
-        [0.0, -1.0],
-        [1.0, -1.0],
-    ];
-    if x.len() < INNER_DISK_MIN_POINTS {
-        return 0.0;
-    }
-    // The largest projections first, branch-free, then the first point that attains each.
-    let mut best = [f64::NEG_INFINITY; 8];
-    for (&px, &py) in x.iter().zip(y) {
-        for (b, dir) in best.iter_mut().zip(&DIRECTIONS) {
-            *b = b.max(dir[0] * px + dir[1] * py);
-        }
-    }
-    let mut extreme = [0usize; 8];
-    for (e, (dir, &b)) in extreme.iter_mut().zip(DIRECTIONS.iter().zip(&best)) {
-        *e = (0..x.len())
-            .position(|i| dir[0] * x[i] + dir[1] * y[i] == b)
-            .unwrap_or(0);
-    }
-    let mut radius = f64::INFINITY;
-    let mut edges = 0;
-    for d in 0..8 {
-        let (a, b) = (extreme[d], extreme[(d + 1) % 8]);
-        let (ex, ey) = (x[b] - x[a], y[b] - y[a]);
-        if ex == 0.0 && ey == 0.0 {
-            continue;
-        }
-        // orient(a, b, origin) with a as the pivot, as the wrap computes it.
-        let (left, right) = (ex * -y[a], ey * -x[a]);
-        let certain = (left - right) - ORIENT_BOUND * (left.abs() + right.abs());
-        if certain <= 0.0 {
-            return 0.0;
-        }
-        radius = radius.min(certain / ex.hypot(ey));
-        edges += 1;
-    }
-    if edges < 3 {
-        return 0.0;
-    }
-    // The relative rounding of the distance and of each point's norm, with a wide margin.
-    radius * (1.0 - 1e-9)
-}
-
-/// Below this many points the wrap is cheaper than finding the disk: `pargcn bench --kernels`
-/// times 200 stars of uniform points in a disk, 3.3–3.4 against 4.2–4.3 µs a star at 78
-/// points, 1.9–2.0 against 1.7 at 27, and about even from 36 to 60.
-pub(crate) const INNER_DISK_MIN_POINTS: usize = 48;
-
 /// Shewchuk's error bound for the float orientation determinant, (3 + 16ε)ε with ε = 2⁻⁵³:
 /// beyond it times the magnitude of its terms, the determinant's sign is exact.
 const ORIENT_BOUND: f64 = (3.0 + 16.0 * f64::EPSILON / 2.0) * f64::EPSILON / 2.0;
@@ -460,12 +360,6 @@ pub struct InvertedPoints {
     y: Vec<f64>,
     index: Vec<u32>,
     hull: Vec<usize>,
-    /// The points the wrap considers when [`inner_radius`] finds a disk: all but those
-    /// inside it (without a disk the wrap takes every point, from `x` and `y`).
-    candidates: Vec<usize>,
-    /// The candidates' coordinates, with a disk.
-    cx: Vec<f64>,
-    cy: Vec<f64>,
 }
 
 #[cfg(test)]
@@ -541,13 +435,21 @@ mod tests {
         let mut rng = Rng::new(3);
         let mut scratch = InvertedPoints::default();
         let mut open = 0;
-        for trial in 0..500 {
-            let k = 3 + trial % 30;
-            // Centre at the origin; an offset half of the time puts it near or on the hull.
-            let shift = if trial % 2 == 0 { 0.0 } else { 0.8 };
-            let pts: Vec<[f64; 2]> = (0..k)
-                .map(|_| [rng.uniform() * 2.0 - 1.0 + shift, rng.uniform() * 2.0 - 1.0])
-                .collect();
+        for trial in 0..1500 {
+            let k = 3 + trial % 118;
+            // Centre at the origin; an offset puts it near or on the hull, and a half-plane
+            // on an edge of it.
+            let pts: Vec<[f64; 2]> = match trial % 3 {
+                0 | 1 => {
+                    let shift = if trial % 3 == 0 { 0.0 } else { 0.8 };
+                    (0..k)
+                        .map(|_| [rng.uniform() * 2.0 - 1.0 + shift, rng.uniform() * 2.0 - 1.0])
+                        .collect()
+                }
+                _ => (0..k)
+                    .map(|_| [rng.uniform(), rng.uniform() * 2.0 - 1.0])
+                    .collect(),
+            };
             let tri = Triangulation::new(
                 std::iter::once([0.0, 0.0])
                     .chain(pts.iter().copied())
@@ -563,56 +465,6 @@ mod tests {
             open += !got.closed as usize;
         }
         assert!(open > 50, "the test must exercise open rings too ({open})");
-    }
-
-    /// The inner-disk filter only drops points the wrap would not pick: the ring is the same
-    /// with and without it, on scattered neighbourhoods of up to 120 points (centred, off
-    /// centre, on a half-plane) and on rotated grids, where ties abound; and it does drop most
-    /// points where the neighbourhood surrounds the centre.
-    #[test]
-    fn the_inner_disk_filter_changes_no_ring() {
-        let mut rng = Rng::new(11);
-        let (mut scratch, mut with, mut without) =
-            (InvertedPoints::default(), Ring::default(), Ring::default());
-        let (mut kept, mut total) = (0, 0);
-        for trial in 0..3000 {
-            let k = 3 + trial % 118;
-            let pts: Vec<[f64; 2]> = match trial % 4 {
-                0 | 1 => {
-                    let shift = if trial % 4 == 0 { 0.0 } else { 0.9 };
-                    (0..k)
-                        .map(|_| [rng.uniform() * 2.0 - 1.0 + shift, rng.uniform() * 2.0 - 1.0])
-                        .collect()
-                }
-                2 => (0..k)
-                    .map(|_| [rng.uniform(), rng.uniform() * 2.0 - 1.0])
-                    .collect(),
-                _ => {
-                    let angle = trial as f64 * 0.017;
-                    let (c, s) = (angle.cos(), angle.sin());
-                    let side = 2 + (trial / 4) % 4;
-                    (-side..=side)
-                        .flat_map(|j| (-side..=side).map(move |i| (i, j)))
-                        .filter(|&(i, j)| (i, j) != (0, 0))
-                        .map(|(i, j)| {
-                            let (x, y) = (i as f64 * 0.1, j as f64 * 0.1);
-                            [c * x - s * y, s * x + c * y]
-                        })
-                        .collect()
-                }
-            };
-            origin_ring_in(&pts, &mut with, &mut scratch, true);
-            if trial % 4 == 0 && pts.len() >= 60 {
-                kept += scratch.candidates.len();
-                total += pts.len() + 1;
-            }
-            origin_ring_in(&pts, &mut without, &mut scratch, false);
-            assert_eq!(with, without, "trial {trial}");
-        }
-        assert!(
-            kept * 3 < total,
-            "the filter should drop most far points: {kept} of {total} kept"
-        );
     }
 
     /// Grid neighbourhoods, rotated and shifted by rounding-size amounts: every ring is a
