@@ -451,17 +451,9 @@ fn spatial_slots(reps: usize) -> Result<Vec<KernelRow>, String> {
 /// difference is the number of rings that differ (closed rings compared from their least
 /// index).
 fn ring_by_inversion(reps: usize) -> Vec<KernelRow> {
-    use crate::geometry::delaunay::{InvertedPoints, Ring, Triangulation, origin_ring};
+    use crate::geometry::delaunay::{InvertedPoints, Ring, origin_ring, triangulated_origin_ring};
     let mut rng = crate::synth::Rng::new(5);
     let mut rows = Vec::new();
-    let canonical = |mut r: Ring| {
-        if r.closed
-            && let Some(m) = (0..r.neighbours.len()).min_by_key(|&t| r.neighbours[t])
-        {
-            r.neighbours.rotate_left(m);
-        }
-        r
-    };
     for k in [27, 78, 400] {
         let stars: Vec<Vec<[f64; 2]>> = (0..200)
             .map(|_| {
@@ -482,7 +474,7 @@ fn ring_by_inversion(reps: usize) -> Vec<KernelRow> {
                 .map(|star| {
                     let mut ring = Ring::default();
                     origin_ring(star, &mut ring, &mut scratch);
-                    canonical(ring)
+                    ring.canonical()
                 })
                 .collect::<Vec<_>>()
         };
@@ -490,12 +482,9 @@ fn ring_by_inversion(reps: usize) -> Vec<KernelRow> {
             stars
                 .iter()
                 .map(|star| {
-                    let points = std::iter::once([0.0, 0.0]).chain(star.iter().copied());
-                    let triangulation = Triangulation::new(points.collect::<Vec<_>>().into_iter())
-                        .expect("points in the unit disk");
-                    let mut ring = triangulation.ring(0);
-                    ring.neighbours.iter_mut().for_each(|t| *t -= 1);
-                    canonical(ring)
+                    triangulated_origin_ring(star)
+                        .expect("points in the unit disk")
+                        .canonical()
                 })
                 .collect::<Vec<_>>()
         };

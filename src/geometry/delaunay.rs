@@ -39,6 +39,23 @@ pub struct Ring {
     pub closed: bool,
 }
 
+impl Ring {
+    /// The same ring with a closed one rotated so that its least index comes first (an
+    /// open ring's start is fixed): two rings are the same exactly when these are equal.
+    pub fn canonical(&self) -> Ring {
+        let mut neighbours = self.neighbours.clone();
+        if self.closed
+            && let Some(m) = (0..neighbours.len()).min_by_key(|&t| neighbours[t])
+        {
+            neighbours.rotate_left(m);
+        }
+        Ring {
+            neighbours,
+            closed: self.closed,
+        }
+    }
+}
+
 /// A coordinate as the triangulation holds it: below spade's smallest magnitude, 0 (see
 /// [`Triangulation::new`]).
 fn snap(c: f64) -> f64 {
@@ -215,8 +232,9 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
         index.extend(0..points.len() as u32);
         let mut nearest = f64::INFINITY;
         for (k, q) in points.iter().enumerate() {
-            if r2(q) < nearest {
-                (start, nearest) = (k + 1, r2(q));
+            let d2 = r2(q);
+            if d2 < nearest {
+                (start, nearest) = (k + 1, d2);
             }
         }
     } else {
@@ -265,10 +283,9 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
         }
         hull.push(current);
         let from = (x[current], y[current]);
-        let Some(step) = next_vertex(x, y, from, bound, at) else {
+        let Some(next) = next_vertex(x, y, from, bound) else {
             break;
         };
-        let next = step;
         // Back at the start (or at a point on its very position, which the start shadows).
         if x[next] == x[start] && y[next] == y[start] {
             break;
@@ -304,31 +321,37 @@ pub fn origin_ring(points: &[[f64; 2]], ring: &mut Ring, scratch: &mut InvertedP
     }
 }
 
-/// The next hull vertex after `from`, as an index into the candidates `cx`, `cy` (whose
-/// positions `at` gives as `robust` takes them): the candidate off `from` with no other
-/// strictly to the right of the edge to it, the farther on a tie. None when every candidate
-/// lies on `from`. A determinant beyond `bound` (an upper bound on Shewchuk's error bound
-/// for every determinant of these points) has its float sign; within it, the exact
-/// predicate decides.
-fn next_vertex(
-    cx: &[f64],
-    cy: &[f64],
-    (px, py): (f64, f64),
-    bound: f64,
-    at: impl Fn(usize) -> robust::Coord<f64>,
-) -> Option<usize> {
-    // The first candidate off the current position (the current point itself among
-    // them: its offset is exactly zero), then every later one against the best so far.
-    let n = cx.len().min(cy.len());
-    let (cx, cy) = (&cx[..n], &cy[..n]);
-    let first = (0..n).find(|&k| cx[k] != px || cy[k] != py)?;
+/// [`origin_ring`]'s answer the long way, for comparing with it: spade's triangulation of
+/// {0} ∪ `points`, and the origin's ring in it as indices into `points`. None where a
+/// position cannot be triangulated.
+pub fn triangulated_origin_ring(points: &[[f64; 2]]) -> Option<Ring> {
+    let all: Vec<[f64; 2]> = std::iter::once([0.0, 0.0])
+        .chain(points.iter().copied())
+        .collect();
+    let mut ring = Triangulation::new(all.into_iter()).ok()?.ring(0);
+    ring.neighbours.iter_mut().for_each(|t| *t -= 1);
+    Some(ring)
+}
+
+/// The next hull vertex after `from`, as an index into the points `x`, `y`: the point off
+/// `from` with no other strictly to the right of the edge to it, the farther on a tie. None
+/// when every point lies on `from`. A determinant beyond `bound` (an upper bound on
+/// Shewchuk's error bound for every determinant of these points) has its float sign; within
+/// it, the exact predicate decides.
+fn next_vertex(x: &[f64], y: &[f64], (px, py): (f64, f64), bound: f64) -> Option<usize> {
+    // The first point off the current position (the current point itself among them: its
+    // offset is exactly zero), then every later one against the best so far.
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let first = (0..n).find(|&k| x[k] != px || y[k] != py)?;
+    let at = |k: usize| robust::Coord { x: x[k], y: y[k] };
     let from = robust::Coord { x: px, y: py };
-    let (mut best, mut nx, mut ny) = (first, cx[first] - px, cy[first] - py);
+    let (mut best, mut nx, mut ny) = (first, x[first] - px, y[first] - py);
     // A plain index loop: `enumerate().skip()` kept a counter and a test a step.
     for k in first + 1..n {
-        let (sx, sy) = (cx[k] - px, cy[k] - py);
+        let (sx, sy) = (x[k] - px, y[k] - py);
         let det = nx * sy - ny * sx;
-        // Most candidates lie certainly left of the edge to the best so far.
+        // Most points lie certainly left of the edge to the best so far.
         if det > bound {
             continue;
         }
@@ -366,25 +389,6 @@ pub struct InvertedPoints {
 mod tests {
     use super::*;
     use crate::synth::Rng;
-
-    /// Rotates a ring so that its smallest index comes first (for a closed ring) or leaves
-    /// it (open rings have a fixed start), for comparing ring orders.
-    fn canonical(r: &Ring) -> Ring {
-        let mut n = r.neighbours.clone();
-        if r.closed && !n.is_empty() {
-            let m = n
-                .iter()
-                .enumerate()
-                .min_by_key(|x| x.1)
-                .map(|x| x.0)
-                .unwrap();
-            n.rotate_left(m);
-        }
-        Ring {
-            neighbours: n,
-            closed: r.closed,
-        }
-    }
 
     /// The insertion order changes no triangle of points in general position, and of two
     /// points at one position the one first in the order is kept (both ways round).
@@ -450,18 +454,10 @@ mod tests {
                     .map(|_| [rng.uniform(), rng.uniform() * 2.0 - 1.0])
                     .collect(),
             };
-            let tri = Triangulation::new(
-                std::iter::once([0.0, 0.0])
-                    .chain(pts.iter().copied())
-                    .collect::<Vec<_>>()
-                    .into_iter(),
-            )
-            .unwrap();
-            let mut expected = tri.ring(0);
-            expected.neighbours.iter_mut().for_each(|t| *t -= 1);
+            let expected = triangulated_origin_ring(&pts).unwrap();
             let mut got = Ring::default();
             origin_ring(&pts, &mut got, &mut scratch);
-            assert_eq!(canonical(&got), canonical(&expected), "trial {trial}");
+            assert_eq!(got.canonical(), expected.canonical(), "trial {trial}");
             open += !got.closed as usize;
         }
         assert!(open > 50, "the test must exercise open rings too ({open})");

@@ -65,13 +65,13 @@ pub fn shape_preserving_weights(
     }
     // The angles between consecutive neighbours, and the flattened ring's directions, in
     // passes the compiler vectorizes (`trig.rs`).
+    let next = |l: usize| if l + 1 == d { 0 } else { l + 1 };
     angles.clear();
     sines.clear();
     for k in 0..d {
-        let (a, b) = (rel[k], rel[if k + 1 == d { 0 } else { k + 1 }]);
+        let (a, b) = (rel[k], rel[next(k)]);
         // atan2's arguments, |a × b| ≥ 0 and a · b, the second in place for now.
-        let c = cross(a, b);
-        sines.push(dot(c, c).sqrt());
+        sines.push(norm(cross(a, b)));
         angles.push(dot(a, b));
     }
     for (angle, &sine) in angles.iter_mut().zip(sines.iter()) {
@@ -95,7 +95,6 @@ pub fn shape_preserving_weights(
         [length * cos, length * sin]
     }));
     let u = &scratch[..];
-    let next = |l: usize| if l + 1 == d { 0 } else { l + 1 };
     // Twice the area of the triangle (origin, ũ_l, ũ_{l+1}), once per segment: with the
     // cross products of ũ_k against the ring it gives every barycentric coordinate of the
     // search below without a division, which is left for the one triangle found.
