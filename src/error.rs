@@ -102,6 +102,9 @@ pub enum Error {
     PointFile { message: String },
     /// A point file's format is not known from its name or content type.
     UnknownFormat { name: String },
+    /// The cloud has `points` points (a point file's header count, or the points sent), more
+    /// than the `limit` this caller takes.
+    TooManyPoints { points: u64, limit: usize },
 }
 
 impl Error {
@@ -134,6 +137,7 @@ impl Error {
             Error::BoundaryCorner { .. } => "boundary-corner",
             Error::PointFile { .. } => "point-file",
             Error::UnknownFormat { .. } => "unknown-format",
+            Error::TooManyPoints { .. } => "too-many-points",
         }
     }
 
@@ -168,6 +172,7 @@ impl Error {
             Error::NotADisk { .. } | Error::SeveralPieces { .. } => "points".into(),
             Error::BoundaryCorner { position, .. } => format!("boundary.corners[{position}]"),
             Error::PointFile { .. } | Error::UnknownFormat { .. } => "cloud".into(),
+            Error::TooManyPoints { .. } => "points".into(),
         }
     }
 }
@@ -315,6 +320,10 @@ impl fmt::Display for Error {
                 "the point file's format is not known from {}; use one of {}",
                 truncated(name),
                 crate::formats::POINT_EXTENSIONS
+            ),
+            Error::TooManyPoints { points, limit } => write!(
+                f,
+                "the cloud has {points} points; at most {limit} are accepted here (the server's --max-points and --max-memory)"
             ),
         }
     }

@@ -234,10 +234,11 @@ fn run_parameterize(
         }
         None => Vec::new(),
     };
-    let mut request = request_from_file(&bytes, format, &options).map_err(|e| match e {
-        pargcn::pipeline::request::JsonError::Malformed(e) => format!("malformed request: {e}"),
-        pargcn::pipeline::request::JsonError::Invalid(e) => e.to_string(),
-    })?;
+    let mut request =
+        request_from_file(&bytes, format, &options, usize::MAX).map_err(|e| match e {
+            pargcn::pipeline::request::JsonError::Malformed(e) => format!("malformed request: {e}"),
+            pargcn::pipeline::request::JsonError::Invalid(e) => e.to_string(),
+        })?;
     if let Some(m) = method {
         request.method = m;
     }

@@ -160,7 +160,7 @@ fn text_files_with_headers_comments_separators_and_extra_columns() {
     let e = read(b"1 2 3\n4 NaN 6\n", PointFormat::Text).unwrap_err();
     assert_eq!(location(&e), Some(Location::Line(2)), "{e}");
     let e = read(b"5\n1 2 3\n", PointFormat::Text).unwrap_err();
-    assert!(e.message.contains("says 5"), "{e}");
+    assert!(e.message.contains("declares 5 points"), "{e}");
     assert!(
         read(b"", PointFormat::Text)
             .unwrap_err()

@@ -94,6 +94,9 @@ pub struct ReadError {
     pub format: &'static str,
     pub location: Option<Location>,
     pub message: String,
+    /// Set when the file declares (or holds) more points than the reader was allowed to
+    /// take: (points, the limit). The service answers this with a 413, not a 422.
+    pub exceeds: Option<(u64, usize)>,
 }
 
 impl ReadError {
@@ -102,6 +105,7 @@ impl ReadError {
             format: format.name(),
             location: Some(Location::Line(line)),
             message: message.into(),
+            exceeds: None,
         }
     }
 
@@ -110,6 +114,7 @@ impl ReadError {
             format: format.name(),
             location: Some(Location::Byte(offset)),
             message: message.into(),
+            exceeds: None,
         }
     }
 
@@ -118,8 +123,52 @@ impl ReadError {
             format: format.name(),
             location: None,
             message: message.into(),
+            exceeds: None,
         }
     }
+
+    /// The one error of every reader whose header count disagrees with its data: both numbers,
+    /// at `location` (the header's count, or where the data runs short), and what was found
+    /// there (`detail`, may be empty). `held` is the points the data holds.
+    pub fn count_mismatch(
+        format: PointFormat,
+        location: Option<Location>,
+        declared: u64,
+        held: u64,
+        detail: &str,
+    ) -> ReadError {
+        let detail = if detail.is_empty() {
+            String::new()
+        } else {
+            format!(" ({detail})")
+        };
+        ReadError {
+            format: format.name(),
+            location,
+            message: format!(
+                "the header declares {declared} points, the data holds {held}{detail}; the header's count and the data must agree"
+            ),
+            exceeds: None,
+        }
+    }
+
+    /// A file with more points than the reader may take (`limit`), refused before any point is
+    /// read: `points` is the header's count or, for a file without one, the points so far.
+    pub fn too_many(format: PointFormat, points: u64, limit: usize) -> ReadError {
+        ReadError {
+            format: format.name(),
+            location: None,
+            message: format!("the file has {points} points, more than the {limit} allowed"),
+            exceeds: Some((points, limit)),
+        }
+    }
+}
+
+/// What a reader may allocate for `declared` points of at least `record` bytes each, with
+/// `available` bytes left in the file: never more than the data could hold, so that a header's
+/// promise costs nothing until the bytes behind it are there.
+pub(crate) fn capacity(declared: u64, available: usize, record: usize) -> usize {
+    declared.min((available / record.max(1)) as u64) as usize
 }
 
 impl fmt::Display for ReadError {
@@ -140,29 +189,107 @@ impl std::error::Error for ReadError {}
 
 impl From<ReadError> for crate::Error {
     fn from(e: ReadError) -> crate::Error {
-        crate::Error::PointFile {
-            message: e.to_string(),
+        match e.exceeds {
+            Some((points, limit)) => crate::Error::TooManyPoints { points, limit },
+            None => crate::Error::PointFile {
+                message: e.to_string(),
+            },
         }
     }
 }
 
-/// The points of a file in `format`, in file order.
+/// The points of a file in `format`, in file order, with no limit but the file's own size.
+pub fn read_points(bytes: &[u8], format: PointFormat) -> Result<Vec<[f64; 3]>, ReadError> {
+    read_points_at_most(bytes, format, usize::MAX)
+}
+
+/// The points of a file in `format`, in file order, at most `max_points` of them.
 ///
 /// Every coordinate is finite and the file has at least one point, or the error says which
-/// point (by line or byte offset) is not.
-pub fn read_points(bytes: &[u8], format: PointFormat) -> Result<Vec<[f64; 3]>, ReadError> {
+/// point (by line or byte offset) is not. A reader allocates for no more points than its
+/// bytes can hold, however many its header declares, and a header count above `max_points`
+/// is refused before any point is read ([`ReadError::exceeds`]), so that a file's memory is
+/// bounded by its size and by the caller's budget, never by what its header says.
+pub fn read_points_at_most(
+    bytes: &[u8],
+    format: PointFormat,
+    max_points: usize,
+) -> Result<Vec<[f64; 3]>, ReadError> {
     let points = match format {
-        PointFormat::Ply => ply::read(bytes)?,
-        PointFormat::Text => text::read(bytes)?,
-        PointFormat::Obj => obj::read(bytes)?,
-        PointFormat::Pcd => pcd::read(bytes)?,
-        PointFormat::Las => las::read(bytes)?,
-        PointFormat::E57 => e57::read(bytes)?,
+        PointFormat::Ply => ply::read(bytes, max_points)?,
+        PointFormat::Text => text::read(bytes, max_points)?,
+        PointFormat::Obj => obj::read(bytes, max_points)?,
+        PointFormat::Pcd => pcd::read(bytes, max_points)?,
+        PointFormat::Las => las::read(bytes, max_points)?,
+        PointFormat::E57 => e57::read(bytes, max_points)?,
     };
     if points.is_empty() {
         return Err(ReadError::whole(format, "the file holds no points"));
     }
     Ok(points)
+}
+
+/// A reader over a file's bytes that remembers the furthest byte it was asked for, for the
+/// errors of the crates that read LAS and E57, which say what failed but not where.
+pub(crate) struct Counting<B> {
+    inner: std::io::Cursor<B>,
+    furthest: Furthest,
+}
+
+/// The furthest byte a [`Counting`] reader reached, kept after the reader is handed away.
+#[derive(Clone, Default)]
+pub(crate) struct Furthest(std::sync::Arc<std::sync::atomic::AtomicU64>);
+
+impl Furthest {
+    pub(crate) fn get(&self) -> u64 {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+impl<B: AsRef<[u8]>> Counting<B> {
+    pub(crate) fn new(bytes: B) -> (Counting<B>, Furthest) {
+        let furthest = Furthest::default();
+        let reader = Counting {
+            inner: std::io::Cursor::new(bytes),
+            furthest: furthest.clone(),
+        };
+        (reader, furthest)
+    }
+}
+
+impl<B: AsRef<[u8]>> std::io::Read for Counting<B> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.furthest
+            .0
+            .fetch_max(self.inner.position(), std::sync::atomic::Ordering::Relaxed);
+        Ok(n)
+    }
+}
+
+impl<B: AsRef<[u8]>> std::io::Seek for Counting<B> {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.inner.seek(to)
+    }
+}
+
+/// Appends `p`, unless the file already gave the `max_points` it may: then the error of
+/// [`ReadError::too_many`], for the formats whose files state no count to check up front.
+pub(crate) fn push_point(
+    points: &mut Vec<[f64; 3]>,
+    p: [f64; 3],
+    max_points: usize,
+    format: PointFormat,
+) -> Result<(), ReadError> {
+    if points.len() >= max_points {
+        return Err(ReadError::too_many(
+            format,
+            points.len() as u64 + 1,
+            max_points,
+        ));
+    }
+    points.push(p);
+    Ok(())
 }
 
 /// A text line's fields, split on whitespace, commas and semicolons.
@@ -339,11 +466,13 @@ pub fn write_answer(
 
 /// The request of a point file: its points, with every other field from `options` (a JSON
 /// object of the request's keys without `points`; empty for all defaults). A request JSON
-/// in place of the point file keeps its own fields, `options` overriding them.
+/// in place of the point file keeps its own fields, `options` overriding them. A point file
+/// with more than `max_points` points is refused before its points are read.
 pub fn request_from_file(
     bytes: &[u8],
     format: Option<PointFormat>,
     options: &[u8],
+    max_points: usize,
 ) -> Result<crate::pipeline::Request, crate::pipeline::request::JsonError> {
     use crate::pipeline::request::JsonError;
     let options = if options.iter().all(u8::is_ascii_whitespace) {
@@ -373,7 +502,8 @@ pub fn request_from_file(
                             .into(),
                 }));
             }
-            let points = read_points(bytes, format).map_err(|e| JsonError::Invalid(e.into()))?;
+            let points = read_points_at_most(bytes, format, max_points)
+                .map_err(|e| JsonError::Invalid(e.into()))?;
             let mut map = options;
             map.insert(
                 "points".into(),

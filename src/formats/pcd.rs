@@ -6,7 +6,7 @@
 //! as NaN (organized clouds do this) is an error naming it: the caller decides whether to drop
 //! such points, not the reader.
 
-use super::{PointFormat, ReadError, non_finite, truncate};
+use super::{Location, PointFormat, ReadError, capacity, non_finite, truncate};
 
 const FORMAT: PointFormat = PointFormat::Pcd;
 
@@ -17,7 +17,7 @@ struct Field {
     count: usize,
 }
 
-pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
+pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let mut offset = 0;
     let mut line_no = 0;
     let mut names: Vec<String> = Vec::new();
@@ -26,6 +26,8 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     let mut counts: Vec<usize> = Vec::new();
     let mut points_n: Option<usize> = None;
     let mut wh = (None, None);
+    // The header line that states the count (POINTS, else WIDTH and HEIGHT).
+    let mut count_line = 0;
     let data;
     loop {
         let Some(end) = bytes[offset..].iter().position(|&b| b == b'\n') else {
@@ -79,7 +81,10 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             "COUNT" => counts = numbers(&rest)?,
             "WIDTH" => wh.0 = numbers(&rest)?.first().copied(),
             "HEIGHT" => wh.1 = numbers(&rest)?.first().copied(),
-            "POINTS" => points_n = numbers(&rest)?.first().copied(),
+            "POINTS" => {
+                points_n = numbers(&rest)?.first().copied();
+                count_line = line_no;
+            }
             "DATA" => {
                 data = match rest.first().copied() {
                     Some("ascii") => false,
@@ -138,7 +143,9 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     }
     let n = match (points_n, wh) {
         (Some(n), _) => n,
-        (None, (Some(w), Some(h))) => w * h,
+        (None, (Some(w), Some(h))) => w.checked_mul(h).ok_or_else(|| {
+            ReadError::whole(FORMAT, format!("WIDTH {w} times HEIGHT {h} overflows"))
+        })?,
         _ => {
             return Err(ReadError::whole(
                 FORMAT,
@@ -146,12 +153,41 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             ));
         }
     };
+    if n > max_points {
+        return Err(ReadError::too_many(FORMAT, n as u64, max_points));
+    }
+    let count_at = Some(Location::Line(count_line.max(1)));
+    // The bytes and values of one point, which the header states field by field.
+    let mut stride = 0usize;
+    let mut per_point = 0usize;
+    for f in &fields {
+        let bytes = f.count.checked_mul(f.size);
+        match bytes.and_then(|b| stride.checked_add(b)) {
+            Some(s) => stride = s,
+            None => {
+                return Err(ReadError::whole(
+                    FORMAT,
+                    format!(
+                        "field `{}`: COUNT {} of SIZE {} overflows",
+                        f.name, f.count, f.size
+                    ),
+                ));
+            }
+        }
+        per_point = per_point.saturating_add(f.count);
+    }
     // Value position (in values per point) and byte position of x, y, z.
     let mut axes = [(0usize, 0usize); 3];
     for (a, name) in ["x", "y", "z"].iter().enumerate() {
         let Some(k) = fields.iter().position(|f| f.name == *name) else {
             return Err(ReadError::whole(FORMAT, format!("FIELDS has no `{name}`")));
         };
+        if fields[k].count == 0 {
+            return Err(ReadError::whole(
+                FORMAT,
+                format!("field `{name}` has COUNT 0: a point needs its {name}"),
+            ));
+        }
         axes[a] = (
             fields[..k].iter().map(|f| f.count).sum(),
             fields[..k].iter().map(|f| f.count * f.size).sum(),
@@ -163,21 +199,28 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             .position(|f| f.name == ["x", "y", "z"][a])
             .unwrap()]
     };
-    let mut points = Vec::with_capacity(n.min(1 << 24));
     if data {
-        let stride: usize = fields.iter().map(|f| f.count * f.size).sum();
+        let available = bytes.len() - offset;
+        let held = available / stride;
+        if held < n {
+            let start = offset + held * stride;
+            return Err(ReadError {
+                location: Some(Location::Byte(start as u64)),
+                ..ReadError::count_mismatch(
+                    FORMAT,
+                    count_at,
+                    n as u64,
+                    held as u64,
+                    &format!(
+                        "truncated: point {held} of {n} needs {stride} bytes, the file has {}",
+                        bytes.len() - start
+                    ),
+                )
+            });
+        }
+        let mut points = Vec::with_capacity(n);
         for i in 0..n {
             let start = offset + i * stride;
-            if bytes.len() < start + stride {
-                return Err(ReadError::at_byte(
-                    FORMAT,
-                    start as u64,
-                    format!(
-                        "truncated: point {i} of {n} needs {stride} bytes, the file has {}",
-                        bytes.len().saturating_sub(start)
-                    ),
-                ));
-            }
             let p: [f64; 3] =
                 std::array::from_fn(|a| decode(kind_of(a), &bytes[start + axes[a].1..]));
             if let Some(m) = non_finite(p) {
@@ -191,15 +234,18 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         }
         let end = offset + n * stride;
         if end != bytes.len() {
-            return Err(ReadError::at_byte(
-                FORMAT,
-                end as u64,
-                format!(
-                    "{} bytes after the {n} points POINTS declares",
-                    bytes.len() - end
-                ),
-            ));
+            return Err(ReadError {
+                location: Some(Location::Byte(end as u64)),
+                ..ReadError::count_mismatch(
+                    FORMAT,
+                    count_at,
+                    n as u64,
+                    held as u64,
+                    &format!("{} bytes after the last point", bytes.len() - end),
+                )
+            });
         }
+        Ok(points)
     } else {
         let text = std::str::from_utf8(&bytes[offset..]).map_err(|e| {
             ReadError::at_byte(
@@ -208,7 +254,8 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
                 "not ASCII text after DATA ascii",
             )
         })?;
-        let per_point: usize = fields.iter().map(|f| f.count).sum();
+        // The shortest point line is one-digit values, each with a separator.
+        let mut points = Vec::with_capacity(capacity(n as u64, text.len(), 2 * per_point));
         let mut lines = text
             .lines()
             .enumerate()
@@ -216,9 +263,12 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             .filter(|(_, l)| !l.is_empty());
         for i in 0..n {
             let Some((line, t)) = lines.next() else {
-                return Err(ReadError::whole(
+                return Err(ReadError::count_mismatch(
                     FORMAT,
-                    format!("the file ends after {i} of the {n} points POINTS declares"),
+                    count_at,
+                    n as u64,
+                    i as u64,
+                    "the file ends",
                 ));
             };
             let values: Vec<&str> = t.split_ascii_whitespace().collect();
@@ -253,14 +303,16 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
             points.push(p);
         }
         if let Some((line, _)) = lines.next() {
-            return Err(ReadError::at_line(
+            return Err(ReadError::count_mismatch(
                 FORMAT,
-                line,
-                format!("data after the {n} points POINTS declares"),
+                count_at,
+                n as u64,
+                (n + 1 + lines.count()) as u64,
+                &format!("the lines from {line} on are points too"),
             ));
         }
+        Ok(points)
     }
-    Ok(points)
 }
 
 fn decode(field: &Field, b: &[u8]) -> f64 {

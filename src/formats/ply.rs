@@ -6,7 +6,7 @@
 //! truncated data and data after the last element are both errors, since either means the
 //! header's counts are wrong and the coordinates cannot be trusted.
 
-use super::{PointFormat, ReadError, non_finite, truncate};
+use super::{Location, PointFormat, ReadError, capacity, non_finite, truncate};
 
 const FORMAT: PointFormat = PointFormat::Ply;
 
@@ -88,6 +88,8 @@ struct Element {
     name: String,
     count: usize,
     properties: Vec<Property>,
+    /// The header line that declares it.
+    line: usize,
 }
 
 struct Header {
@@ -98,7 +100,7 @@ struct Header {
     data_line: usize,
 }
 
-pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
+pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let header = header(bytes)?;
     let Some(vertex) = header.elements.iter().position(|e| e.name == "vertex") else {
         return Err(ReadError::whole(
@@ -124,10 +126,26 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
         }
         axes
     };
+    let declared = header.elements[vertex].count;
+    if declared > max_points {
+        return Err(ReadError::too_many(FORMAT, declared as u64, max_points));
+    }
     match header.encoding {
         Encoding::Ascii => ascii(bytes, &header, vertex, axes),
         _ => binary(bytes, &header, vertex, axes),
     }
+}
+
+/// The error of a vertex count that the data does not match: `held` vertices are there.
+fn vertex_mismatch(header: &Header, vertex: usize, held: usize, detail: &str) -> ReadError {
+    let element = &header.elements[vertex];
+    ReadError::count_mismatch(
+        FORMAT,
+        Some(Location::Line(element.line)),
+        element.count as u64,
+        held as u64,
+        detail,
+    )
 }
 
 fn header(bytes: &[u8]) -> Result<Header, ReadError> {
@@ -194,6 +212,7 @@ fn header(bytes: &[u8]) -> Result<Header, ReadError> {
                     name: name.into(),
                     count,
                     properties: Vec::new(),
+                    line: line_no,
                 });
             }
             "property" => {
@@ -253,10 +272,18 @@ fn ascii(
         .enumerate()
         .map(|(k, l)| (header.data_line + k, l.trim()))
         .filter(|(_, l)| !l.is_empty());
-    let mut points = Vec::with_capacity(header.elements[vertex].count.min(1 << 24));
+    // The shortest vertex line is three one-digit numbers and a newline.
+    let mut points = Vec::with_capacity(capacity(
+        header.elements[vertex].count as u64,
+        bytes.len() - header.data,
+        6,
+    ));
     for (e, element) in header.elements.iter().enumerate() {
         for instance in 0..element.count {
             let Some((line, text)) = lines.next() else {
+                if e == vertex {
+                    return Err(vertex_mismatch(header, vertex, instance, "the file ends"));
+                }
                 return Err(ReadError::whole(
                     FORMAT,
                     format!(
@@ -297,6 +324,15 @@ fn ascii(
         }
     }
     if let Some((line, _)) = lines.next() {
+        if vertex + 1 == header.elements.len() {
+            let held = points.len() + 1 + lines.count();
+            return Err(vertex_mismatch(
+                header,
+                vertex,
+                held,
+                &format!("the lines from {line} on are vertices too"),
+            ));
+        }
         return Err(ReadError::at_line(
             FORMAT,
             line,
@@ -313,7 +349,19 @@ fn binary(
     axes: [usize; 3],
 ) -> Result<Vec<[f64; 3]>, ReadError> {
     let mut offset = header.data;
-    let mut points = Vec::with_capacity(header.elements[vertex].count.min(1 << 24));
+    let record: usize = header.elements[vertex]
+        .properties
+        .iter()
+        .map(|p| match p {
+            Property::Scalar { kind, .. } => kind.size(),
+            Property::List { count, .. } => count.size(),
+        })
+        .sum();
+    let mut points = Vec::with_capacity(capacity(
+        header.elements[vertex].count as u64,
+        bytes.len() - header.data,
+        record,
+    ));
     let need = |offset: usize, size: usize, what: &dyn Fn() -> String| {
         if bytes.len() < offset + size {
             Err(ReadError::at_byte(
@@ -330,6 +378,20 @@ fn binary(
         }
     };
     for (e, element) in header.elements.iter().enumerate() {
+        // An element without properties takes no bytes, however many it counts.
+        if element.properties.is_empty() {
+            continue;
+        }
+        // Data that ends inside the vertex element: the count disagrees with the data.
+        let short = |err: ReadError, instance: usize| {
+            if e != vertex {
+                return err;
+            }
+            ReadError {
+                location: err.location,
+                ..vertex_mismatch(header, vertex, instance, &err.message)
+            }
+        };
         for instance in 0..element.count {
             let start = offset;
             let mut p = [0.0; 3];
@@ -337,7 +399,7 @@ fn binary(
                 let what = || format!("{} {instance} of {}", element.name, element.count);
                 match property {
                     Property::Scalar { kind, .. } => {
-                        need(offset, kind.size(), &what)?;
+                        need(offset, kind.size(), &what).map_err(|err| short(err, instance))?;
                         if e == vertex
                             && let Some(a) = axes.iter().position(|&c| c == k)
                         {
@@ -346,7 +408,7 @@ fn binary(
                         offset += kind.size();
                     }
                     Property::List { count, item, .. } => {
-                        need(offset, count.size(), &what)?;
+                        need(offset, count.size(), &what).map_err(|err| short(err, instance))?;
                         let n = count.decode(&bytes[offset..], header.encoding);
                         if !(0.0..=u32::MAX as f64).contains(&n) {
                             return Err(ReadError::at_byte(
@@ -357,7 +419,7 @@ fn binary(
                         }
                         offset += count.size();
                         let size = n as usize * item.size();
-                        need(offset, size, &what)?;
+                        need(offset, size, &what).map_err(|err| short(err, instance))?;
                         offset += size;
                     }
                 }
@@ -373,6 +435,22 @@ fn binary(
                 points.push(p);
             }
         }
+    }
+    let lists = header.elements[vertex]
+        .properties
+        .iter()
+        .any(|p| matches!(p, Property::List { .. }));
+    if offset != bytes.len() && vertex + 1 == header.elements.len() && !lists {
+        let held = points.len() + (bytes.len() - offset) / record.max(1);
+        return Err(ReadError {
+            location: Some(Location::Byte(offset as u64)),
+            ..vertex_mismatch(
+                header,
+                vertex,
+                held,
+                &format!("{} bytes after the last vertex", bytes.len() - offset),
+            )
+        });
     }
     if offset != bytes.len() {
         return Err(ReadError::at_byte(

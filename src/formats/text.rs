@@ -1,16 +1,95 @@
 //! XYZ, PTS, TXT and CSV point files: one point per line, x y z first, any further columns
 //! (intensity, colour, normals) ignored.
 //!
-//! Fields are split on whitespace, commas or semicolons. Empty lines and lines starting with
-//! `#` or `//` are comments anywhere. Before the first point, a line that is not three numbers
-//! is a header (a CSV's column names), and a line holding one integer is a PTS point count,
-//! which the file must then match. After the first point, every line must be a point.
+//! Empty lines and lines starting with `#` or `//` are comments anywhere. Before the first
+//! point, a line that is not three numbers is a header (a CSV's column names), and a line
+//! holding one integer is a PTS point count, which the file must then match. After the first
+//! point, every line must be a point.
+//!
+//! The file's [`Dialect`] (what separates fields, and whether the decimal mark is a point or a
+//! comma) is read from its first point line and then holds for every line: a European export
+//! writes `5,6064;9,5542;0,4374` (semicolons between fields, decimal commas), which split on
+//! every comma would be six numbers and a wrong point. A line that the dialect cannot read
+//! unambiguously (`1,5 2,5 3,5`: commas inside whitespace-separated fields, or a field with both
+//! marks) is an error naming it, never a guess.
 
-use super::{PointFormat, ReadError, coordinate, fields, truncate};
+use super::{Location, PointFormat, ReadError, coordinate, push_point, truncate};
 
 const FORMAT: PointFormat = PointFormat::Text;
 
-pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
+/// How a text point file writes its numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dialect {
+    /// Whitespace between fields, decimal points.
+    Whitespace,
+    /// Commas (and any whitespace) between fields, decimal points: the ordinary CSV.
+    Comma,
+    /// Semicolons (and any whitespace) between fields, decimal points or commas.
+    Semicolon,
+}
+
+impl Dialect {
+    /// The dialect of a line, or why it has none that reads it unambiguously.
+    fn of(line: &str) -> Result<Dialect, String> {
+        if line.contains(';') {
+            return Ok(Dialect::Semicolon);
+        }
+        if !line.contains(',') {
+            return Ok(Dialect::Whitespace);
+        }
+        // Commas with whitespace-separated fields that hold a comma between digits
+        // (`1,5 2,5 3,5`) may be decimal commas or separators.
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        let inner_comma = |t: &str| {
+            let t = t.trim_matches(',');
+            t.contains(',') && !t.contains('.')
+        };
+        if tokens.len() >= 2 && tokens.iter().filter(|t| inner_comma(t)).count() >= 2 {
+            return Err(format!(
+                "{:?} has commas inside whitespace-separated fields: decimal commas or field \
+                 separators? Write decimal points, or semicolons between fields",
+                truncate(line)
+            ));
+        }
+        Ok(Dialect::Comma)
+    }
+
+    /// The fields of a line, each with a decimal comma turned into a point; an error for a
+    /// field this dialect cannot read as one number.
+    fn fields(self, line: &str) -> Result<Vec<std::borrow::Cow<'_, str>>, String> {
+        use std::borrow::Cow;
+        let separator = |c: char| {
+            c.is_whitespace()
+                || match self {
+                    Dialect::Whitespace => false,
+                    Dialect::Comma => c == ',',
+                    Dialect::Semicolon => c == ';',
+                }
+        };
+        line.split(separator)
+            .filter(|f| !f.is_empty())
+            .map(|f| match self {
+                Dialect::Semicolon if f.contains(',') => {
+                    if f.contains('.') || f.matches(',').count() > 1 {
+                        Err(format!(
+                            "{:?} has both decimal marks, or several commas, in one field",
+                            truncate(f)
+                        ))
+                    } else {
+                        Ok(Cow::Owned(f.replace(',', ".")))
+                    }
+                }
+                Dialect::Whitespace if f.contains(',') || f.contains(';') => Err(format!(
+                    "{:?}: a separator the first point line did not use",
+                    truncate(f)
+                )),
+                _ => Ok(Cow::Borrowed(f)),
+            })
+            .collect()
+    }
+}
+
+pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
         ReadError::at_byte(
             FORMAT,
@@ -21,54 +100,81 @@ pub fn read(bytes: &[u8]) -> Result<Vec<[f64; 3]>, ReadError> {
     let mut points = Vec::new();
     let mut count: Option<(usize, usize)> = None;
     let mut header_lines = 0;
+    let mut dialect: Option<Dialect> = None;
     for (k, line) in text.lines().enumerate() {
         let number = k + 1;
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') || line.starts_with("//") {
             continue;
         }
-        if points.is_empty() {
-            let f: Vec<&str> = fields(line).collect();
-            if f.len() == 1
-                && count.is_none()
-                && header_lines == 0
-                && let Ok(n) = f[0].parse::<usize>()
-            {
-                count = Some((n, number));
-                continue;
-            }
-            if f.len() < 3 || f[..3].iter().any(|x| x.parse::<f64>().is_err()) {
-                header_lines += 1;
-                if header_lines > 1 {
-                    return Err(ReadError::at_line(
-                        FORMAT,
-                        number,
-                        format!(
-                            "expected a point (x y z), found {:?}; only one header line may precede the points",
-                            truncate(line)
-                        ),
-                    ));
+        let at = |m: String| ReadError::at_line(FORMAT, number, m);
+        let this = match dialect {
+            Some(d) => d,
+            None => {
+                let f: Vec<&str> = line
+                    .split(|c: char| c.is_whitespace() || c == ',' || c == ';')
+                    .filter(|f| !f.is_empty())
+                    .collect();
+                if f.len() == 1
+                    && count.is_none()
+                    && header_lines == 0
+                    && let Ok(n) = f[0].parse::<usize>()
+                {
+                    if n > max_points {
+                        return Err(ReadError::too_many(FORMAT, n as u64, max_points));
+                    }
+                    count = Some((n, number));
+                    continue;
                 }
-                continue;
+                let numeric = |d: Dialect| {
+                    d.fields(line).is_ok_and(|f| {
+                        f.len() >= 3 && f[..3].iter().all(|x| x.parse::<f64>().is_ok())
+                    })
+                };
+                match Dialect::of(line) {
+                    Ok(d) if numeric(d) => {
+                        dialect = Some(d);
+                        d
+                    }
+                    Err(m) if header_lines > 0 || f.iter().all(|x| x.parse::<f64>().is_ok()) => {
+                        return Err(at(m));
+                    }
+                    _ => {
+                        header_lines += 1;
+                        if header_lines > 1 {
+                            return Err(at(format!(
+                                "expected a point (x y z), found {:?}; only one header line may precede the points",
+                                truncate(line)
+                            )));
+                        }
+                        continue;
+                    }
+                }
             }
+        };
+        if this == Dialect::Comma && line.contains(';') {
+            return Err(at(format!(
+                "{:?} has semicolons, and the first point line separates its fields by commas",
+                truncate(line)
+            )));
         }
-        let mut f = fields(line);
+        let f = this.fields(line).map_err(at)?;
+        let mut f = f.iter().map(|c| c.as_ref());
         let mut p = [0.0; 3];
         for (axis, c) in p.iter_mut().enumerate() {
-            *c = coordinate(f.next(), axis).map_err(|m| ReadError::at_line(FORMAT, number, m))?;
+            *c = coordinate(f.next(), axis).map_err(at)?;
         }
-        points.push(p);
+        push_point(&mut points, p, max_points, FORMAT)?;
     }
     if let Some((n, line)) = count
         && n != points.len()
     {
-        return Err(ReadError::at_line(
+        return Err(ReadError::count_mismatch(
             FORMAT,
-            line,
-            format!(
-                "the point count says {n}, the file holds {} points",
-                points.len()
-            ),
+            Some(Location::Line(line)),
+            n as u64,
+            points.len() as u64,
+            "the PTS count line",
         ));
     }
     Ok(points)

@@ -132,6 +132,14 @@ pub fn estimate(
     (base + weights_and_solve.max(post) + fit) as u64
 }
 
+/// The most points a request can have and still fit in `limit` bytes: the estimate's fixed
+/// part and its per-point kilobyte, the least any method needs. Point-file readers are held to
+/// it (with `--max-points`) before they allocate, so that a file's header cannot promise more
+/// than the memory could ever run.
+pub fn max_points_within(limit: u64) -> usize {
+    ((limit as f64 - 48.0 * MIB).max(0.0) / KIB) as usize
+}
+
 /// Bytes as the README writes them (`1.5 GiB`, `640 MiB`).
 pub fn human(bytes: u64) -> String {
     let b = bytes as f64;

@@ -95,7 +95,15 @@ fn request_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
 /// The request of a `multipart/form-data` body: the `cloud` part (a point file, its format
 /// from the part's file name or content type, or a request JSON) and the optional `options`
 /// part (a JSON object of the other request fields).
-async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Problem> {
+///
+/// Each part may come once: a repeated `cloud` or `options` is a 400 naming it, as an unknown
+/// part is, since which of two files the caller meant cannot be known. The point file's reader
+/// may take at most `max_points` points.
+async fn multipart_request(
+    bytes: Bytes,
+    boundary: String,
+    max_points: usize,
+) -> Result<Request, Problem> {
     let stream =
         futures_util::stream::once(async move { Ok::<Bytes, std::convert::Infallible>(bytes) });
     let mut form = multer::Multipart::new(stream, boundary);
@@ -108,6 +116,17 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
         .map_err(|e| bad(format!("invalid multipart/form-data body: {e}")))?
     {
         let name = field.name().unwrap_or("").to_string();
+        let repeated = match name.as_str() {
+            "cloud" => cloud.is_some(),
+            "options" => options.is_some(),
+            _ => false,
+        };
+        if repeated {
+            return Err(Problem::malformed(format!(
+                "the form has more than one `{name}` part; send each part once"
+            ))
+            .with_field(name));
+        }
         match name.as_str() {
             "cloud" => {
                 let file_name = field.file_name().unwrap_or("").to_string();
@@ -164,7 +183,21 @@ async fn multipart_request(bytes: Bytes, boundary: String) -> Result<Request, Pr
             "the form has no `cloud` part; send the point file as `cloud`".into(),
         ));
     };
-    request_from_file(&data, format, options.as_deref().unwrap_or(b"")).map_err(|e| match e {
+    // Reading a scan is seconds of CPU for a large one: off the executor's threads.
+    let options = options.unwrap_or_default();
+    let read =
+        tokio::task::spawn_blocking(move || request_from_file(&data, format, &options, max_points))
+            .await
+            .map_err(|e| {
+                tracing::error!(error = %e, "reading a point file failed");
+                Problem::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "Internal error",
+                    "reading the point file failed unexpectedly; the server logged it",
+                )
+            })?;
+    read.map_err(|e| match e {
         JsonError::Malformed(e) => {
             Problem::malformed(format!("invalid request from the form's parts: {e}"))
                 .with_field("body")
@@ -325,7 +358,14 @@ pub async fn parameterize(
                 .map_err(|e| Problem::malformed(format!("invalid protobuf request: {e}")))?;
             request_from_proto(message).map_err(Problem::malformed)?
         }
-        Encoding::Multipart(boundary) => multipart_request(bytes, boundary).await?,
+        Encoding::Multipart(boundary) => {
+            let max_points = limits
+                .max_points
+                .min(crate::pipeline::memory::max_points_within(
+                    limits.memory.limit,
+                ));
+            multipart_request(bytes, boundary, max_points).await?
+        }
     };
     if request.points.len() > limits.max_points {
         return Err(Problem::new(

@@ -99,6 +99,7 @@ impl From<Error> for Problem {
                 StatusCode::UNPROCESSABLE_ENTITY,
                 "Point file cannot be read",
             ),
+            Error::TooManyPoints { .. } => (StatusCode::PAYLOAD_TOO_LARGE, "Too many points"),
             Error::MemoryLimit { .. } => (
                 StatusCode::PAYLOAD_TOO_LARGE,
                 "Too large for this server's memory",
