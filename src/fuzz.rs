@@ -11,6 +11,7 @@
 //! holds it, so that a slow input is not mistaken for a hang.
 
 use crate::cancel::Cancel;
+use crate::formats::{PointFormat, read_points_at_most};
 use crate::model::Models;
 use crate::pipeline::{Bounds, Request, parameterize_bounded};
 use crate::service::proto::{request_from_proto, v1};
@@ -88,6 +89,175 @@ fn run(request: &Request, models: &Models) -> Outcome {
         }
         Err(_) => Outcome::Refused,
     }
+}
+
+/// A point file of `format`, as a reader takes it: no panic, and every point read finite.
+/// At most [`READER_POINTS`] points are taken, as a server with that `--max-points` would.
+pub fn reader_target(bytes: &[u8], format: PointFormat) -> Outcome {
+    match read_points_at_most(bytes, format, READER_POINTS) {
+        Ok(points) => {
+            assert!(
+                points.iter().flatten().all(|c| c.is_finite()),
+                "a reader returned a non-finite coordinate"
+            );
+            Outcome::Answered
+        }
+        Err(_) => Outcome::Refused,
+    }
+}
+
+/// The most points [`reader_target`] lets a reader take.
+pub const READER_POINTS: usize = 1 << 20;
+
+/// The boundary of [`multipart_target`]'s bodies.
+pub const MULTIPART_BOUNDARY: &str = "pargcn-fuzz-boundary";
+
+/// A `multipart/form-data` body with [`MULTIPART_BOUNDARY`], as `POST /v1/parameterize` takes
+/// it: the form's parts and the point file they carry, up to the request (not the pipeline).
+pub fn multipart_target(bytes: &[u8]) -> Outcome {
+    static RUNTIME: std::sync::OnceLock<tokio::runtime::Runtime> = std::sync::OnceLock::new();
+    let runtime = RUNTIME.get_or_init(|| {
+        tokio::runtime::Builder::new_current_thread()
+            .build()
+            .expect("a current-thread runtime")
+    });
+    let body = axum::body::Bytes::copy_from_slice(bytes);
+    let decoded = runtime.block_on(crate::service::handlers::multipart_request(
+        body,
+        MULTIPART_BOUNDARY.to_string(),
+        READER_POINTS,
+    ));
+    match decoded {
+        Ok(_) => Outcome::Answered,
+        Err(_) => Outcome::Undecodable,
+    }
+}
+
+/// Valid files of every point format, each named by its fuzz target (`ply`, `pcd`, `xyz`,
+/// `obj`, `las`, `e57`, `multipart`): the seeds of `fuzz/`'s reader corpora.
+pub fn reader_seeds() -> Vec<(&'static str, Vec<u8>)> {
+    let mut rng = Rng::new(7);
+    let points: Vec<[f64; 3]> = (0..24)
+        .map(|_| std::array::from_fn(|_| (rng.next_u64() % 2000) as f64 / 100.0 - 10.0))
+        .collect();
+    let lines = |sep: &str| {
+        points
+            .iter()
+            .map(|p| format!("{}{sep}{}{sep}{}\n", p[0], p[1], p[2]))
+            .collect::<String>()
+    };
+    let mut out = vec![
+        ("ply", crate::formats::ply::write_binary(&points)),
+        (
+            "ply",
+            format!(
+                "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n{}3 0 1 2\n",
+                points.len(),
+                points
+                    .iter()
+                    .map(|p| format!("{} {} {} 7\n", p[0], p[1], p[2]))
+                    .collect::<String>()
+            )
+            .into_bytes(),
+        ),
+        ("xyz", lines(" ").into_bytes()),
+        ("xyz", format!("x,y,z\n{}", lines(",")).into_bytes()),
+        (
+            "xyz",
+            format!("x;y;z\n{}", lines(";").replace('.', ",")).into_bytes(),
+        ),
+        ("xyz", format!("{}\n{}", points.len(), lines(" ")).into_bytes()),
+        (
+            "obj",
+            format!("# mesh\n{}f 1 2 3\n", lines(" ").lines().map(|l| format!("v {l}\n")).collect::<String>())
+                .into_bytes(),
+        ),
+    ];
+    let pcd = |data: &str| {
+        format!(
+            "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {data}\n",
+            n = points.len()
+        )
+    };
+    let mut binary = pcd("binary").into_bytes();
+    let mut ascii = pcd("ascii");
+    for p in &points {
+        for c in p {
+            binary.extend_from_slice(&(*c as f32).to_le_bytes());
+        }
+        binary.extend_from_slice(&7u32.to_le_bytes());
+        ascii.push_str(&format!("{} {} {} 7\n", p[0], p[1], p[2]));
+    }
+    out.push(("pcd", binary));
+    out.push(("pcd", ascii.into_bytes()));
+    for compressed in [false, true] {
+        let mut builder = las::Builder::from((1, 2));
+        builder.point_format.is_compressed = compressed;
+        let header = builder.into_header().expect("a LAS 1.2 header");
+        let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header)
+            .expect("an in-memory LAS writer");
+        for p in &points {
+            let point = las::Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+                ..Default::default()
+            };
+            writer.write_point(point).expect("an in-memory write");
+        }
+        let bytes = writer
+            .into_inner()
+            .expect("a finished LAS file")
+            .into_inner();
+        out.push(("las", bytes));
+    }
+    let mut e57 = std::io::Cursor::new(Vec::new());
+    {
+        use e57::{E57Writer, Record, RecordValue};
+        let mut writer = E57Writer::new(&mut e57, "fuzz-file").expect("an E57 writer");
+        let prototype = vec![
+            Record::CARTESIAN_X_F64,
+            Record::CARTESIAN_Y_F64,
+            Record::CARTESIAN_Z_F64,
+        ];
+        let mut scan = writer
+            .add_pointcloud("fuzz-scan", prototype)
+            .expect("a scan");
+        for p in &points {
+            let values = p.iter().map(|&c| RecordValue::Double(c)).collect();
+            scan.add_point(values).expect("a point");
+        }
+        scan.finalize().expect("a finished scan");
+        writer.finalize().expect("a finished E57 file");
+    }
+    out.push(("e57", e57.into_inner()));
+    let form = |parts: &[(&str, Option<&str>, &[u8])]| {
+        let mut body = Vec::new();
+        for (name, file, data) in parts {
+            body.extend_from_slice(format!("--{MULTIPART_BOUNDARY}\r\n").as_bytes());
+            let disposition = match file {
+                Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
+                None => format!("form-data; name=\"{name}\""),
+            };
+            body.extend_from_slice(
+                format!("Content-Disposition: {disposition}\r\n\r\n").as_bytes(),
+            );
+            body.extend_from_slice(data);
+            body.extend_from_slice(b"\r\n");
+        }
+        body.extend_from_slice(format!("--{MULTIPART_BOUNDARY}--\r\n").as_bytes());
+        body
+    };
+    let xyz = lines(" ").into_bytes();
+    out.push(("multipart", form(&[("cloud", Some("scan.xyz"), &xyz)])));
+    out.push((
+        "multipart",
+        form(&[
+            ("cloud", Some("scan.ply"), &out[0].1.clone()),
+            ("options", None, br#"{"method": "lpsp", "fit": null}"#),
+        ]),
+    ));
+    out
 }
 
 /// Makes inputs from seeds: byte-level edits for the decoders, and for JSON seeds also edits

@@ -3,10 +3,16 @@
 //! `PARGCN_FUZZ_SECONDS` (20 s by default; CI runs the default). A panic, or an answer with a
 //! number that is not finite, fails the test; the input is written to
 //! `target/fuzz-failures/` to replay. The seeds are also written as `fuzz/`'s libFuzzer corpus.
+//!
+//! The point-file readers and the multipart decoder get a loop of their own, bounded by a
+//! count of cases (the same work on every machine), from `pargcn::fuzz::reader_seeds`.
 
 mod common;
 
-use pargcn::fuzz::{Mutator, Outcome, json_target, protobuf_target};
+use pargcn::formats::PointFormat;
+use pargcn::fuzz::{
+    Mutator, Outcome, json_target, multipart_target, protobuf_target, reader_seeds, reader_target,
+};
 use prost::Message;
 use std::time::{Duration, Instant};
 
@@ -103,4 +109,64 @@ fn write_seed_corpus(json: &[Vec<u8>], protobuf: &[Vec<u8>]) {
             }
         }
     }
+}
+
+/// The format a reader seed's target reads.
+fn format_of(target: &str) -> Option<PointFormat> {
+    Some(match target {
+        "ply" => PointFormat::Ply,
+        "pcd" => PointFormat::Pcd,
+        "xyz" => PointFormat::Text,
+        "obj" => PointFormat::Obj,
+        "las" => PointFormat::Las,
+        "e57" => PointFormat::E57,
+        _ => return None,
+    })
+}
+
+#[test]
+fn mutated_point_files_and_forms_never_panic() {
+    let cases: usize = std::env::var("PARGCN_FUZZ_READER_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20_000);
+    let seeds = reader_seeds();
+    // Every seed is read as it is: the loop starts from files the readers take.
+    for (target, bytes) in &seeds {
+        let outcome = match format_of(target) {
+            Some(format) => reader_target(bytes, format),
+            None => multipart_target(bytes),
+        };
+        assert_eq!(outcome, Outcome::Answered, "the {target} seed");
+    }
+    let root = common::root().join("fuzz/corpus");
+    for (k, (target, bytes)) in seeds.iter().enumerate() {
+        let dir = root.join(target);
+        if std::fs::create_dir_all(&dir).is_ok() {
+            let _ = std::fs::write(dir.join(format!("seed-{k}")), bytes);
+        }
+    }
+    let mut mutator = Mutator::new(2);
+    let mut counts = std::collections::BTreeMap::<(&str, String), usize>::new();
+    for case in 0..cases {
+        let (target, seed) = &seeds[case % seeds.len()];
+        let input = mutator.bytes(seed);
+        let result =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match format_of(target) {
+                Some(format) => reader_target(&input, format),
+                None => multipart_target(&input),
+            }));
+        let Ok(outcome) = result else {
+            let dir = common::root().join("target/fuzz-failures");
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join(format!("{target}-{case}"));
+            std::fs::write(&path, &input).unwrap();
+            panic!(
+                "case {case} ({target}) panicked; input in {}",
+                path.display()
+            );
+        };
+        *counts.entry((target, format!("{outcome:?}"))).or_default() += 1;
+    }
+    println!("{cases} cases: {counts:?}");
 }

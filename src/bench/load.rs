@@ -167,12 +167,11 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         .local_addr()
         .map_err(|e| e.to_string())?
         .to_string();
-    let router = app(shared);
-    let header_timeout = Duration::from_secs_f64(args.header_timeout);
+    let router = app(shared.clone());
     runtime.spawn(async move {
         // The server's own connection loop; `closing` never turns true here.
         let (closing, _) = tokio::sync::watch::channel(false);
-        accept_loop(listener, router, header_timeout, closing).await;
+        accept_loop(listener, router, shared, closing).await;
     });
     // The HTTP round trip alone, for scale: GET /healthz on a keep-alive connection.
     let round_trip_ms;

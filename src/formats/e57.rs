@@ -14,8 +14,9 @@ use super::{Counting, PointFormat, ReadError, capacity, non_finite};
 use e57::{CartesianCoordinate, E57Reader, RecordDataType};
 
 const FORMAT: PointFormat = PointFormat::E57;
-/// The fewest bytes a valid record can take in the data: one bit-packed field of one byte.
-const MIN_RECORD_BYTES: usize = 1;
+/// The bytes a record is taken to need for the first allocation: three 24-bit coordinates. A
+/// denser scan grows the vector as its points decode.
+const MIN_RECORD_BYTES: usize = 9;
 
 pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let (counting, furthest) = Counting::new(bytes);

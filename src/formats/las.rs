@@ -11,7 +11,7 @@
 //! file), the one rule of every reader ([`ReadError::count_mismatch`]). The crates read through a
 //! [`Counting`] reader, so that their errors name the byte where they stopped.
 
-use super::{Counting, Location, PointFormat, ReadError, capacity, non_finite};
+use super::{Counting, Location, PointFormat, ReadError, non_finite};
 
 const FORMAT: PointFormat = PointFormat::Las;
 /// The most bytes of records the crate is asked to buffer at once.
@@ -30,7 +30,10 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
     })?;
     let record = u64::from(reader.header().point_format().len()).max(1);
     let chunk = (CHUNK_BYTES / record).max(1);
-    let mut points = Vec::with_capacity(capacity(declared, bytes.len(), 1));
+    // Uncompressed, the count was checked against the records there; compressed, the vector
+    // grows with what decompresses.
+    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    let mut points = Vec::with_capacity(if compressed { 0 } else { declared as usize });
     let mut data = las::PointDataBuilder::new()
         .for_header(reader.header())
         .build();

@@ -78,6 +78,32 @@ impl Budget {
     }
 }
 
+/// Bytes held in a [`Budget`] without waiting, by what already exists and must be kept (an
+/// answer until its last byte is written), given back on drop. Runs that start meanwhile wait
+/// for it as for any reservation.
+#[derive(Debug)]
+pub struct Held {
+    budget: std::sync::Arc<Budget>,
+    bytes: u64,
+}
+
+impl Budget {
+    /// Holds `bytes` at once, over the limit if it must: they are already allocated.
+    pub fn hold(budget: &std::sync::Arc<Budget>, bytes: u64) -> Held {
+        budget.reserved.fetch_add(bytes, Ordering::SeqCst);
+        Held {
+            budget: budget.clone(),
+            bytes,
+        }
+    }
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        self.budget.reserved.fetch_sub(self.bytes, Ordering::SeqCst);
+    }
+}
+
 /// Budgets compare equal when they are the same budget (so `Options` stays comparable).
 impl PartialEq for Budget {
     fn eq(&self, other: &Budget) -> bool {

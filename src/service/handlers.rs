@@ -99,7 +99,7 @@ fn request_encoding(headers: &HeaderMap) -> Result<Encoding, Problem> {
 /// Each part may come once: a repeated `cloud` or `options` is a 400 naming it, as an unknown
 /// part is, since which of two files the caller meant cannot be known. The point file's reader
 /// may take at most `max_points` points.
-async fn multipart_request(
+pub(crate) async fn multipart_request(
     bytes: Bytes,
     boundary: String,
     max_points: usize,
@@ -408,11 +408,33 @@ pub async fn parameterize(
     };
     let (response, file) = result?.map_err(Problem::from)?;
     observe_stages(&state, &response);
-    Ok(match (output, file) {
+    let answer = match (output, file) {
         (Answer::File(format), Some(file)) => file_answer(&response, format, file),
         (Answer::Protobuf, _) => encode(&response, Encoding::Protobuf),
         _ => encode(&response, Encoding::Json),
-    })
+    };
+    drop(response);
+    Ok(counted(&state, answer).await)
+}
+
+/// The answer with its body held in the memory budget and the unsent gauges until its last
+/// byte is written ([`super::connection::counted_body`]).
+async fn counted(state: &AppState, answer: Response) -> Response {
+    let (parts, body) = answer.into_parts();
+    // The body is one buffer already: collecting it takes that buffer, without a copy.
+    match axum::body::to_bytes(body, usize::MAX).await {
+        Ok(bytes) => {
+            let body = super::connection::counted_body(bytes, &state.limits.memory, &state.metrics);
+            Response::from_parts(parts, body)
+        }
+        Err(e) => Problem::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "Internal error",
+            format!("could not hold the answer: {e}"),
+        )
+        .into_response(),
+    }
 }
 
 /// `resolution` from the query string (the only parameter this endpoint takes): the mesh

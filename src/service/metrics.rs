@@ -65,6 +65,13 @@ pub struct Metrics {
     pub rejected: Counter,
     /// Requests answered 504 after the time limit.
     pub timeouts: Counter,
+    /// Answers made and not yet written to their client whole, and the bytes they hold.
+    pub unsent_answers: Gauge,
+    pub unsent_answer_bytes: Gauge,
+    /// Connections refused because their client held `--max-connections-per-client`.
+    pub refused_connections: Counter,
+    /// Connections dropped because their client read nothing for `--write-timeout`.
+    pub write_timeouts: Counter,
     /// Models loaded and serving.
     pub models_loaded: Gauge,
     /// Checkpoint directories that failed to load at the last reload.
@@ -84,6 +91,28 @@ impl Default for Metrics {
         let (in_flight, rejected, timeouts) =
             (Gauge::default(), Counter::default(), Counter::default());
         let (models_loaded, models_broken) = (Gauge::default(), Gauge::default());
+        let (unsent_answers, unsent_answer_bytes) = (Gauge::default(), Gauge::default());
+        let (refused_connections, write_timeouts) = (Counter::default(), Counter::default());
+        registry.register(
+            "pargcn_unsent_answers",
+            "Answers made and not yet written whole to their client.",
+            unsent_answers.clone(),
+        );
+        registry.register(
+            "pargcn_unsent_answer_bytes",
+            "Bytes held by answers not yet written whole to their client.",
+            unsent_answer_bytes.clone(),
+        );
+        registry.register(
+            "pargcn_refused_connections",
+            "Connections refused because their client held --max-connections-per-client.",
+            refused_connections.clone(),
+        );
+        registry.register(
+            "pargcn_write_timeouts",
+            "Connections dropped because their client read nothing for --write-timeout.",
+            write_timeouts.clone(),
+        );
         let (resident, allocator) = (Gauge::default(), Family::<Held, Gauge>::default());
         // Counters are registered without `_total`: the encoder appends it.
         registry.register(
@@ -150,6 +179,10 @@ impl Default for Metrics {
             in_flight,
             rejected,
             timeouts,
+            unsent_answers,
+            unsent_answer_bytes,
+            refused_connections,
+            write_timeouts,
             models_loaded,
             models_broken,
             resident,

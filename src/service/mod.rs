@@ -18,6 +18,7 @@
 //! The service knows the pipeline only through [`crate::pipeline`] and the models only through
 //! [`crate::model::Models`]: nothing here computes a weight.
 
+pub mod connection;
 pub mod examples;
 pub mod handlers;
 pub mod metrics;
@@ -88,6 +89,14 @@ pub struct ServeArgs {
     /// How long a client may take to send a request's body, seconds (then 408).
     #[arg(long, env = "PARGCN_BODY_TIMEOUT", default_value_t = 60.0)]
     pub body_timeout: f64,
+    /// How long a write of an answer may wait for the client to read, seconds: a client that
+    /// reads nothing for this long is dropped, and its answer's memory freed.
+    #[arg(long, env = "PARGCN_WRITE_TIMEOUT", default_value_t = 30.0)]
+    pub write_timeout: f64,
+    /// Connections one client address may hold open at once; more are answered 503 and
+    /// closed.
+    #[arg(long, env = "PARGCN_MAX_CONNECTIONS_PER_CLIENT", default_value_t = 64)]
+    pub max_connections_per_client: usize,
 }
 
 impl ServeArgs {
@@ -219,6 +228,11 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
             max_body_bytes: args.max_body_bytes,
             max_points: args.max_points,
             body_timeout: Duration::from_secs_f64(args.body_timeout.max(0.001)),
+            connections: connection::ConnectionLimits {
+                header_timeout: Duration::from_secs_f64(args.header_timeout.max(0.001)),
+                write_timeout: Duration::from_secs_f64(args.write_timeout.max(0.001)),
+                per_client: args.max_connections_per_client.max(1),
+            },
             memory: Arc::new(crate::pipeline::memory::Budget::new(
                 args.max_memory.unwrap_or_else(default_max_memory),
             )),
@@ -305,14 +319,17 @@ async fn shutdown_signal() {
 
 /// Accepts connections until `closing` turns true, each served by hyper's HTTP/1 with a
 /// header read timeout (axum::serve sets no timer, so a client sending its headers one byte a
-/// minute held its connection forever). On `closing`, every connection finishes the request it
-/// is on and closes.
+/// minute held its connection forever) and a write timeout ([`connection::WriteTimeout`]), at
+/// most `--max-connections-per-client` from one address at once. On `closing`, every
+/// connection finishes the request it is on and closes.
 pub async fn accept_loop(
     listener: tokio::net::TcpListener,
     router: Router,
-    header_timeout: Duration,
+    state: Arc<AppState>,
     closing: tokio::sync::watch::Sender<bool>,
 ) {
+    let limits = state.limits.connections.clone();
+    let clients = connection::Clients::default();
     let mut stop = closing.subscribe();
     loop {
         let (stream, peer) = tokio::select! {
@@ -327,9 +344,40 @@ pub async fn accept_loop(
                 }
             },
         };
+        let Some(admitted) = clients.admit(peer.ip(), limits.per_client) else {
+            state.metrics.refused_connections.inc();
+            tracing::warn!(%peer, cap = limits.per_client, "connection refused: the client holds its cap");
+            let answer = connection::refusal(limits.per_client);
+            tokio::spawn(async move {
+                use tokio::io::{AsyncReadExt, AsyncWriteExt};
+                let mut stream = stream;
+                // The answer, then the client's request read and dropped (a little of it, for
+                // a second at most): closing with unread bytes would reset the connection
+                // before the client reads why.
+                let refuse = async {
+                    stream.write_all(&answer).await?;
+                    stream.shutdown().await?;
+                    let mut sink = [0u8; 4096];
+                    let mut left: usize = 64 * 1024;
+                    while left > 0 {
+                        let n = stream.read(&mut sink).await?;
+                        if n == 0 {
+                            break;
+                        }
+                        left = left.saturating_sub(n);
+                    }
+                    Ok::<_, std::io::Error>(())
+                };
+                let _ = tokio::time::timeout(Duration::from_secs(1), refuse).await;
+            });
+            continue;
+        };
         let service = hyper_util::service::TowerToHyperService::new(router.clone());
         let mut stop = closing.subscribe();
+        let stream = connection::WriteTimeout::new(stream, limits.write_timeout, &state.metrics);
+        let header_timeout = limits.header_timeout;
         tokio::spawn(async move {
+            let _admitted = admitted;
             let mut builder = hyper::server::conn::http1::Builder::new();
             builder
                 .timer(hyper_util::rt::TokioTimer::new())
@@ -383,8 +431,7 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
 
     let (closing, _) = tokio::sync::watch::channel(false);
     let router = app(state.clone());
-    let header_timeout = Duration::from_secs_f64(args.header_timeout.max(0.001));
-    let accept = accept_loop(listener, router, header_timeout, closing.clone());
+    let accept = accept_loop(listener, router, state.clone(), closing.clone());
     let server = async {
         shutdown_signal().await;
         state.ready.store(false, Ordering::Relaxed);

@@ -142,15 +142,17 @@ enum JobEnd {
 }
 
 /// At most `workers` parameterizations run at once, at most `queue` more wait; the rest are
-/// refused at once.
+/// refused at once. Light requests (`Request::is_light`: milliseconds of work on one thread)
+/// have a lane of their own, with as many permits and as long a queue again: they never wait
+/// behind heavy fits, which hold their workers for seconds to minutes.
 ///
 /// Each job gets a [`Cancel`] token, set when its time limit passes (the worker is free again
 /// at the pipeline's next check, not when the job would have ended), when the request future is
 /// dropped (the client went away), and, through the pool's own token, when shutdown's drain
 /// bound passes. [`WorkPool::close`] turns every waiting and later job into a 503.
 pub struct WorkPool {
-    running: Arc<Semaphore>,
-    admitted: Arc<Semaphore>,
+    heavy: Lane,
+    light: Lane,
     /// Long-lived worker threads (rayon's, which spin briefly before sleeping) rather than
     /// tokio's spawn_blocking: `pargcn bench --kernels` times one or two m = 264 requests at once from tokio tasks at
     /// 1.00–1.12× spawn_blocking's speed (30–40 % was once measured under the load bench and
@@ -162,11 +164,26 @@ pub struct WorkPool {
     closing: tokio::sync::watch::Sender<bool>,
 }
 
+/// The permits of one kind of job: those running, and those running or waiting.
+struct Lane {
+    running: Arc<Semaphore>,
+    admitted: Arc<Semaphore>,
+}
+
+impl Lane {
+    fn new(workers: usize, queue: usize) -> Lane {
+        Lane {
+            running: Arc::new(Semaphore::new(workers.max(1))),
+            admitted: Arc::new(Semaphore::new(workers.max(1) + queue)),
+        }
+    }
+}
+
 impl WorkPool {
     pub fn new(workers: usize, queue: usize, timeout: Duration) -> WorkPool {
         WorkPool {
-            running: Arc::new(Semaphore::new(workers.max(1))),
-            admitted: Arc::new(Semaphore::new(workers.max(1) + queue)),
+            heavy: Lane::new(workers, queue),
+            light: Lane::new(workers, queue),
             threads: rayon::ThreadPoolBuilder::new()
                 .num_threads(workers.max(1))
                 .thread_name(|i| format!("pargcn-worker-{i}"))
@@ -188,22 +205,21 @@ impl WorkPool {
         self.abort.cancel();
     }
 
-    /// Runs `f` on a worker thread once a worker is free: 503 at once if the queue is
-    /// full or the pool is closing, 504 if the answer is not ready within the time limit
-    /// (queueing included). A panic in `f` is a 500, and the server stays up.
+    /// Runs `f` on a worker thread once a worker of its lane is free: 503 at once if the
+    /// lane's queue is full or the pool is closing, 504 if the answer is not ready within the
+    /// time limit (queueing included). A panic in `f` is a 500, and the server stays up.
     ///
-    /// A `light` job (the caller's word, `Request::is_light`: milliseconds of work on one
-    /// thread) that finds a worker free runs inline instead, on the task's own tokio worker
-    /// inside `block_in_place`, which hands that worker's other tasks to another thread. It
-    /// skips the two cross-thread handoffs (to the pool, and the answer back): 0.22–0.29 ms
-    /// of the ship hull's lpsp request over real TCP, two server processes of either kind
-    /// with one client alternating between them (the README's "The server path and the
-    /// small cloud"); `pargcn bench --kernels` times the two ways from tokio tasks without
-    /// HTTP, where they come out within noise. It still holds a worker permit, so at most
-    /// `workers` jobs of either kind run at once. No timer can fire while it runs, so its
-    /// token carries the deadline ([`Cancel::until`]): past the time limit it stops at the
-    /// pipeline's next check and answers 504. A client that goes away is noticed only once
-    /// it ends.
+    /// A `light` job (the caller's word, `Request::is_light`) runs in the light lane, inline
+    /// on the task's own tokio worker inside `block_in_place`, which hands that worker's other
+    /// tasks to another thread. It skips the two cross-thread handoffs (to the pool, and the
+    /// answer back): 0.22–0.29 ms of the ship hull's lpsp request over real TCP, two server
+    /// processes of either kind with one client alternating between them (the README's "The
+    /// server path and the small cloud"). At most `workers` light jobs run at once, beside at
+    /// most `workers` heavy ones: a light job costs milliseconds, so the cores it shares with
+    /// the heavy ones delay those by as much. No timer can fire while it runs, so its token
+    /// carries the deadline ([`Cancel::until`]): past the time limit it stops at the
+    /// pipeline's next check and answers 504. A client that goes away is noticed only once it
+    /// ends.
     pub async fn run<T: Send + 'static>(
         &self,
         metrics: &Metrics,
@@ -214,7 +230,8 @@ impl WorkPool {
         if *closing.borrow() {
             return Err(Problem::shutting_down());
         }
-        let Ok(admission) = self.admitted.clone().try_acquire_owned() else {
+        let lane = if light { &self.light } else { &self.heavy };
+        let Ok(admission) = lane.admitted.clone().try_acquire_owned() else {
             metrics.rejected.inc();
             return Err(Problem::overloaded(1));
         };
@@ -224,8 +241,26 @@ impl WorkPool {
         let inline_here = light
             && tokio::runtime::Handle::current().runtime_flavor()
                 == tokio::runtime::RuntimeFlavor::MultiThread;
-        if inline_here && let Ok(permit) = self.running.clone().try_acquire_owned() {
+        if inline_here {
             let started = std::time::Instant::now();
+            let permit = match lane.running.clone().try_acquire_owned() {
+                Ok(permit) => permit,
+                Err(_) => {
+                    let wait = async {
+                        tokio::select! {
+                            biased;
+                            _ = closing.wait_for(|c| *c) => Err(Problem::shutting_down()),
+                            permit = lane.running.clone().acquire_owned() => {
+                                permit.map_err(|_| failed("the light lane closed"))
+                            }
+                        }
+                    };
+                    match tokio::time::timeout(self.timeout, wait).await {
+                        Ok(permit) => permit?,
+                        Err(_) => return Err(self.timed_out(metrics)),
+                    }
+                }
+            };
             let job_token = token.until(started + self.timeout);
             let outcome = tokio::task::block_in_place(move || {
                 let _held = (admission, permit);
@@ -239,7 +274,7 @@ impl WorkPool {
         }
         // Dropped with this future: a client that goes away cancels its job.
         let mut on_drop = CancelOnDrop(Some(token.clone()));
-        let running = self.running.clone();
+        let running = lane.running.clone();
         let threads = self.threads.as_ref();
         let job_token = token.clone();
         let job = async move {
@@ -313,6 +348,8 @@ pub struct Limits {
     pub max_points: usize,
     /// The longest a request's body may take to arrive (then 408).
     pub body_timeout: Duration,
+    /// What one connection and one client may hold.
+    pub connections: super::connection::ConnectionLimits,
     /// The memory the requests running at once share, and the most one may need (then 413).
     pub memory: Arc<crate::pipeline::memory::Budget>,
 }

@@ -1,0 +1,171 @@
+//! Issue 37's careless and hostile clients, over real TCP: a light request does not wait behind
+//! heavy fits, a client that reads nothing of its answer is dropped and the answer's memory
+//! freed, and one client cannot hold more than its share of connections. Each test checks an
+//! order of events or a count, not a time.
+
+mod common;
+
+use common::{Server, multipart, request, shiphull_with};
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+fn metric(server: &Server, name: &str) -> f64 {
+    server
+        .get("/metrics")
+        .text()
+        .lines()
+        .find(|l| l.split([' ', '{']).next() == Some(name))
+        .and_then(|l| l.rsplit(' ').next()?.parse().ok())
+        .unwrap_or(0.0)
+}
+
+fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "waited for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A 100k-point height field as an XYZ scan (its boundary is detected): seconds of pargcn.
+fn large_scan() -> Vec<u8> {
+    let n = 317;
+    let mut out = String::new();
+    for i in 0..n {
+        for j in 0..n {
+            // A small, fixed jitter keeps the grid from being degenerate.
+            let (x, y) = (
+                (i as f64 + 0.3 * ((i * 7 + j * 13) % 11) as f64 / 11.0) / n as f64,
+                (j as f64 + 0.3 * ((i * 5 + j * 3) % 7) as f64 / 7.0) / n as f64,
+            );
+            let z = 0.2 * (3.0 * x).sin() * (2.0 * y).cos();
+            out.push_str(&format!("{x:.6} {y:.6} {z:.6}\n"));
+        }
+    }
+    out.into_bytes()
+}
+
+#[test]
+fn a_light_request_answers_while_heavy_fits_hold_every_worker_and_the_queue() {
+    let server = Server::start(&["--workers", "2", "--queue", "8"]);
+    let scan = large_scan();
+    let options =
+        br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3}}"#;
+    let (content_type, body) = multipart(&[
+        ("cloud", Some("scan.xyz"), "text/plain", &scan),
+        ("options", None, "application/json", options),
+    ]);
+    let finished = AtomicUsize::new(0);
+    let addr = server.addr.clone();
+    std::thread::scope(|s| {
+        for _ in 0..6 {
+            s.spawn(|| {
+                // Ended by the server's exit below, once the light request has answered.
+                let _ = common::try_request(
+                    &addr,
+                    "POST",
+                    "/v1/parameterize",
+                    &[("Content-Type", &content_type)],
+                    &body,
+                );
+                finished.fetch_add(1, Ordering::SeqCst);
+            });
+        }
+        // Two running and four waiting for a worker.
+        wait_for("six heavy fits in flight", || {
+            metric(&server, "pargcn_in_flight_requests") >= 6.0
+        });
+        let reply = server.post_json(&shiphull_with("lpsp"));
+        assert_eq!(reply.status, 200, "{}", reply.text());
+        // Each heavy fit takes seconds; before the light lane the light request waited for one
+        // of them to finish.
+        assert_eq!(
+            finished.load(Ordering::SeqCst),
+            0,
+            "a heavy fit finished before the light request answered"
+        );
+        server.signal("KILL");
+    });
+}
+
+#[test]
+fn a_client_that_reads_nothing_is_dropped_and_its_answer_freed() {
+    let server = Server::start(&["--write-timeout", "1"]);
+    // An OBJ answer of the ship hull on a 700 × 700 grid: about 60 MB, far past what the
+    // sockets' buffers take.
+    let mut stream = TcpStream::connect(&server.addr).unwrap();
+    let body = shiphull_with("lpsp");
+    write!(
+        stream,
+        "POST /v1/parameterize?resolution=700 HTTP/1.1\r\nHost: x\r\nAccept: model/obj\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    wait_for("the answer to be held", || {
+        metric(&server, "pargcn_unsent_answer_bytes") > 1e7
+    });
+    assert_eq!(metric(&server, "pargcn_unsent_answers"), 1.0);
+    wait_for("the client to be dropped", || {
+        metric(&server, "pargcn_write_timeouts_total") >= 1.0
+    });
+    wait_for("the answer's memory to be freed", || {
+        metric(&server, "pargcn_unsent_answer_bytes") == 0.0
+    });
+    assert_eq!(metric(&server, "pargcn_unsent_answers"), 0.0);
+    // Reading now gets what the kernel had buffered, then the end of a cut connection: never
+    // the whole answer.
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let mut got = Vec::new();
+    let _ = stream.read_to_end(&mut got);
+    assert!(got.len() < 50_000_000, "{} bytes", got.len());
+    assert_eq!(server.get("/healthz").status, 200);
+}
+
+#[test]
+fn a_client_holds_at_most_its_share_of_connections() {
+    let server = Server::start(&["--max-connections-per-client", "3"]);
+    let idle: Vec<TcpStream> = (0..3)
+        .map(|_| TcpStream::connect(&server.addr).unwrap())
+        .collect();
+    // The server counts a connection once it accepts it: the fourth is refused from then on.
+    wait_for("a fourth connection to be refused", || {
+        server.get("/healthz").status == 503
+    });
+    let reply = server.get("/healthz");
+    assert_eq!(reply.status, 503, "{}", reply.text());
+    let problem = reply.json();
+    assert_eq!(problem["type"], "urn:pargcn:problem:too-many-connections");
+    assert!(
+        problem["detail"]
+            .as_str()
+            .unwrap()
+            .contains("3 connections"),
+        "{problem}"
+    );
+    drop(idle);
+    wait_for("the closed connections to be let go", || {
+        server.get("/healthz").status == 200
+    });
+    assert!(metric(&server, "pargcn_refused_connections_total") >= 1.0);
+    // A form with two clouds is refused, not answered with the second.
+    let xyz = b"0 0 0\n1 0 0\n0 1 0\n";
+    let (content_type, body) = multipart(&[
+        ("cloud", Some("a.xyz"), "text/plain", xyz),
+        ("cloud", Some("b.xyz"), "text/plain", xyz),
+    ]);
+    let reply = request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[("Content-Type", &content_type)],
+        &body,
+    );
+    assert_eq!(reply.status, 400);
+}
