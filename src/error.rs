@@ -16,8 +16,9 @@ pub enum Error {
     NonFiniteCoordinate { point: usize, axis: usize },
     /// Two points have identical coordinates (`first < second`).
     DuplicatePoints { first: usize, second: usize },
-    /// Fewer than three boundary points were given.
-    TooFewBoundaryPoints { count: usize },
+    /// The boundary has `count` points, fewer than the `needed` (three to span a domain; four
+    /// when its corners are to be found, as a detected or ordered boundary's are).
+    TooFewBoundaryPoints { count: usize, needed: usize },
     /// `boundary.indices` and `boundary.uv` differ in length.
     BoundaryLengthMismatch { indices: usize, uv: usize },
     /// `boundary.indices[position]` names no point.
@@ -81,6 +82,13 @@ pub enum Error {
         limit: u64,
         advice: String,
     },
+    /// The request would need more work than the limit allows (both in seconds of one core);
+    /// `advice` says what would fit.
+    WorkLimit {
+        estimate: f64,
+        limit: f64,
+        advice: String,
+    },
     /// The cloud has no single outer boundary to detect: closed, folded over its best-fit
     /// plane, or not a surface at all; `reason` says which and how much.
     NotADisk { reason: String },
@@ -132,6 +140,7 @@ impl Error {
             Error::BoundaryNotSimple { .. } => "boundary-not-simple",
             Error::ExtentOverflow { .. } => "extent-overflow",
             Error::MemoryLimit { .. } => "memory-limit",
+            Error::WorkLimit { .. } => "work-limit",
             Error::NotADisk { .. } => "not-a-disk",
             Error::SeveralPieces { .. } => "several-pieces",
             Error::BoundaryCorner { .. } => "boundary-corner",
@@ -168,7 +177,7 @@ impl Error {
             Error::UnknownKey { path, .. } => path.clone(),
             Error::BoundaryNotSimple { second, .. } => format!("boundary.uv[{second}]"),
             Error::ExtentOverflow { axis } => format!("points[*][{axis}]"),
-            Error::MemoryLimit { .. } => "points".into(),
+            Error::MemoryLimit { .. } | Error::WorkLimit { .. } => "points".into(),
             Error::NotADisk { .. } | Error::SeveralPieces { .. } => "points".into(),
             Error::BoundaryCorner { position, .. } => format!("boundary.corners[{position}]"),
             Error::PointFile { .. } | Error::UnknownFormat { .. } => "cloud".into(),
@@ -190,9 +199,14 @@ impl fmt::Display for Error {
                 f,
                 "points {first} and {second} have identical coordinates; remove one of them"
             ),
-            Error::TooFewBoundaryPoints { count } => write!(
+            Error::TooFewBoundaryPoints { count, needed } => write!(
                 f,
-                "{count} boundary point(s) given; at least 3 are needed to span a parameter domain"
+                "the boundary has {count} point(s); at least {needed} are needed {}",
+                if *needed > 3 {
+                    "to place its four corners on the square's"
+                } else {
+                    "to span a parameter domain"
+                }
             ),
             Error::BoundaryLengthMismatch { indices, uv } => write!(
                 f,
@@ -291,6 +305,14 @@ impl fmt::Display for Error {
                 "this request needs about {} of memory, over this server's limit of {} (--max-memory); send {advice}",
                 crate::pipeline::memory::human(*estimate),
                 crate::pipeline::memory::human(*limit)
+            ),
+            Error::WorkLimit {
+                estimate,
+                limit,
+                advice,
+            } => write!(
+                f,
+                "this request needs about {estimate:.1} s of work, over this server's limit of {limit:.1} s (--max-work); send {advice}"
             ),
             Error::NotADisk { reason } => write!(
                 f,

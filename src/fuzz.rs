@@ -74,6 +74,7 @@ fn run(request: &Request, models: &Models) -> Outcome {
         memory: Some(std::sync::Arc::new(crate::pipeline::memory::Budget::new(
             RUN_MEMORY,
         ))),
+        max_work: None,
     };
     let result = parameterize_bounded(request, models, bounds);
     let _ = timer.0.send(());

@@ -169,3 +169,171 @@ fn a_client_holds_at_most_its_share_of_connections() {
     );
     assert_eq!(reply.status, 400);
 }
+
+#[test]
+fn with_api_keys_only_callers_with_a_key_are_served_and_the_probes_stay_open() {
+    let dir = std::env::temp_dir().join(format!("pargcn-keys-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let keys = dir.join("keys");
+    std::fs::write(&keys, "# operators\nalpha-key-1\n\nbeta-key-2\n").unwrap();
+    let server = Server::start(&[
+        "--api-keys",
+        keys.to_str().unwrap(),
+        "--reload-interval",
+        "0.2",
+        "--metrics-addr",
+        "127.0.0.1:0",
+    ]);
+    let body = shiphull_with("lpsp");
+    let post = |auth: Option<&str>| {
+        let mut headers = vec![("Content-Type", "application/json")];
+        if let Some(a) = auth {
+            headers.push(("Authorization", a));
+        }
+        request(
+            &server.addr,
+            "POST",
+            "/v1/parameterize",
+            &headers,
+            body.as_bytes(),
+        )
+    };
+    for auth in [
+        None,
+        Some("Bearer wrong"),
+        Some("Basic alpha-key-1"),
+        Some("Bearer alpha-key"),
+    ] {
+        let reply = post(auth);
+        assert_eq!(reply.status, 401, "{auth:?}: {}", reply.text());
+        assert_eq!(
+            reply.header("content-type"),
+            Some("application/problem+json")
+        );
+        assert_eq!(
+            reply.header("www-authenticate"),
+            Some("Bearer realm=\"pargcn\"")
+        );
+        assert_eq!(reply.json()["type"], "urn:pargcn:problem:unauthorized");
+    }
+    assert_eq!(post(Some("Bearer alpha-key-1")).status, 200);
+    assert_eq!(post(Some("bearer beta-key-2")).status, 200);
+    assert_eq!(server.get("/v1/models").status, 401);
+    let models = request(
+        &server.addr,
+        "GET",
+        "/v1/models",
+        &[("Authorization", "Bearer beta-key-2")],
+        b"",
+    );
+    assert_eq!(models.status, 200);
+    // The probes and the viewer stay open; /metrics moved to its own address.
+    assert_eq!(server.get("/healthz").status, 200);
+    assert_eq!(server.get("/readyz").status, 200);
+    assert_eq!(server.get("/v1/examples").status, 200);
+    assert_eq!(server.get("/metrics").status, 404);
+    // A key taken out of the file stops working once the file is reread.
+    std::fs::write(&keys, "beta-key-2\n").unwrap();
+    wait_for("the key file to be reread", || {
+        post(Some("Bearer alpha-key-1")).status == 401
+    });
+    assert_eq!(post(Some("Bearer beta-key-2")).status, 200);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn max_work_refuses_a_request_up_front_saying_what_would_fit() {
+    let server = Server::start(&["--max-work", "0.05"]);
+    // The ship hull in lpsp: well under; with pargcn and 200 corrections of a B-spline: over.
+    assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
+    let mut heavy: serde_json::Value = serde_json::from_str(&shiphull_with("pargcn")).unwrap();
+    heavy["fit"] = serde_json::json!({"kind": "bspline", "degree": [3, 3], "levels": 4});
+    heavy["correction"] = serde_json::json!({"iterations": 200});
+    let reply = server.post_json(&heavy.to_string());
+    assert_eq!(reply.status, 413, "{}", reply.text());
+    let problem = reply.json();
+    assert_eq!(problem["type"], "urn:pargcn:problem:work-limit");
+    let detail = problem["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("--max-work") && detail.contains("no correction"),
+        "{detail}"
+    );
+    // Off by default: the same request runs.
+    let open = Server::start(&[]);
+    assert_eq!(open.post_json(&heavy.to_string()).status, 200);
+}
+
+#[test]
+fn accept_q_values_choose_the_answer() {
+    let server = Server::start(&[]);
+    let body = shiphull_with("lpsp");
+    let answer = |accept: &str| {
+        let reply = request(
+            &server.addr,
+            "POST",
+            "/v1/parameterize",
+            &[("Content-Type", "application/json"), ("Accept", accept)],
+            body.as_bytes(),
+        );
+        (
+            reply.status,
+            reply.header("content-type").unwrap_or("").to_string(),
+        )
+    };
+    assert_eq!(
+        answer("model/step;q=0.1, model/iges;q=0.9"),
+        (200, "model/iges".into())
+    );
+    assert_eq!(answer("model/*"), (200, "model/step".into()));
+    assert_eq!(answer("text/html, text/*;q=0.5"), (200, "text/csv".into()));
+    assert_eq!(
+        answer("application/json;q=0, model/stl"),
+        (200, "model/stl".into())
+    );
+    assert_eq!(
+        answer("model/obj, application/json"),
+        (200, "model/obj".into())
+    );
+    assert_eq!(answer("text/html").0, 406);
+}
+
+#[test]
+fn messages_say_what_is_wrong() {
+    let server = Server::start(&[]);
+    // A version in the model's path names that version.
+    let reply = server.get("/v1/models/pargcn-d2@1");
+    assert_eq!(reply.status, 200, "{}", reply.text());
+    assert_eq!(reply.json()["versions"].as_array().unwrap().len(), 1);
+    let reply = server.get("/v1/models/pargcn-d2@9");
+    assert_eq!(reply.status, 404);
+    assert!(
+        reply.text().contains("version '9' of model 'pargcn-d2'"),
+        "{}",
+        reply.text()
+    );
+    // A path that is not UTF-8 once decoded: problem+json like every other error.
+    let reply = server.get("/v1/examples/%ff%fe");
+    assert_eq!(reply.status, 400, "{}", reply.text());
+    assert_eq!(
+        reply.header("content-type"),
+        Some("application/problem+json")
+    );
+    // A three-point cloud whose boundary is to be found: four are needed for the corners.
+    let reply = server.post_json(r#"{"points": [[0, 0, 0], [1, 0, 0], [0, 1, 0]]}"#);
+    let detail = reply.json()["detail"].as_str().unwrap().to_string();
+    assert!(!detail.contains("at least 3"), "{detail}");
+    // An IGES answer without a fit.
+    let mut v: serde_json::Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
+    v["fit"] = serde_json::Value::Null;
+    let reply = request(
+        &server.addr,
+        "POST",
+        "/v1/parameterize",
+        &[
+            ("Content-Type", "application/json"),
+            ("Accept", "model/iges"),
+        ],
+        v.to_string().as_bytes(),
+    );
+    assert!(reply.text().contains("an IGES answer"), "{}", reply.text());
+}

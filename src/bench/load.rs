@@ -152,7 +152,7 @@ pub fn run(case: &std::path::Path, requests: usize) -> Result<Vec<LoadRow>, Stri
         drain_seconds: 1.0,
         ..ServeArgs::defaults()
     };
-    let shared = state(&args);
+    let shared = state(&args)?;
     shared
         .ready
         .store(true, std::sync::atomic::Ordering::Relaxed);

@@ -416,6 +416,17 @@ impl AnswerFormat {
         }
     }
 
+    /// The format's name with its article, for messages ("an IGES answer").
+    pub fn article_name(self) -> &'static str {
+        match self {
+            AnswerFormat::Step => "a STEP",
+            AnswerFormat::Iges => "an IGES",
+            AnswerFormat::Obj => "an OBJ",
+            AnswerFormat::Stl => "an STL",
+            AnswerFormat::Csv => "a CSV",
+        }
+    }
+
     pub fn extension(self) -> &'static str {
         match self {
             AnswerFormat::Step => "step",
@@ -442,8 +453,8 @@ pub fn write_answer(
         return Err(crate::Error::InvalidOption {
             field: "fit",
             reason: format!(
-                "a {} answer needs a surface, and `fit` is null; ask for a fit, or for JSON or CSV",
-                format.extension()
+                "{} answer needs a surface, and `fit` is null; ask for a fit, or for JSON or CSV",
+                format.article_name()
             ),
         });
     };

@@ -86,7 +86,10 @@ pub fn detect(
         Some(indices) => (order_loop(points, &flat, indices)?, 0),
     };
     if lp.len() < 4 {
-        return Err(Error::TooFewBoundaryPoints { count: lp.len() });
+        return Err(Error::TooFewBoundaryPoints {
+            count: lp.len(),
+            needed: 4,
+        });
     }
     let corner_positions = match corners {
         Some(c) => named_corners(points, &mut lp, c)?,
@@ -511,7 +514,10 @@ fn order_loop(points: &[[f64; 3]], flat: &[[f64; 2]], indices: &[usize]) -> Resu
     }
     let n = indices.len();
     if n < 4 {
-        return Err(Error::TooFewBoundaryPoints { count: n });
+        return Err(Error::TooFewBoundaryPoints {
+            count: n,
+            needed: 4,
+        });
     }
     let d = |a: usize, b: usize| dist(points[a], points[b]);
     let mut tour = Vec::with_capacity(n);

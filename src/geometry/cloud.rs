@@ -147,6 +147,7 @@ impl Cloud {
         if indices.len() < 3 {
             return Err(Error::TooFewBoundaryPoints {
                 count: indices.len(),
+                needed: 3,
             });
         }
         for (position, q) in uv.iter().enumerate() {

@@ -12,7 +12,7 @@
 //! |---|---|
 //! | anything | 48 MiB + 1 KiB·m (the request, the cloud, the answer) |
 //! | lpsp, and every post-processing | 20 B·E + 0.5 KiB·m (the M-matrix LU up to 12k unknowns, the multigrid above) |
-//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m (an LU's fill) up to 1k unknowns, 60 B·E + 1.5 KiB·m above (the multigrid: M and its hierarchy) |
+//! | uniform, recd, pargcn: the solve on the radius graph's pattern | 300 B·E + 8 KiB·m (an LU's fill) up to 1k unknowns, 80 B·E + 1.5 KiB·m above (the multigrid: M and its hierarchy; 60 B·E until 2026-12-24, when uniform at m = 20k, r = 0.1 peaked 16 % above that estimate) |
 //! | pargcn: the network | 800 B·E (the frozen forward of `model::frozen`: two [E, 64] f32 blocks and per-edge vectors) |
 //! | a fit | 16 B·(d+1)²·m + 16 B·K² for K control points |
 
@@ -136,7 +136,7 @@ pub fn estimate(
     // The radius graph's whole pattern: an LU's fill, or from AUTO_MLU_SMALL unknowns the
     // multigrid's copy of M and its hierarchy (what Solver::Auto runs there).
     let dense_solve = if interior > crate::geometry::solve::AUTO_MLU_SMALL {
-        60.0 * e + 1.5 * KIB * n
+        80.0 * e + 1.5 * KIB * n
     } else {
         300.0 * e + 8.0 * KIB * n
     };
@@ -234,6 +234,14 @@ mod tests {
             (Method::Pargcn, 2_184, 2_000, 82_266, 86.5),
             (Method::Pargcn, 20_572, 20_000, 831_771, 781.0),
             (Method::Pargcn, 101_272, 100_000, 4_182_792, 2_743.0),
+            // `pargcn parameterize` of a jittered 143 × 143 grid at r = 0.1, peak RSS.
+            (
+                Method::Closed(WeightMethod::Uniform),
+                20_449,
+                20_077,
+                11_257_648,
+                890.2,
+            ),
         ] {
             let est = estimate(method, m, n, e, Some(&fit)) as f64 / MIB;
             assert!(

@@ -5,6 +5,7 @@ pub mod memory;
 pub mod request;
 pub mod response;
 pub mod run;
+pub mod work;
 
 pub use request::{
     Boundary, BoundaryMode, BoundaryUsed, CorrectionRequest, FitRequest, MethodName, Prepared,
@@ -40,6 +41,9 @@ pub struct Bounds {
     /// The memory budget the run shares with the others ([`memory::Budget`]); a run whose
     /// [`memory::estimate`] exceeds its limit is [`crate::Error::MemoryLimit`].
     pub memory: Option<std::sync::Arc<memory::Budget>>,
+    /// The most work a run may need, seconds of one core ([`work::estimate`]); above it the
+    /// run is [`crate::Error::WorkLimit`] before its weights (`None`: no limit).
+    pub max_work: Option<f64>,
 }
 
 /// [`parameterize_with`] held to `bounds`.
@@ -56,6 +60,7 @@ pub fn parameterize_bounded(
     } = request.prepare()?;
     options.cancel = bounds.cancel;
     options.memory = bounds.memory;
+    options.max_work = bounds.max_work;
     let checkpoint = match options.method {
         Method::Pargcn => Some(models.select(request.model.as_deref())?),
         Method::Closed(_) => None,

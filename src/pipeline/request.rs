@@ -598,6 +598,7 @@ impl Request {
             },
             cancel: Default::default(),
             memory: None,
+            max_work: None,
             keep_graph: self.report.radius_graph,
         };
         if let Some(c) = &options.correction {

@@ -159,7 +159,15 @@ impl Distance {
         }
         let mut sorted: Vec<f64> = unit.iter().map(|d| d.abs() * scale).collect();
         sorted.sort_unstable_by(f64::total_cmp);
-        let rms = (sorted.iter().map(|d| d * d).sum::<f64>() / sorted.len() as f64).sqrt();
+        // Scaled by the largest, so that distances near 1e-158 do not square to zero.
+        let largest = *sorted.last().expect("not empty");
+        let rms = if largest > 0.0 && largest.is_finite() {
+            largest
+                * (sorted.iter().map(|d| (d / largest).powi(2)).sum::<f64>() / sorted.len() as f64)
+                    .sqrt()
+        } else {
+            largest
+        };
         let rank = ((0.95 * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
         Some(Distance {
             rms,

@@ -81,6 +81,9 @@ pub struct Options {
     /// [`super::memory::estimate`] is checked against the limit and reserved once the radius
     /// graph is built, before the weights (`None`: no limit).
     pub memory: Option<Arc<Budget>>,
+    /// The most work the run may need ([`super::work::estimate`], seconds of one core),
+    /// checked with the memory (`None`: no limit).
+    pub max_work: Option<f64>,
     /// Keep the radius graph's edges in the outcome ([`Outcome::radius_graph`]).
     pub keep_graph: bool,
 }
@@ -100,6 +103,7 @@ impl Default for Options {
             slide_boundary: false,
             cancel: Cancel::default(),
             memory: None,
+            max_work: None,
             keep_graph: false,
         }
     }
@@ -216,6 +220,37 @@ fn reserve_memory<'a>(
     })
 }
 
+/// [`Error::WorkLimit`] when the run's estimated work exceeds `limit`, with what would fit.
+fn check_work(cloud: &Cloud, options: &Options, edges: usize, limit: f64) -> Result<()> {
+    let corrections = options.correction.map_or(0, |c| c.iterations);
+    let tolerance = options.tolerance.is_some();
+    let work = |method, fit: Option<&FitSpec>, corrections| {
+        super::work::estimate(method, cloud.len(), edges, fit, corrections, tolerance)
+    };
+    let need = work(options.method, options.fit.as_ref(), corrections);
+    if need <= limit {
+        return Ok(());
+    }
+    let mut advice = Vec::new();
+    let lpsp = Method::Closed(WeightMethod::Lpsp);
+    if options.method != lpsp && work(lpsp, options.fit.as_ref(), corrections) <= limit {
+        advice.push("method lpsp".to_string());
+    }
+    if corrections > 0 && work(options.method, options.fit.as_ref(), 0) <= limit {
+        advice.push("no correction".to_string());
+    }
+    advice.push(format!(
+        "a smaller radius (edges grow with its square: {edges} at {})",
+        options.radius
+    ));
+    advice.push("fewer points".into());
+    Err(Error::WorkLimit {
+        estimate: need,
+        limit,
+        advice: advice.join(", or "),
+    })
+}
+
 /// One fit of the pipeline's fit stage, on the points given.
 struct Fitted {
     surface: Surface,
@@ -319,6 +354,9 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     let radius_graph = options.keep_graph.then(|| graph.undirected_pairs(cloud));
     timings.graph = ms(t);
     options.cancel.check()?;
+    if let Some(limit) = options.max_work {
+        check_work(cloud, options, graph.edge_count(), limit)?;
+    }
     let _reserved = match &options.memory {
         Some(budget) => Some(reserve_memory(cloud, options, graph.edge_count(), budget)?),
         None => None,

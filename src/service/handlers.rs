@@ -206,35 +206,51 @@ pub(crate) async fn multipart_request(
     })
 }
 
-/// The answer from Accept: the first media type it names that this endpoint can give
-/// (JSON, protobuf, or a file: STEP, IGES, OBJ, STL, CSV); none named, JSON.
+/// The answer from Accept: of the media types it names that this endpoint can give (JSON,
+/// protobuf, or a file: STEP, IGES, OBJ, STL, CSV), the one of highest q-value, the first
+/// named among equals; none named, JSON. Wildcards: `*/*` and `application/*` are JSON,
+/// `model/*` is STEP (the CAD answer), `text/*` is CSV; `q=0` rules a type out.
 fn response_encoding(headers: &HeaderMap) -> Result<Answer, Problem> {
     let Some(value) = headers.get(header::ACCEPT) else {
         return Ok(Answer::Json);
     };
     let value = value.to_str().unwrap_or("");
+    let mut offered: Vec<(f64, Answer)> = Vec::new();
     for part in value.split(',') {
         let media = media_type(part);
-        let q_zero = part
+        let q = part
             .split(';')
             .skip(1)
-            .any(|p| p.trim().replace(' ', "") == "q=0");
-        if q_zero {
+            .filter_map(|p| p.trim().strip_prefix("q=").or(p.trim().strip_prefix("Q=")))
+            .filter_map(|q| q.trim().parse::<f64>().ok())
+            .last()
+            .unwrap_or(1.0);
+        if !(q > 0.0) {
             continue;
         }
-        if is_protobuf(&media) {
-            return Ok(Answer::Protobuf);
-        }
-        if let Some(format) = AnswerFormat::from_media_type(&media) {
-            return Ok(Answer::File(format));
-        }
-        if media == "application/json"
+        let answer = if is_protobuf(&media) {
+            Answer::Protobuf
+        } else if let Some(format) = AnswerFormat::from_media_type(&media) {
+            Answer::File(format)
+        } else if media == "application/json"
             || media == "application/*"
             || media == "*/*"
             || media.ends_with("+json")
         {
-            return Ok(Answer::Json);
-        }
+            Answer::Json
+        } else if media == "model/*" {
+            Answer::File(AnswerFormat::Step)
+        } else if media == "text/*" {
+            Answer::File(AnswerFormat::Csv)
+        } else {
+            continue;
+        };
+        offered.push((q, answer));
+    }
+    // Stable: among equal q-values the first named wins.
+    offered.sort_by(|a, b| b.0.total_cmp(&a.0));
+    if let Some(&(_, answer)) = offered.first() {
+        return Ok(answer);
     }
     Err(Problem::new(
         StatusCode::NOT_ACCEPTABLE,
@@ -391,6 +407,7 @@ pub async fn parameterize(
                 let bounds = Bounds {
                     cancel,
                     memory: Some(memory),
+                    max_work: limits.max_work,
                 };
                 let response = parameterize_bounded(&request, &models, bounds)?;
                 let file = match output {
@@ -597,13 +614,25 @@ pub async fn models(State(state): State<Arc<AppState>>) -> Response {
     .into_response()
 }
 
-/// `GET /v1/models/{name}`: every loaded version of `name` with its full metadata.
-pub async fn model(State(state): State<Arc<AppState>>, Path(name): Path<String>) -> Response {
+/// `GET /v1/models/{name}`: every loaded version of `name` with its full metadata;
+/// `{name}@{version}` names one of them.
+pub async fn model(
+    State(state): State<Arc<AppState>>,
+    path: Result<Path<String>, axum::extract::rejection::PathRejection>,
+) -> Response {
+    let name = match path {
+        Ok(Path(name)) => name,
+        Err(e) => return path_problem(&e).with_field("name").into_response(),
+    };
+    let (name, version) = match name.split_once('@') {
+        Some((n, v)) => (n.to_string(), Some(v.to_string())),
+        None => (name, None),
+    };
     let models = state.registry.models();
     let versions: Vec<serde_json::Value> = models
         .entries
         .iter()
-        .filter(|c| c.info.name == name)
+        .filter(|c| c.info.name == name && version.as_ref().is_none_or(|v| *v == c.info.version))
         .map(|c| {
             let mut v = serde_json::to_value(&c.info).unwrap_or_default();
             v["source"] = json!(
@@ -615,12 +644,20 @@ pub async fn model(State(state): State<Arc<AppState>>, Path(name): Path<String>)
         })
         .collect();
     if versions.is_empty() {
+        let asked = match &version {
+            Some(v) => format!(
+                "version '{}' of model '{}'",
+                crate::error::truncated(v),
+                crate::error::truncated(&name)
+            ),
+            None => format!("model '{}'", crate::error::truncated(&name)),
+        };
         return Problem::new(
             StatusCode::NOT_FOUND,
             "unknown-model",
             "Unknown model",
             format!(
-                "no model named '{name}' is loaded; loaded: {}",
+                "no {asked} is loaded; loaded: {}",
                 models.names().join(", ")
             ),
         )
@@ -628,6 +665,11 @@ pub async fn model(State(state): State<Arc<AppState>>, Path(name): Path<String>)
         .into_response();
     }
     axum::Json(json!({ "name": name, "versions": versions })).into_response()
+}
+
+/// The 400 of a path segment that cannot be read (percent-encoded bytes that are not UTF-8).
+pub fn path_problem(e: &axum::extract::rejection::PathRejection) -> Problem {
+    Problem::malformed(format!("the path cannot be read: {}", e.body_text()))
 }
 
 /// `GET /healthz`: the process answers.

@@ -18,6 +18,7 @@
 //! The service knows the pipeline only through [`crate::pipeline`] and the models only through
 //! [`crate::model::Models`]: nothing here computes a weight.
 
+pub mod auth;
 pub mod connection;
 pub mod examples;
 pub mod handlers;
@@ -89,12 +90,26 @@ pub struct ServeArgs {
     /// How long a client may take to send a request's body, seconds (then 408).
     #[arg(long, env = "PARGCN_BODY_TIMEOUT", default_value_t = 60.0)]
     pub body_timeout: f64,
+    /// The most work one request may need, seconds of one core as the server estimates it
+    /// from its points, edges, fit and corrections (`pipeline::work`); above it the request is
+    /// refused up front with 413 `work-limit`, saying what would fit. Off by default.
+    #[arg(long, env = "PARGCN_MAX_WORK")]
+    pub max_work: Option<f64>,
     /// How long a write of an answer may wait for the client to read, seconds: a client that
     /// reads nothing for this long is dropped, and its answer's memory freed.
     #[arg(long, env = "PARGCN_WRITE_TIMEOUT", default_value_t = 30.0)]
     pub write_timeout: f64,
+    /// A file of API keys, one a line: `/v1/parameterize` and `/v1/models` then answer 401
+    /// without `Authorization: Bearer <key>` of one of them. Reloaded when the file changes and
+    /// on SIGHUP. Off by default.
+    #[arg(long, env = "PARGCN_API_KEYS")]
+    pub api_keys: Option<PathBuf>,
+    /// Serve `/metrics` on this address only (say, one on the cluster's internal network),
+    /// not beside the API.
+    #[arg(long, env = "PARGCN_METRICS_ADDR")]
+    pub metrics_addr: Option<String>,
     /// Connections one client address may hold open at once; more are answered 503 and
-    /// closed.
+    /// closed. With --api-keys, also the requests one key may have in flight (then 429).
     #[arg(long, env = "PARGCN_MAX_CONNECTIONS_PER_CLIENT", default_value_t = 64)]
     pub max_connections_per_client: usize,
 }
@@ -114,18 +129,28 @@ impl ServeArgs {
 
 /// The router over `state` (also used by tests in-process).
 pub fn app(state: Arc<AppState>) -> Router {
-    Router::new()
+    // What --api-keys guards: the work and the model registry.
+    let guarded = Router::new()
         .route("/v1/parameterize", post(handlers::parameterize))
         .route("/v1/models", get(handlers::models))
         .route("/v1/models/{name}", get(handlers::model))
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            require_key,
+        ));
+    let mut router = Router::new()
+        .merge(guarded)
         .route("/healthz", get(handlers::healthz))
         .route("/readyz", get(handlers::readyz))
-        .route("/metrics", get(handlers::metrics))
         .route("/openapi.yaml", get(handlers::openapi))
         .route("/", get(viewer::index))
         .route("/viewer/{*path}", get(viewer::asset))
         .route("/v1/examples", get(viewer::example_list))
-        .route("/v1/examples/{name}", get(viewer::example))
+        .route("/v1/examples/{name}", get(viewer::example));
+    if !state.metrics_elsewhere {
+        router = router.route("/metrics", get(handlers::metrics));
+    }
+    router
         .fallback(handlers::not_found)
         .method_not_allowed_fallback(handlers::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
@@ -139,6 +164,39 @@ pub fn app(state: Arc<AppState>) -> Router {
                 .quality(tower_http::CompressionLevel::Fastest),
         )
         .with_state(state)
+}
+
+/// The router of `--metrics-addr`: `/metrics` alone.
+pub fn metrics_app(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route("/metrics", get(handlers::metrics))
+        .fallback(handlers::not_found)
+        .with_state(state)
+}
+
+/// With `--api-keys`, a request without one of the keys is a 401 (and one over its key's
+/// share of requests in flight a 429) before anything else reads it.
+async fn require_key(State(state): State<Arc<AppState>>, request: Request, next: Next) -> Response {
+    let Some(keys) = &state.api_keys else {
+        return next.run(request).await;
+    };
+    match keys.admit(request.headers()) {
+        Ok(slot) => {
+            let response = next.run(request).await;
+            drop(slot);
+            response
+        }
+        Err(problem) => {
+            let mut response = axum::response::IntoResponse::into_response(problem);
+            if response.status() == axum::http::StatusCode::UNAUTHORIZED {
+                response.headers_mut().insert(
+                    axum::http::header::WWW_AUTHENTICATE,
+                    HeaderValue::from_static("Bearer realm=\"pargcn\""),
+                );
+            }
+            response
+        }
+    }
 }
 
 static REQUEST_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -210,8 +268,14 @@ pub fn default_max_memory() -> u64 {
     crate::pipeline::memory::available().map_or(4 << 30, |m| m / 2)
 }
 
-/// Builds the shared state: loads the models, sizes the pool.
-pub fn state(args: &ServeArgs) -> Arc<AppState> {
+/// Builds the shared state: loads the models and the API keys, sizes the pool. An
+/// `--api-keys` file that cannot be read, or holds no key, is an error: a server meant to be
+/// closed must not start open.
+pub fn state(args: &ServeArgs) -> Result<Arc<AppState>, String> {
+    let api_keys = match &args.api_keys {
+        Some(path) => Some(auth::ApiKeys::load(path, args.max_connections_per_client)?),
+        None => None,
+    };
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
@@ -233,14 +297,17 @@ pub fn state(args: &ServeArgs) -> Arc<AppState> {
                 write_timeout: Duration::from_secs_f64(args.write_timeout.max(0.001)),
                 per_client: args.max_connections_per_client.max(1),
             },
+            max_work: args.max_work.filter(|w| *w > 0.0),
             memory: Arc::new(crate::pipeline::memory::Budget::new(
                 args.max_memory.unwrap_or_else(default_max_memory),
             )),
         },
+        api_keys,
+        metrics_elsewhere: args.metrics_addr.is_some(),
         ready: Default::default(),
     });
     update_model_gauges(&state);
-    state
+    Ok(state)
 }
 
 fn update_model_gauges(state: &AppState) {
@@ -273,6 +340,9 @@ fn spawn_reloaders(state: Arc<AppState>, interval: f64) {
             };
             while hup.recv().await.is_some() {
                 reload(&state, "SIGHUP").await;
+                if let Some(keys) = &state.api_keys {
+                    keys.reload(true);
+                }
             }
         });
     }
@@ -288,6 +358,9 @@ fn spawn_reloaders(state: Arc<AppState>, interval: f64) {
                     .unwrap_or(false);
                 if changed {
                     reload(&state, "model directory changed").await;
+                }
+                if let Some(keys) = &state.api_keys {
+                    keys.reload(false);
                 }
             }
         });
@@ -416,7 +489,24 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
         .addr
         .parse()
         .map_err(|e| format!("--addr {}: {e}", args.addr))?;
-    let state = state(args);
+    let state = state(args)?;
+    let mut metrics_bound = None;
+    if let Some(metrics_addr) = &args.metrics_addr {
+        let metrics_addr: SocketAddr = metrics_addr
+            .parse()
+            .map_err(|e| format!("--metrics-addr {metrics_addr}: {e}"))?;
+        let listener = tokio::net::TcpListener::bind(metrics_addr)
+            .await
+            .map_err(|e| format!("binding {metrics_addr}: {e}"))?;
+        let bound = listener
+            .local_addr()
+            .map_err(|e| format!("reading the metrics address: {e}"))?;
+        metrics_bound = Some(bound);
+        let router = metrics_app(state.clone());
+        tokio::spawn(async move {
+            let _ = axum::serve(listener, router).await;
+        });
+    }
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|e| format!("binding {addr}: {e}"))?;
@@ -427,6 +517,10 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
     state.ready.store(true, Ordering::Relaxed);
     // The first line on stdout says where to connect (tests and scripts read it).
     println!("pargcn listening on http://{local}");
+    if let Some(bound) = metrics_bound {
+        // The log, not stdout: whoever reads the first line may close stdout after it.
+        tracing::info!(%bound, "metrics listening");
+    }
     tracing::info!(%local, models = ?state.registry.models().names(), "listening");
 
     let (closing, _) = tokio::sync::watch::channel(false);

@@ -78,6 +78,18 @@ impl Problem {
         p
     }
 
+    /// A request whose work had started when shutdown's drain bound passed and stopped it.
+    pub fn stopped_at_shutdown() -> Problem {
+        let mut p = Problem::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "shutting-down",
+            "Shutting down",
+            "this server is shutting down and stopped the request before it finished (the drain bound passed); send it to another instance or retry",
+        );
+        p.retry_after = Some(1);
+        p
+    }
+
     pub fn status(&self) -> StatusCode {
         StatusCode::from_u16(self.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR)
     }
@@ -100,13 +112,17 @@ impl From<Error> for Problem {
                 "Point file cannot be read",
             ),
             Error::TooManyPoints { .. } => (StatusCode::PAYLOAD_TOO_LARGE, "Too many points"),
+            Error::WorkLimit { .. } => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "Too much work for this server",
+            ),
             Error::MemoryLimit { .. } => (
                 StatusCode::PAYLOAD_TOO_LARGE,
                 "Too large for this server's memory",
             ),
             // Only shutdown's abort cancels a job whose answer is still awaited (a timeout
             // answers 504 first, a disconnect has no one to answer).
-            Error::Cancelled => return Problem::shutting_down(),
+            Error::Cancelled => return Problem::stopped_at_shutdown(),
             Error::NonFiniteOutput { .. } => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "Answer not finite")
             }

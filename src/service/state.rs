@@ -348,6 +348,8 @@ pub struct Limits {
     pub max_points: usize,
     /// The longest a request's body may take to arrive (then 408).
     pub body_timeout: Duration,
+    /// `--max-work`: the most work one request may need, seconds of one core.
+    pub max_work: Option<f64>,
     /// What one connection and one client may hold.
     pub connections: super::connection::ConnectionLimits,
     /// The memory the requests running at once share, and the most one may need (then 413).
@@ -360,6 +362,10 @@ pub struct AppState {
     pub pool: WorkPool,
     pub metrics: Metrics,
     pub limits: Limits,
+    /// `--api-keys`: the keys `/v1/parameterize` and `/v1/models` require (`None`: open).
+    pub api_keys: Option<super::auth::ApiKeys>,
+    /// `--metrics-addr` is set: `/metrics` is served there, not beside the API.
+    pub metrics_elsewhere: bool,
     /// False before start-up finishes and once shutdown begins.
     pub ready: AtomicBool,
 }

@@ -91,7 +91,18 @@ pub async fn index(headers: HeaderMap) -> Response {
 }
 
 /// `GET /viewer/{path}`: the page's script, style and vendored library.
-pub async fn asset(Path(path): Path<String>, headers: HeaderMap) -> Response {
+pub async fn asset(
+    path: Result<Path<String>, axum::extract::rejection::PathRejection>,
+    headers: HeaderMap,
+) -> Response {
+    let path = match path {
+        Ok(Path(path)) => path,
+        Err(e) => {
+            return super::handlers::path_problem(&e)
+                .with_field("path")
+                .into_response();
+        }
+    };
     match ASSETS.iter().find(|a| a.path == path) {
         Some(asset) => serve(asset, &headers),
         None => Problem::new(
@@ -110,7 +121,17 @@ pub async fn example_list() -> Response {
 }
 
 /// `GET /v1/examples/{name}`: a ready request.
-pub async fn example(Path(name): Path<String>) -> Response {
+pub async fn example(
+    path: Result<Path<String>, axum::extract::rejection::PathRejection>,
+) -> Response {
+    let name = match path {
+        Ok(Path(name)) => name,
+        Err(e) => {
+            return super::handlers::path_problem(&e)
+                .with_field("name")
+                .into_response();
+        }
+    };
     match examples::request(&name) {
         Some(request) => axum::Json(request).into_response(),
         None => Problem::new(
