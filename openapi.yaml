@@ -28,6 +28,24 @@ info:
     with `Content-Encoding: gzip` (the body limit applies to the inflated size; other
     encodings get 415). Every response carries `x-request-id` (the caller's, if sent).
 
+    A point file's header count is believed only as far as the bytes behind it: a count above
+    what `--max-points` and `--max-memory` allow is 413 `too-many-points` before anything is
+    read, and a count that disagrees with the data is 422 `point-file` naming both numbers.
+    Light requests (not pargcn, under 2,048 points, a Bézier fit of degree at most 3 or none,
+    at most the default corrections) have workers and a queue of their own, so they do not wait
+    behind heavy fits. `--max-work` (off by default) refuses a request whose estimated work
+    (seconds of one core) exceeds it with 413 `work-limit`. An answer counts in the memory
+    budget until its last byte is written; a client that reads nothing of it for
+    `--write-timeout` seconds (default 30) is dropped, and one address may hold at most
+    `--max-connections-per-client` connections (default 64; beyond, 503
+    `too-many-connections` and the connection closed). A multipart form's `cloud` and
+    `options` parts may each come once (a repeat is 400 `malformed-body` naming it).
+
+    With `--api-keys FILE`, `/v1/parameterize` and `/v1/models` require `Authorization: Bearer
+    <key>` (401 `unauthorized` without one of the file's keys; 429 `too-many-requests` when a
+    key has `--max-connections-per-client` requests in flight); the probes, the viewer, the
+    examples and `/openapi.yaml` stay open, and `/metrics` too unless `--metrics-addr` moves it.
+
     Requests are strict: an unknown key is a 400 `unknown-key` naming the key and the known
     key closest to it (`did you mean correction?`); `source` and `description` (the case files'
     metadata) are accepted and ignored. The boundary points must be listed in their order
@@ -120,6 +138,8 @@ paths:
                 description: index,x,y,z,u,v per point, after a comment line naming pargcn.
         '400':
           $ref: '#/components/responses/Problem'
+        '401':
+          $ref: '#/components/responses/Problem'
         '406':
           $ref: '#/components/responses/Problem'
         '408':
@@ -129,6 +149,8 @@ paths:
         '415':
           $ref: '#/components/responses/Problem'
         '422':
+          $ref: '#/components/responses/Problem'
+        '429':
           $ref: '#/components/responses/Problem'
         '500':
           $ref: '#/components/responses/Problem'
@@ -147,10 +169,14 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ModelList'
+        '401':
+          $ref: '#/components/responses/Problem'
+        '429':
+          $ref: '#/components/responses/Problem'
   /v1/models/{name}:
     get:
       operationId: getModel
-      summary: Every loaded version of one model, with its full metadata (model.json).
+      summary: Every loaded version of one model (`name`, or `name@version` for one), with its full metadata (model.json).
       parameters:
         - name: name
           in: path
@@ -164,7 +190,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ModelDetail'
+        '400':
+          $ref: '#/components/responses/Problem'
+        '401':
+          $ref: '#/components/responses/Problem'
         '404':
+          $ref: '#/components/responses/Problem'
+        '429':
           $ref: '#/components/responses/Problem'
   /healthz:
     get:
@@ -252,6 +284,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ParameterizeRequest'
+        '400':
+          $ref: '#/components/responses/Problem'
         '404':
           $ref: '#/components/responses/Problem'
   /openapi.yaml:
@@ -265,6 +299,14 @@ paths:
             application/yaml:
               schema: {}
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: |
+        One of the keys of the server's `--api-keys` file, required by /v1/parameterize and
+        /v1/models when the server has one (the operations' 401); a server without the flag is
+        open, so the operations declare no requirement.
   responses:
     Problem:
       description: An RFC 9457 problem.
@@ -710,15 +752,16 @@ components:
           type: string
           description: |
             urn:pargcn:problem:<kind>. Kinds: malformed-body, unknown-key and unknown-format (400),
-            not-acceptable (406), body-timeout (408), body-too-large, too-many-points and
-            memory-limit (413),
+            unauthorized (401), not-acceptable (406), body-timeout (408), body-too-large,
+            too-many-points, memory-limit and work-limit (413), too-many-requests (429),
             unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
             empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,
             uv-out-of-range, boundary-not-simple, extent-overflow, cut-off-points,
             invalid-option, underdetermined-fit, singular-fit, solve-failed, unknown-model,
             non-finite-output, not-a-disk, several-pieces, boundary-corner, point-file; 404: not-found, unknown-model; 405: method-not-allowed;
-            500: internal; 503: overloaded, not-ready, method-unavailable, shutting-down;
+            500: internal; 503: overloaded, not-ready, method-unavailable, shutting-down,
+            too-many-connections;
             504: timeout.
         title:
           type: string

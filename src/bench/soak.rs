@@ -3,12 +3,24 @@
 //! it should, and holds its memory flat.
 //!
 //! The server is a child process (`pargcn serve` on a free loopback port, the embedded model,
-//! default flags), so that its resident set is its own; clients are 2·cores + 2 threads, each
-//! cycling through [`kinds`] over one keep-alive agent (ureq). Reported: requests/s, p50 and
-//! p99 latency, counts by status, every answer whose status was not the expected one (a 5xx
-//! among them is a bug), and the server's RSS sampled each second.
+//! `--max-memory` [`MAX_MEMORY`] and a 2 s `--write-timeout`, other flags at their defaults), so
+//! that its resident set is its own. The clients, each a thread:
+//!
+//! - 2·cores + 2 cycling through [`kinds`] over one keep-alive agent (ureq);
+//! - two heavy ones, each sending a 20k-point scan for pargcn and a bicubic B-spline fit, so
+//!   that heavy work holds the workers the whole time;
+//! - one light one, sending the ship hull for lpsp: its latencies are kept apart and compared
+//!   with the same request's unloaded p99, measured alone before the soak;
+//! - one hostile one (issue 37's findings): the 227-byte LAS header that once took 4 GiB, a
+//!   form with two `cloud` parts, and a slow reader that asks for a 60 MB OBJ answer and reads
+//!   none of it, each with the status it must get (the slow reader: a connection the server
+//!   drops).
+//!
+//! Reported: requests/s, p50 and p99 latency, counts by status, every answer whose status was
+//! not the expected one (a 5xx among them is a bug), the light p99 loaded and unloaded, and the
+//! server's RSS sampled each second beside `--max-memory`.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
@@ -141,6 +153,96 @@ fn kinds(cases: &Path) -> Result<Vec<Kind>, String> {
     ])
 }
 
+/// The soak server's `--max-memory`.
+pub const MAX_MEMORY: &str = "2G";
+
+/// A jittered grid of `side`² points on a smooth height field, as an XYZ scan.
+fn grid_scan(side: usize) -> Vec<u8> {
+    let mut out = String::new();
+    for i in 0..side {
+        for j in 0..side {
+            let x = (i as f64 + 0.3 * ((i * 7 + j * 13) % 11) as f64 / 11.0) / side as f64;
+            let y = (j as f64 + 0.3 * ((i * 5 + j * 3) % 7) as f64 / 7.0) / side as f64;
+            let z = 0.2 * (3.0 * x).sin() * (2.0 * y).cos();
+            out.push_str(&format!("{x:.6} {y:.6} {z:.6}\n"));
+        }
+    }
+    out.into_bytes()
+}
+
+/// A multipart/form-data body of (name, file name, data) parts, and its content type.
+fn form(parts: &[(&str, Option<&str>, &[u8])]) -> (String, Vec<u8>) {
+    let boundary = "pargcn-soak-boundary";
+    let mut body = Vec::new();
+    for (name, file, data) in parts {
+        let disposition = match file {
+            Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
+            None => format!("form-data; name=\"{name}\""),
+        };
+        body.extend_from_slice(
+            format!("--{boundary}\r\nContent-Disposition: {disposition}\r\n\r\n").as_bytes(),
+        );
+        body.extend_from_slice(data);
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+/// The 227-byte LAS 1.2 header of issue 37: 65,536 records of 65,535 bytes promised, none there.
+fn las_header_only() -> Result<Vec<u8>, String> {
+    let header = las::Builder::from((1, 2))
+        .into_header()
+        .map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    header
+        .into_raw()
+        .and_then(|raw| raw.write_to(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    bytes[105..107].copy_from_slice(&u16::MAX.to_le_bytes());
+    bytes[107..111].copy_from_slice(&65_536u32.to_le_bytes());
+    Ok(bytes)
+}
+
+/// A request that reads nothing of its answer: sent, then the connection held open until the
+/// server drops it (the write timeout) or `limit` passes. Whether the server dropped it.
+fn slow_reader(addr: &str, body: &[u8], limit: Duration) -> bool {
+    let Ok(mut stream) = std::net::TcpStream::connect(addr) else {
+        return false;
+    };
+    let head = format!(
+        "POST /v1/parameterize?resolution=700 HTTP/1.1\r\nHost: soak\r\nAccept: model/obj\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    if stream.write_all(head.as_bytes()).and_then(|_| stream.write_all(body)).is_err() {
+        return false;
+    }
+    // Wait without reading, then drain: a dropped connection ends in a reset or an end of
+    // stream well short of the answer.
+    std::thread::sleep(limit);
+    let _ = stream.set_read_timeout(Some(Duration::from_secs(5)));
+    let mut got = 0usize;
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        match stream.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => got += n,
+        }
+        if got > 50_000_000 {
+            return false;
+        }
+    }
+    true
+}
+
+/// The p-quantile of sorted latencies.
+fn quantile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
 /// What the soak measured.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SoakReport {
@@ -160,6 +262,18 @@ pub struct SoakReport {
     pub transport_errors: Vec<String>,
     /// The server's resident set, MiB, once a second.
     pub rss_mib: Vec<f64>,
+    /// The server's `--max-memory`, MiB.
+    pub max_memory_mib: f64,
+    /// The light request (the ship hull, lpsp) alone before the soak, and during it.
+    pub light_unloaded_p99_ms: f64,
+    pub light_p99_ms: f64,
+    pub light_requests: usize,
+    /// Heavy requests (20k-point pargcn fits) answered 200 during the soak.
+    pub heavy_answered: usize,
+    /// Hostile requests sent (LAS header, repeated parts, slow readers), and the slow readers
+    /// the server dropped.
+    pub hostile_requests: usize,
+    pub slow_readers_dropped: usize,
 }
 
 fn rss_mib(pid: u32) -> Option<f64> {
@@ -173,6 +287,7 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut child = Command::new(exe)
         .args(["serve", "--addr", "127.0.0.1:0", "--reload-interval", "0"])
+        .args(["--max-memory", MAX_MEMORY, "--write-timeout", "2"])
         .env("PARGCN_LOG", "error")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -187,59 +302,167 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
         .strip_prefix("pargcn listening on ")
         .ok_or_else(|| format!("unexpected first line: {line}"))?
         .to_string();
+    let host = base.trim_start_matches("http://").to_string();
     let pid = child.id();
+    let agent = || -> ureq::Agent {
+        ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_global(Some(Duration::from_secs(120)))
+            .build()
+            .into()
+    };
+    let url = format!("{base}/v1/parameterize");
+    let light_body = kinds[0].body.clone();
+    let light = |agent: &ureq::Agent| -> (u16, f64) {
+        let t = Instant::now();
+        let status = match agent
+            .post(&url)
+            .header("Content-Type", "application/json")
+            .send(&light_body[..])
+        {
+            Ok(mut answer) => {
+                let _ = answer.body_mut().read_to_vec();
+                answer.status().as_u16()
+            }
+            Err(_) => 0,
+        };
+        (status, t.elapsed().as_secs_f64() * 1e3)
+    };
+    // The light request alone, for the baseline.
+    let mut unloaded = Vec::new();
+    {
+        let a = agent();
+        for _ in 0..60 {
+            unloaded.push(light(&a).1);
+        }
+    }
+    unloaded.sort_by(f64::total_cmp);
+    let scan = grid_scan(142);
+    let heavy_options = br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3}}"#;
+    let (heavy_type, heavy_body) = form(&[
+        ("cloud", Some("scan.xyz"), &scan),
+        ("options", None, heavy_options),
+    ]);
+    let las = las_header_only()?;
+    let (las_type, las_body) = form(&[("cloud", Some("scan.las"), &las)]);
+    let xyz = b"0 0 0\n1 0 0\n0 1 0\n1 1 0.1\n0.5 0.5 0.2\n";
+    let (twice_type, twice_body) = form(&[
+        ("cloud", Some("a.xyz"), xyz),
+        ("cloud", Some("b.xyz"), xyz),
+    ]);
     let clients = 2 * std::thread::available_parallelism().map_or(2, |n| n.get()) + 2;
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let latencies = Mutex::new(Vec::<f64>::new());
+    let light_latencies = Mutex::new(Vec::<f64>::new());
     let statuses = Mutex::new(std::collections::BTreeMap::<u16, usize>::new());
     let unexpected = Mutex::new(std::collections::BTreeMap::<(String, u16, u16), usize>::new());
     let transport = Mutex::new(Vec::<String>::new());
+    let (heavy_answered, hostile_requests, slow_dropped) = (
+        std::sync::atomic::AtomicUsize::new(0),
+        std::sync::atomic::AtomicUsize::new(0),
+        std::sync::atomic::AtomicUsize::new(0),
+    );
+    let count = |n: &std::sync::atomic::AtomicUsize| {
+        n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    };
+    // One answer of the soak: counted by status, and kept when it was not the one expected.
+    let record = |name: &str, expected: u16, status: u16, ms: f64| {
+        latencies.lock().unwrap().push(ms);
+        *statuses.lock().unwrap().entry(status).or_default() += 1;
+        if status != expected {
+            *unexpected
+                .lock()
+                .unwrap()
+                .entry((name.to_string(), expected, status))
+                .or_default() += 1;
+        }
+    };
+    let post = |agent: &ureq::Agent, name: &str, content_type: &str, encoding: Option<&str>, body: &[u8]| {
+        let mut request = agent.post(&url).header("Content-Type", content_type);
+        if let Some(e) = encoding {
+            request = request.header("Content-Encoding", e);
+        }
+        let t = Instant::now();
+        let status = match request.send(body) {
+            Ok(mut answer) => {
+                let _ = answer.body_mut().read_to_vec();
+                answer.status().as_u16()
+            }
+            Err(e) => {
+                let mut seen = transport.lock().unwrap();
+                if seen.len() < 10 {
+                    seen.push(format!("{name}: {e}"));
+                }
+                0
+            }
+        };
+        (status, t.elapsed().as_secs_f64() * 1e3)
+    };
     let mut rss = Vec::new();
     let started = Instant::now();
     std::thread::scope(|s| {
         for c in 0..clients {
-            let (kinds, base) = (&kinds, &base);
-            let (latencies, statuses, unexpected) = (&latencies, &statuses, &unexpected);
-            let transport = &transport;
+            let (kinds, post, record) = (&kinds, &post, &record);
             s.spawn(move || {
-                let agent: ureq::Agent = ureq::Agent::config_builder()
-                    .http_status_as_error(false)
-                    .timeout_global(Some(Duration::from_secs(120)))
-                    .build()
-                    .into();
-                let url = format!("{base}/v1/parameterize");
+                let agent = agent();
                 let mut i = c;
                 while Instant::now() < deadline {
                     let kind = &kinds[i % kinds.len()];
                     i += 1;
-                    let mut request = agent.post(&url).header("Content-Type", kind.content_type);
-                    if let Some(e) = kind.encoding {
-                        request = request.header("Content-Encoding", e);
+                    let (status, ms) =
+                        post(&agent, kind.name, kind.content_type, kind.encoding, &kind.body);
+                    record(kind.name, kind.expected, status, ms);
+                }
+            });
+        }
+        for _ in 0..2 {
+            let (post, record, heavy_answered) = (&post, &record, &heavy_answered);
+            let (heavy_type, heavy_body) = (&heavy_type, &heavy_body);
+            s.spawn(move || {
+                let agent = agent();
+                while Instant::now() < deadline {
+                    let (status, ms) = post(&agent, "heavy", heavy_type, None, heavy_body);
+                    record("20k-point pargcn scan", 200, status, ms);
+                    if status == 200 {
+                        count(heavy_answered);
                     }
-                    let t = Instant::now();
-                    let status = match request.send(&kind.body[..]) {
-                        Ok(mut answer) => {
-                            let _ = answer.body_mut().read_to_vec();
-                            answer.status().as_u16()
+                }
+            });
+        }
+        {
+            let (light, record, light_latencies) = (&light, &record, &light_latencies);
+            s.spawn(move || {
+                let agent = agent();
+                while Instant::now() < deadline {
+                    let (status, ms) = light(&agent);
+                    record("light shiphull lpsp", 200, status, ms);
+                    light_latencies.lock().unwrap().push(ms);
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            });
+        }
+        {
+            let (post, record, hostile_requests, slow_dropped) =
+                (&post, &record, &hostile_requests, &slow_dropped);
+            let (las_type, las_body, twice_type, twice_body) =
+                (&las_type, &las_body, &twice_type, &twice_body);
+            let (host, light_body) = (&host, &light_body);
+            s.spawn(move || {
+                let agent = agent();
+                let mut round = 0usize;
+                while Instant::now() < deadline {
+                    let (status, ms) = post(&agent, "LAS header", las_type, None, las_body);
+                    record("227-byte LAS header", 422, status, ms);
+                    let (status, ms) = post(&agent, "two clouds", twice_type, None, twice_body);
+                    record("form with two cloud parts", 400, status, ms);
+                    hostile_requests.fetch_add(2, std::sync::atomic::Ordering::Relaxed);
+                    if round % 4 == 0 {
+                        count(hostile_requests);
+                        if slow_reader(host, light_body, Duration::from_secs(3)) {
+                            count(slow_dropped);
                         }
-                        Err(e) => {
-                            let mut seen = transport.lock().unwrap();
-                            if seen.len() < 10 {
-                                seen.push(format!("{}: {e}", kind.name));
-                            }
-                            0
-                        }
-                    };
-                    let ms = t.elapsed().as_secs_f64() * 1e3;
-                    latencies.lock().unwrap().push(ms);
-                    *statuses.lock().unwrap().entry(status).or_default() += 1;
-                    if status != kind.expected {
-                        *unexpected
-                            .lock()
-                            .unwrap()
-                            .entry((kind.name.to_string(), kind.expected, status))
-                            .or_default() += 1;
                     }
+                    round += 1;
                 }
             });
         }
@@ -253,15 +476,17 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
     let _ = child.wait();
     let mut latencies = latencies.into_inner().unwrap();
     latencies.sort_by(f64::total_cmp);
-    let q = |p: f64| latencies[((latencies.len().max(1) - 1) as f64 * p).round() as usize];
+    let mut light_latencies = light_latencies.into_inner().unwrap();
+    light_latencies.sort_by(f64::total_cmp);
     let statuses: Vec<(u16, usize)> = statuses.into_inner().unwrap().into_iter().collect();
+    let max_memory = crate::pipeline::memory::parse_size(MAX_MEMORY)? as f64 / (1024.0 * 1024.0);
     Ok(SoakReport {
         seconds: elapsed,
-        clients,
+        clients: clients + 4,
         requests: latencies.len(),
         per_second: latencies.len() as f64 / elapsed,
-        p50_ms: q(0.5),
-        p99_ms: q(0.99),
+        p50_ms: quantile(&latencies, 0.5),
+        p99_ms: quantile(&latencies, 0.99),
         server_errors: statuses
             .iter()
             .filter(|(s, _)| *s >= 500 || *s == 0)
@@ -276,6 +501,13 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
             .collect(),
         transport_errors: transport.into_inner().unwrap(),
         rss_mib: rss,
+        max_memory_mib: max_memory,
+        light_unloaded_p99_ms: quantile(&unloaded, 0.99),
+        light_p99_ms: quantile(&light_latencies, 0.99),
+        light_requests: light_latencies.len(),
+        heavy_answered: heavy_answered.into_inner(),
+        hostile_requests: hostile_requests.into_inner(),
+        slow_readers_dropped: slow_dropped.into_inner(),
     })
 }
 
@@ -291,6 +523,18 @@ pub fn print(r: &SoakReport) {
         .map(|(s, n)| format!("{s}: {n}"))
         .collect();
     println!("statuses (0: no answer): {}", statuses.join(", "));
+    println!(
+        "light (shiphull lpsp): p99 {:.2} ms under load ({} requests) against {:.2} ms alone: {:.1}x; heavy (20k-point pargcn) answered: {}",
+        r.light_p99_ms,
+        r.light_requests,
+        r.light_unloaded_p99_ms,
+        r.light_p99_ms / r.light_unloaded_p99_ms,
+        r.heavy_answered
+    );
+    println!(
+        "hostile requests: {} (LAS header, two cloud parts, slow readers); slow readers dropped by the server: {}",
+        r.hostile_requests, r.slow_readers_dropped
+    );
     println!("5xx or no answer: {}", r.server_errors);
     for e in &r.transport_errors {
         println!("no answer: {e}");
@@ -303,8 +547,9 @@ pub fn print(r: &SoakReport) {
         let half = &rss[rss.len() / 2..];
         let max = rss.iter().copied().fold(f64::NAN, f64::max);
         println!(
-            "server RSS MiB: first {:.1}, max {max:.1}, last {:.1}; second half min {:.1} max {:.1}",
+            "server RSS MiB: first {:.1}, max {max:.1} (--max-memory {:.0}), last {:.1}; second half min {:.1} max {:.1}",
             rss[0],
+            r.max_memory_mib,
             rss[rss.len() - 1],
             half.iter().copied().fold(f64::NAN, f64::min),
             half.iter().copied().fold(f64::NAN, f64::max),
