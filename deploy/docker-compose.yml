@@ -23,6 +23,10 @@ services:
       PARGCN_QUEUE: "32"
       PARGCN_TIMEOUT: "60"
       PARGCN_RELOAD_INTERVAL: "5"
+      # Exposed beyond your own network: require API keys (one a line in a file, mounted as the
+      # secret below); /healthz and /readyz stay open for the health check.
+      # PARGCN_API_KEYS: /run/secrets/api-keys
+    # secrets: [api-keys]
     ports:
       - "${PARGCN_PORT:-8080}:8080"
     volumes:
@@ -60,3 +64,8 @@ services:
 
 volumes:
   models: {}
+
+# The API keys' file, for PARGCN_API_KEYS above (uncomment both):
+# secrets:
+#   api-keys:
+#     file: ./api-keys

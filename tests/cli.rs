@@ -436,7 +436,10 @@ fn the_soak_and_load_benches_run_and_see_no_unexpected_answer() {
     assert!(report["requests"].as_u64().unwrap() > 13, "{report}");
     // The hostile share ran beside the mix (each of its answers expected, as above), and the
     // light lane's latencies were kept apart.
-    assert!(report["hostile_requests"].as_u64().unwrap() >= 2, "{report}");
+    assert!(
+        report["hostile_requests"].as_u64().unwrap() >= 2,
+        "{report}"
+    );
     assert!(report["light_requests"].as_u64().unwrap() >= 1, "{report}");
     assert!(report["light_p99_ms"].as_f64().unwrap() > 0.0, "{report}");
     let load = run_ok(&[

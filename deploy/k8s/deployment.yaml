@@ -32,6 +32,10 @@ spec:
             - {name: PARGCN_MODELS, value: /models}
             - {name: PARGCN_DRAIN_SECONDS, value: "30"}
             - {name: PARGCN_RELOAD_INTERVAL, value: "5"}
+            # Exposed beyond the cluster: require API keys from the pargcn-api-keys Secret
+            # (api-keys-secret.yaml) and uncomment its volume and mount below. The probes
+            # stay open.
+            # - {name: PARGCN_API_KEYS, value: /etc/pargcn/keys}
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "2", memory: 4Gi}
@@ -49,6 +53,9 @@ spec:
             timeoutSeconds: 3
           volumeMounts:
             - {name: models, mountPath: /models, readOnly: true}
+            # - {name: api-keys, mountPath: /etc/pargcn, readOnly: true}
       volumes:
         - name: models
           persistentVolumeClaim: {claimName: pargcn-models}
+        # - name: api-keys
+        #   secret: {secretName: pargcn-api-keys}

@@ -214,7 +214,11 @@ fn slow_reader(addr: &str, body: &[u8], limit: Duration) -> bool {
         "POST /v1/parameterize?resolution=700 HTTP/1.1\r\nHost: soak\r\nAccept: model/obj\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
         body.len()
     );
-    if stream.write_all(head.as_bytes()).and_then(|_| stream.write_all(body)).is_err() {
+    if stream
+        .write_all(head.as_bytes())
+        .and_then(|_| stream.write_all(body))
+        .is_err()
+    {
         return false;
     }
     // Wait without reading, then drain: a dropped connection ends in a reset or an end of
@@ -338,7 +342,8 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
     }
     unloaded.sort_by(f64::total_cmp);
     let scan = grid_scan(142);
-    let heavy_options = br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3}}"#;
+    let heavy_options =
+        br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3}}"#;
     let (heavy_type, heavy_body) = form(&[
         ("cloud", Some("scan.xyz"), &scan),
         ("options", None, heavy_options),
@@ -346,10 +351,8 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
     let las = las_header_only()?;
     let (las_type, las_body) = form(&[("cloud", Some("scan.las"), &las)]);
     let xyz = b"0 0 0\n1 0 0\n0 1 0\n1 1 0.1\n0.5 0.5 0.2\n";
-    let (twice_type, twice_body) = form(&[
-        ("cloud", Some("a.xyz"), xyz),
-        ("cloud", Some("b.xyz"), xyz),
-    ]);
+    let (twice_type, twice_body) =
+        form(&[("cloud", Some("a.xyz"), xyz), ("cloud", Some("b.xyz"), xyz)]);
     let clients = 2 * std::thread::available_parallelism().map_or(2, |n| n.get()) + 2;
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let latencies = Mutex::new(Vec::<f64>::new());
@@ -377,7 +380,11 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
                 .or_default() += 1;
         }
     };
-    let post = |agent: &ureq::Agent, name: &str, content_type: &str, encoding: Option<&str>, body: &[u8]| {
+    let post = |agent: &ureq::Agent,
+                name: &str,
+                content_type: &str,
+                encoding: Option<&str>,
+                body: &[u8]| {
         let mut request = agent.post(&url).header("Content-Type", content_type);
         if let Some(e) = encoding {
             request = request.header("Content-Encoding", e);
@@ -409,8 +416,13 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
                 while Instant::now() < deadline {
                     let kind = &kinds[i % kinds.len()];
                     i += 1;
-                    let (status, ms) =
-                        post(&agent, kind.name, kind.content_type, kind.encoding, &kind.body);
+                    let (status, ms) = post(
+                        &agent,
+                        kind.name,
+                        kind.content_type,
+                        kind.encoding,
+                        &kind.body,
+                    );
                     record(kind.name, kind.expected, status, ms);
                 }
             });
@@ -456,7 +468,7 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
                     let (status, ms) = post(&agent, "two clouds", twice_type, None, twice_body);
                     record("form with two cloud parts", 400, status, ms);
                     hostile_requests.fetch_add(2, std::sync::atomic::Ordering::Relaxed);
-                    if round % 4 == 0 {
+                    if round.is_multiple_of(4) {
                         count(hostile_requests);
                         if slow_reader(host, light_body, Duration::from_secs(3)) {
                             count(slow_dropped);

@@ -122,7 +122,9 @@ impl ApiKeys {
     }
 
     /// The request's key checked: its slot among the key's requests in flight, or the 401
-    /// (no key, a wrong key) or 429 (the key's requests at their cap) to answer.
+    /// (no key, a wrong key) or 429 (the key's requests at their cap) to answer. (A `Problem`
+    /// is the answer itself, as in the handlers: boxing it would only add an allocation.)
+    #[allow(clippy::result_large_err)]
     pub fn admit(&self, headers: &HeaderMap) -> Result<KeyInFlight, Problem> {
         let unauthorized = |detail: &str| {
             Problem::new(
