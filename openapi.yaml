@@ -751,9 +751,11 @@ components:
         type:
           type: string
           description: |
-            urn:pargcn:problem:<kind>. Kinds: malformed-body, unknown-key and unknown-format (400),
+            urn:pargcn:problem:<kind>. Kinds: malformed-body, unknown-key, unknown-format and
+            malformed-request (400, the last for a request that is not valid HTTP/1.1),
             unauthorized (401), not-acceptable (406), body-timeout (408), body-too-large,
-            too-many-points, memory-limit and work-limit (413), too-many-requests (429),
+            too-many-points, memory-limit and work-limit (413), uri-too-long (414),
+            too-many-requests (429), headers-too-large (431),
             unsupported-media-type (415, also for an unsupported Content-Encoding); 422:
             empty-cloud, non-finite-coordinate, duplicate-points, too-few-boundary-points,
             boundary-length-mismatch, boundary-index-out-of-range, boundary-index-repeated,

@@ -322,6 +322,17 @@ fn messages_say_what_is_wrong() {
     let reply = server.post_json(r#"{"points": [[0, 0, 0], [1, 0, 0], [0, 1, 0]]}"#);
     let detail = reply.json()["detail"].as_str().unwrap().to_string();
     assert!(!detail.contains("at least 3"), "{detail}");
+    // What hyper answers itself (a URI or headers past its limits) is problem+json too.
+    let long_uri = format!("/v1/examples/{}", "a".repeat(100_000));
+    let reply = common::try_request(&server.addr, "GET", &long_uri, &[], b"").unwrap();
+    assert_eq!(reply.status, 414);
+    assert_eq!(reply.json()["type"], "urn:pargcn:problem:uri-too-long");
+    let big = "b".repeat(1 << 20);
+    let reply = common::try_request(&server.addr, "GET", "/healthz", &[("x-big", &big)], b"");
+    if let Ok(reply) = reply {
+        assert_eq!(reply.status, 431);
+        assert_eq!(reply.json()["type"], "urn:pargcn:problem:headers-too-large");
+    }
     // An IGES answer without a fit.
     let mut v: serde_json::Value = serde_json::from_str(&shiphull_with("lpsp")).unwrap();
     v["fit"] = serde_json::Value::Null;

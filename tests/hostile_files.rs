@@ -209,6 +209,34 @@ fn every_reader_refuses_a_count_that_disagrees_with_its_data_naming_both() {
         6,
         4,
     );
+    // E57: a recordCount below the data was once the first N points, silently.
+    let e57 = |edit: &dyn Fn(String) -> String| {
+        use e57::{E57Writer, Record, RecordValue};
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
+        let prototype = vec![
+            Record::CARTESIAN_X_F64,
+            Record::CARTESIAN_Y_F64,
+            Record::CARTESIAN_Z_F64,
+        ];
+        let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
+        for p in POINTS {
+            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
+                .unwrap();
+        }
+        scan.finalize().unwrap();
+        writer.finalize_customized_xml(|xml| Ok(edit(xml))).unwrap();
+        drop(writer);
+        bytes.into_inner()
+    };
+    assert_eq!(read_points(&e57(&|x| x), PointFormat::E57).unwrap(), POINTS);
+    for count in [2, 6] {
+        let file = e57(&|xml: String| {
+            assert!(xml.contains("recordCount=\"4\""), "{xml}");
+            xml.replace("recordCount=\"4\"", &format!("recordCount=\"{count}\""))
+        });
+        both(&read_points(&file, PointFormat::E57).unwrap_err(), count, 4);
+    }
     // A PTS count line.
     both(
         &read_points(b"3\n0 0 0\n1 0 0\n0 1 0\n1 1 1\n", PointFormat::Text).unwrap_err(),

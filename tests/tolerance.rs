@@ -241,3 +241,29 @@ fn the_server_answers_a_tolerance_fit_in_json_and_protobuf() {
     assert_eq!(fit.poles, value["fit"]["poles"].as_u64());
     assert_eq!(answer.distance.unwrap().within_tolerance, Some(1.0));
 }
+
+#[test]
+fn the_refinements_reported_are_those_of_the_surface_answered() {
+    // A smoothing that dominates the fit: refining does not bring the surface closer, so an
+    // earlier fit is answered; its refinements were once the rounds run after it (8 with 16
+    // poles).
+    let points = case_points("shiphull-264");
+    let t = 1e-4 * extent(&points);
+    let request = case_request(
+        "shiphull-264",
+        json!({"kind": "bspline", "tolerance": t, "smoothing": 1e6}),
+    );
+    let answer = parameterize(&request).unwrap();
+    let fit = answer.fit.as_ref().unwrap();
+    let (poles, refinements) = (fit.poles.unwrap(), fit.refinements.unwrap());
+    // One interval per direction is 4 × 4 poles; each refinement adds at least one row or
+    // column of them.
+    assert!(
+        (poles == 16) == (refinements == 0),
+        "{poles} poles after {refinements} refinements"
+    );
+    assert!(
+        poles >= 16 + 4 * refinements,
+        "{poles} poles, {refinements} refinements"
+    );
+}

@@ -57,7 +57,9 @@ pub struct Adaptive {
     pub corrected: Corrected,
     /// The knots as fitted ([`FitSpec::Knots`]).
     pub spec: FitSpec,
-    /// Knot insertions made (each one the kept candidate of one round).
+    /// The knot insertions behind the returned surface (each one the kept candidate of one
+    /// round). When T is not met and an earlier fit came closer, that fit is returned with its
+    /// own count: a surface of 16 poles once reported the 8 rounds run after it.
     pub refinements: usize,
     /// Whether every point lies within the tolerance.
     pub tolerance_met: bool,
@@ -109,7 +111,7 @@ pub fn fit_to_tolerance(
         .max_poles
         .min((POLES_PER_POINT * points.len()).max(poles(&spec)));
     let mut current = fit_and_correct(points, params, freedom, &spec, correction, cancel)?;
-    let mut best: Option<(Corrected, FitSpec)> = None;
+    let mut best: Option<(Corrected, FitSpec, usize)> = None;
     let mut refinements = 0;
     loop {
         if current.closest_max_error <= t {
@@ -208,17 +210,17 @@ pub fn fit_to_tolerance(
         };
         if best
             .as_ref()
-            .is_none_or(|(b, _)| current.closest_max_error < b.closest_max_error)
+            .is_none_or(|(b, ..)| current.closest_max_error < b.closest_max_error)
         {
-            best = Some((current, spec));
+            best = Some((current, spec, refinements));
         }
         current = fitted;
         spec = candidate;
         refinements += 1;
     }
-    let (corrected, spec) = match best {
-        Some((b, s)) if b.closest_max_error < current.closest_max_error => (b, s),
-        _ => (current, spec),
+    let (corrected, spec, refinements) = match best {
+        Some((b, s, r)) if b.closest_max_error < current.closest_max_error => (b, s, r),
+        _ => (current, spec, refinements),
     };
     Ok(Adaptive {
         corrected,

@@ -9,8 +9,13 @@
 //! the crate no way to tell how many records a packet holds, and it then generates values
 //! without end; such a file is refused. The crate reads through a [`Counting`] reader, so that
 //! its errors name the byte where it stopped.
+//!
+//! The crate reads as many records as the XML's `recordCount` says and no more, so a count
+//! below the data was once its first N points, silently. [`records_held`] counts the records
+//! the scan's data packets hold (its widest bytestream's bits over the field's width), and a
+//! count that disagrees is the one error of every reader ([`ReadError::count_mismatch`]).
 
-use super::{Counting, PointFormat, ReadError, capacity, non_finite};
+use super::{Counting, Location, PointFormat, ReadError, capacity, non_finite};
 use e57::{CartesianCoordinate, E57Reader, RecordDataType};
 
 const FORMAT: PointFormat = PointFormat::E57;
@@ -44,6 +49,17 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
             ),
         ));
     }
+    if let Some(held) = records_held(bytes, first)
+        && held != first.records
+    {
+        return Err(ReadError::count_mismatch(
+            FORMAT,
+            Some(Location::Byte(first.file_offset)),
+            first.records,
+            held,
+            "scan 0's recordCount against its data packets",
+        ));
+    }
     let scan = reader.pointcloud_simple(first).map_err(|e| {
         ReadError::at_byte(
             FORMAT,
@@ -75,4 +91,79 @@ fn zero_bits(data_type: &RecordDataType) -> bool {
         }
         RecordDataType::Single { .. } | RecordDataType::Double { .. } => false,
     }
+}
+
+/// The bits one record of a prototype field takes in its bytestream.
+fn bits(data_type: &RecordDataType) -> u64 {
+    match *data_type {
+        RecordDataType::Single { .. } => 32,
+        RecordDataType::Double { .. } => 64,
+        RecordDataType::Integer { min, max } | RecordDataType::ScaledInteger { min, max, .. } => {
+            let range = max as i128 - min as i128;
+            if range > 0 {
+                u64::from(range.ilog2()) + 1
+            } else {
+                0
+            }
+        }
+    }
+}
+
+/// The records scan `pc`'s data packets hold, from its widest field of at least a byte
+/// (whose stream ends in less than one record of padding, so the count is exact); `None`
+/// where the file cannot say (no such field, or packets the walk cannot follow: the crate's
+/// own reading then reports what is wrong).
+///
+/// E57 files are paged: every page of `page_size` bytes ends in a 4-byte checksum, and the
+/// section and packet lengths count logical bytes (the pages without their checksums). The
+/// compressed-vector section (ASTM E2807 §9.3) starts with its id, its logical length and the
+/// physical offset of its first data packet; a data packet is its type (1), flags, length − 1,
+/// the bytestream count and each bytestream's byte count in this packet, then the bytes.
+fn records_held(bytes: &[u8], pc: &e57::PointCloud) -> Option<u64> {
+    let (widest, width) = pc
+        .prototype
+        .iter()
+        .enumerate()
+        .map(|(k, r)| (k, bits(&r.data_type)))
+        .filter(|&(_, b)| b >= 8)
+        .max_by_key(|&(_, b)| b)?;
+    let page = u64::from_le_bytes(bytes.get(40..48)?.try_into().ok()?);
+    if !(8..=1 << 24).contains(&page) {
+        return None;
+    }
+    let payload = page - 4;
+    let logical = |physical: u64| (physical / page) * payload + physical % page;
+    let byte = |l: u64| -> Option<u64> {
+        let physical = (l / payload) * page + l % payload;
+        bytes
+            .get(usize::try_from(physical).ok()?)
+            .map(|&b| u64::from(b))
+    };
+    let u16_at = |l: u64| Some(byte(l)? | byte(l + 1)? << 8);
+    let u64_at = |l: u64| -> Option<u64> {
+        (0..8).try_fold(0u64, |acc, k| Some(acc | byte(l + k)? << (8 * k)))
+    };
+    let section = logical(pc.file_offset);
+    if byte(section)? != 1 {
+        return None;
+    }
+    let end = section.checked_add(u64_at(section + 8)?)?;
+    let mut at = logical(u64_at(section + 16)?);
+    let streams = pc.prototype.len() as u64;
+    let mut stream_bytes = 0u64;
+    // Every packet is at least 4 bytes, so the walk ends within the section.
+    while at + 4 <= end {
+        let kind = byte(at)?;
+        let length = u16_at(at + 2)? + 1;
+        if kind == 1 {
+            if u16_at(at + 4)? != streams {
+                return None;
+            }
+            stream_bytes += u16_at(at + 6 + 2 * widest as u64)?;
+        } else if kind > 2 {
+            return None;
+        }
+        at += length;
+    }
+    Some(stream_bytes * 8 / width)
 }

@@ -168,11 +168,70 @@ impl Drop for Unsent {
 /// A stream whose writes fail with `TimedOut` once one has waited `timeout` for the peer to
 /// take bytes (the kernel's send buffer full, the client reading nothing); any progress starts
 /// the wait anew. Reads are untouched: the header and body timeouts bound those.
+///
+/// It also gives hyper's own answers a body. A request hyper cannot parse (a URI past its
+/// limit, headers past its buffer, a malformed request line) never reaches the router: hyper
+/// answers it 414, 431 or 400 itself, with `content-length: 0`, and closes. Those heads are
+/// the only body-less 4xx answers this server writes, so such a head is replaced, on its way
+/// out, by the same status with a problem+json body ([`hyper_problem`]).
 pub struct WriteTimeout<S> {
     inner: S,
     timeout: Duration,
     waiting: Option<Pin<Box<tokio::time::Sleep>>>,
     timed_out: Counter,
+    /// A replacement being written: its bytes, how many are out, and the length of the head it
+    /// stands for (what hyper is told was written once it is all out).
+    replacing: Option<(Vec<u8>, usize, usize)>,
+}
+
+/// The problem+json answer for a body-less head of hyper's automatic 400, 414 or 431.
+fn hyper_problem(head: &[u8]) -> Option<Vec<u8>> {
+    if !head.ends_with(b"\r\n\r\n")
+        || !head
+            .windows(19)
+            .any(|w| w.eq_ignore_ascii_case(b"content-length: 0\r\n"))
+    {
+        return None;
+    }
+    let (status, kind, title, detail) = if head.starts_with(b"HTTP/1.1 414 ") {
+        (
+            414,
+            "uri-too-long",
+            "URI too long",
+            "the request's URI is longer than this server reads; send the cloud in the body",
+        )
+    } else if head.starts_with(b"HTTP/1.1 431 ") {
+        (
+            431,
+            "headers-too-large",
+            "Request header fields too large",
+            "the request's headers are larger than this server reads; send fewer or shorter headers",
+        )
+    } else if head.starts_with(b"HTTP/1.1 400 ") {
+        (
+            400,
+            "malformed-request",
+            "Malformed request",
+            "the request line or a header is not valid HTTP/1.1",
+        )
+    } else {
+        return None;
+    };
+    let body = serde_json::json!({
+        "type": format!("urn:pargcn:problem:{kind}"),
+        "title": title,
+        "status": status,
+        "detail": detail,
+    })
+    .to_string();
+    let reason = std::str::from_utf8(&head[13..head.iter().position(|&b| b == b'\r')?]).ok()?;
+    Some(
+        format!(
+            "HTTP/1.1 {status} {reason}\r\ncontent-type: application/problem+json\r\nconnection: close\r\ncontent-length: {}\r\n\r\n{body}",
+            body.len()
+        )
+        .into_bytes(),
+    )
 }
 
 impl<S> WriteTimeout<S> {
@@ -182,6 +241,7 @@ impl<S> WriteTimeout<S> {
             timeout,
             waiting: None,
             timed_out: metrics.write_timeouts.clone(),
+            replacing: None,
         }
     }
 
@@ -219,6 +279,37 @@ impl<S> WriteTimeout<S> {
     }
 }
 
+impl<S: AsyncWrite + Unpin> WriteTimeout<S> {
+    /// Writes on at the replacement answer; once it is all out, hyper is told its head was.
+    fn poll_replacement(&mut self, cx: &mut Context<'_>) -> Poll<io::Result<usize>> {
+        loop {
+            let (answer, written, head) = self.replacing.as_mut().expect("replacing");
+            if *written == answer.len() {
+                let head = *head;
+                self.replacing = None;
+                return Poll::Ready(Ok(head));
+            }
+            let (answer, written) = (std::mem::take(answer), *written);
+            let polled = Pin::new(&mut self.inner).poll_write(cx, &answer[written..]);
+            let polled = self.bound(cx, polled);
+            let slot = self.replacing.as_mut().expect("replacing");
+            slot.0 = answer;
+            match polled {
+                Poll::Ready(Ok(0)) => {
+                    self.replacing = None;
+                    return Poll::Ready(Err(io::ErrorKind::WriteZero.into()));
+                }
+                Poll::Ready(Ok(n)) => slot.1 += n,
+                Poll::Ready(Err(e)) => {
+                    self.replacing = None;
+                    return Poll::Ready(Err(e));
+                }
+                Poll::Pending => return Poll::Pending,
+            }
+        }
+    }
+}
+
 impl<S: AsyncRead + Unpin> AsyncRead for WriteTimeout<S> {
     fn poll_read(
         mut self: Pin<&mut Self>,
@@ -235,6 +326,14 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for WriteTimeout<S> {
         cx: &mut Context<'_>,
         buf: &[u8],
     ) -> Poll<io::Result<usize>> {
+        if self.replacing.is_none()
+            && let Some(answer) = hyper_problem(buf)
+        {
+            self.replacing = Some((answer, 0, buf.len()));
+        }
+        if self.replacing.is_some() {
+            return self.poll_replacement(cx);
+        }
         let polled = Pin::new(&mut self.inner).poll_write(cx, buf);
         self.bound(cx, polled)
     }
@@ -244,6 +343,12 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for WriteTimeout<S> {
         cx: &mut Context<'_>,
         bufs: &[io::IoSlice<'_>],
     ) -> Poll<io::Result<usize>> {
+        let mut filled = bufs.iter().filter(|b| !b.is_empty());
+        if let (Some(only), None) = (filled.next(), filled.next())
+            && (self.replacing.is_some() || hyper_problem(only).is_some())
+        {
+            return self.poll_write(cx, only);
+        }
         let polled = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
         self.bound(cx, polled)
     }
