@@ -54,8 +54,11 @@ fn large_scan() -> Vec<u8> {
 fn a_light_request_answers_while_heavy_fits_hold_every_worker_and_the_queue() {
     let server = Server::start(&["--workers", "2", "--queue", "8"]);
     let scan = large_scan();
+    // pargcn and 40 corrections of a bicubic B-spline on 100k points: tens of seconds each,
+    // so that no heavy fit can finish while the test waits for all six to be in flight.
     let options =
-        br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3}}"#;
+        br#"{"method": "pargcn", "fit": {"kind": "bspline", "degree": [3, 3], "levels": 3},
+        "correction": {"iterations": 40}}"#;
     let (content_type, body) = multipart(&[
         ("cloud", Some("scan.xyz"), "text/plain", &scan),
         ("options", None, "application/json", options),

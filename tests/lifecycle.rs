@@ -137,7 +137,9 @@ fn an_inline_request_keeps_the_time_limit() {
 #[test]
 fn sigterm_answers_queued_and_running_work() {
     let mut server = Server::start(&["--workers", "2", "--queue", "16", "--drain-seconds", "2"]);
-    let (long, short) = (long_request(), shiphull_with("lpsp"));
+    // The queued ones are heavy too (pargcn): light requests have a lane of their own and
+    // would run at once beside the long jobs instead of queueing.
+    let (long, short) = (long_request(), shiphull_with("pargcn"));
     let addr = server.addr.clone();
     let replies: Vec<_> = std::thread::scope(|s| {
         let post = |body: &str| {

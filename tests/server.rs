@@ -357,12 +357,15 @@ fn overload_is_refused_at_once_and_slow_requests_time_out() {
             assert!(start.elapsed() < Duration::from_secs(30));
             std::thread::sleep(Duration::from_millis(5));
         }
+        // Another heavy request (pargcn) finds no worker and no queue place.
         let t = Instant::now();
-        let refused = server.post_json(&shiphull_with("lpsp"));
+        let refused = server.post_json(&shiphull_with("pargcn"));
         assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
         assert_eq!(refused.status, 503);
         assert_eq!(refused.header("retry-after"), Some("1"));
         assert_eq!(problem_type(&refused), "urn:pargcn:problem:overloaded");
+        // A light one has its own lane, and is served.
+        assert_eq!(server.post_json(&shiphull_with("lpsp")).status, 200);
         assert_eq!(busy.join().unwrap().status, 200);
     });
     drop(server);
