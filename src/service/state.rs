@@ -187,6 +187,7 @@ impl WorkPool {
             threads: rayon::ThreadPoolBuilder::new()
                 .num_threads(workers.max(1))
                 .thread_name(|i| format!("pargcn-worker-{i}"))
+                .start_handler(|_| lower_priority())
                 .build()
                 .ok(),
             timeout,
@@ -327,6 +328,25 @@ impl WorkPool {
                 self.timeout.as_secs_f64()
             ),
         )
+    }
+}
+
+/// How much lower than the executor's threads the heavy lane's workers run (a nice value).
+pub const HEAVY_NICE: i32 = 10;
+
+/// Lowers the calling thread's priority by [`HEAVY_NICE`]: the heavy lane's workers (and the
+/// rayon work their jobs spawn, which stays on their pool) then give the cores to the light
+/// lane's requests, which run on the executor's threads, whenever both want them. Without it,
+/// light requests shared the cores evenly with the heavy fits' threads (`pargcn bench --soak`:
+/// the light p99 below). Where it cannot be set the worker keeps its priority.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        let tid = rustix::thread::gettid();
+        let now = rustix::process::getpriority_process(Some(tid)).unwrap_or(0);
+        if let Err(e) = rustix::process::setpriority_process(Some(tid), now + HEAVY_NICE) {
+            tracing::debug!(error = %e, "the heavy lane's worker keeps its priority");
+        }
     }
 }
 
