@@ -141,6 +141,46 @@ fn a_laz_chunk_table_is_checked_before_laz_sizes_it() {
 }
 
 #[test]
+fn a_laz_chunk_table_that_cannot_hold_the_points_is_refused() {
+    // A 535-byte file fuzz/readers.sh found: variable-size chunks and a chunk table listing
+    // none, which laz indexed anyway (a panic).
+    let file = include_bytes!("fixtures/laz-variable-chunks-empty-table.las");
+    let e = read_points(file, PointFormat::Las).unwrap_err();
+    assert!(
+        e.message.contains("declares 24 points, the data holds 0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_evlr_that_runs_past_the_file_is_refused_before_the_crate_reads_it() {
+    // LAS 1.4: the first EVLR's u64 length sizes the crate's buffer. Here 64 GiB, in a file
+    // of a few hundred bytes.
+    let header = las::Builder::from((1, 4)).into_header().unwrap();
+    let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header).unwrap();
+    for p in POINTS {
+        writer
+            .write_point(las::Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+                ..Default::default()
+            })
+            .unwrap();
+    }
+    let mut bytes = writer.into_inner().unwrap().into_inner();
+    assert_eq!(read_points(&bytes, PointFormat::Las).unwrap().len(), 4);
+    let at = bytes.len() as u64;
+    bytes[235..243].copy_from_slice(&at.to_le_bytes());
+    bytes[243..247].copy_from_slice(&1u32.to_le_bytes());
+    let mut evlr = vec![0u8; 60];
+    evlr[20..28].copy_from_slice(&(1u64 << 36).to_le_bytes());
+    bytes.extend_from_slice(&evlr);
+    let e = read_points(&bytes, PointFormat::Las).unwrap_err();
+    assert!(e.message.contains("runs past the file"), "{e}");
+}
+
+#[test]
 fn every_reader_refuses_a_count_that_disagrees_with_its_data_naming_both() {
     let both = |e: &ReadError, declared: usize, held: usize| {
         assert!(
@@ -310,12 +350,23 @@ fn text_files_are_read_in_their_own_dialect() {
         read_points(b"0,0,0\n1.5, -2.25, 3.125\n", PointFormat::Text).unwrap(),
         [[0.0, 0.0, 0.0], [1.5, -2.25, 3.125]]
     );
+    // Columns after the coordinates are not read, so their commas do not matter; nor do
+    // semicolons between decimal points.
+    for (file, first) in [
+        ("100,200,300 255,255,255\n", [100.0, 200.0, 300.0]),
+        ("1.0 2.0 3.0 0,5 0,7\n", [1.0, 2.0, 3.0]),
+        ("1,5;2,5;3,5;255,255,255\n", [1.5, 2.5, 3.5]),
+        ("1,2,3\n4;5;6\n", [1.0, 2.0, 3.0]),
+    ] {
+        let points = read_points(file.as_bytes(), PointFormat::Text).unwrap();
+        assert_eq!(points[0], first, "{file:?}");
+    }
     // Ambiguous: commas inside whitespace-separated fields; or a line in another dialect
     // than the first point's. Each names its line.
     for (file, line) in [
         ("1,5 2,5 3,5\n", 1),
         ("# scan\n1 2 3\n4,5 6 7\n", 3),
-        ("1,2,3\n4;5;6\n", 2),
+        ("1,2,3\n4,5;6,5;7,5\n", 2),
         ("1;2;3\n4,5.5;6;7\n", 2),
     ] {
         let e = read_points(file.as_bytes(), PointFormat::Text).unwrap_err();

@@ -49,8 +49,11 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
             ),
         ));
     }
-    if let Some(held) = records_held(bytes, first)
-        && held != first.records
+    // Integer bytestreams may be flushed in whole 64-bit words (libE57Format's writer), so
+    // their padding can look like a few more records of a narrow field; floats end on their
+    // last record.
+    if let Some((held, slack)) = records_held(bytes, first)
+        && !(first.records..=first.records + slack).contains(&held)
     {
         return Err(ReadError::count_mismatch(
             FORMAT,
@@ -109,7 +112,8 @@ fn bits(data_type: &RecordDataType) -> u64 {
     }
 }
 
-/// The records scan `pc`'s data packets hold, from its widest field of at least a byte
+/// The records scan `pc`'s data packets hold, and how many more its padding may look like,
+/// from its widest field of at least a byte
 /// (whose stream ends in less than one record of padding, so the count is exact); `None`
 /// where the file cannot say (no such field, or packets the walk cannot follow: the crate's
 /// own reading then reports what is wrong).
@@ -119,7 +123,7 @@ fn bits(data_type: &RecordDataType) -> u64 {
 /// compressed-vector section (ASTM E2807 §9.3) starts with its id, its logical length and the
 /// physical offset of its first data packet; a data packet is its type (1), flags, length − 1,
 /// the bytestream count and each bytestream's byte count in this packet, then the bytes.
-fn records_held(bytes: &[u8], pc: &e57::PointCloud) -> Option<u64> {
+fn records_held(bytes: &[u8], pc: &e57::PointCloud) -> Option<(u64, u64)> {
     let (widest, width) = pc
         .prototype
         .iter()
@@ -132,38 +136,47 @@ fn records_held(bytes: &[u8], pc: &e57::PointCloud) -> Option<u64> {
         return None;
     }
     let payload = page - 4;
-    let logical = |physical: u64| (physical / page) * payload + physical % page;
+    // Offsets come from the file: every step is checked, and one past the file is `None`.
+    let len = bytes.len() as u64;
+    let logical =
+        |physical: u64| (physical < len).then(|| (physical / page) * payload + physical % page);
     let byte = |l: u64| -> Option<u64> {
-        let physical = (l / payload) * page + l % payload;
+        let physical = (l / payload).checked_mul(page)?.checked_add(l % payload)?;
         bytes
             .get(usize::try_from(physical).ok()?)
             .map(|&b| u64::from(b))
     };
-    let u16_at = |l: u64| Some(byte(l)? | byte(l + 1)? << 8);
+    let u16_at = |l: u64| Some(byte(l)? | byte(l.checked_add(1)?)? << 8);
     let u64_at = |l: u64| -> Option<u64> {
-        (0..8).try_fold(0u64, |acc, k| Some(acc | byte(l + k)? << (8 * k)))
+        (0..8).try_fold(0u64, |acc, k| {
+            Some(acc | byte(l.checked_add(k)?)? << (8 * k))
+        })
     };
-    let section = logical(pc.file_offset);
+    let section = logical(pc.file_offset)?;
     if byte(section)? != 1 {
         return None;
     }
-    let end = section.checked_add(u64_at(section + 8)?)?;
-    let mut at = logical(u64_at(section + 16)?);
+    let end = section.checked_add(u64_at(section.checked_add(8)?)?)?;
+    let mut at = logical(u64_at(section.checked_add(16)?)?)?;
     let streams = pc.prototype.len() as u64;
     let mut stream_bytes = 0u64;
     // Every packet is at least 4 bytes, so the walk ends within the section.
-    while at + 4 <= end {
+    while at.checked_add(4)? <= end {
         let kind = byte(at)?;
         let length = u16_at(at + 2)? + 1;
         if kind == 1 {
-            if u16_at(at + 4)? != streams {
+            if u16_at(at.saturating_add(4))? != streams {
                 return None;
             }
-            stream_bytes += u16_at(at + 6 + 2 * widest as u64)?;
+            stream_bytes += u16_at(at.saturating_add(6 + 2 * widest as u64))?;
         } else if kind > 2 {
             return None;
         }
-        at += length;
+        at = at.checked_add(length)?;
     }
-    Some(stream_bytes * 8 / width)
+    let slack = match pc.prototype[widest].data_type {
+        RecordDataType::Single { .. } | RecordDataType::Double { .. } => 0,
+        _ => 63 / width,
+    };
+    Some((stream_bytes.checked_mul(8)? / width, slack))
 }

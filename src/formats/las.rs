@@ -95,46 +95,30 @@ fn check_header(bytes: &[u8], raw: &las::raw::Header, max_points: usize) -> Resu
             format!("the point data is said to start at byte {start}, the file has {len} bytes"),
         ));
     }
-    let compressed = raw.point_data_record_format & 0xC0 != 0;
-    if compressed {
-        // LAZ: an i64 offset to the chunk table, then the chunks; the table is a u32 version
-        // and a u32 number of chunks.
-        let Some(offset) = bytes
-            .get(start as usize..start as usize + 8)
-            .map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes")))
-        else {
+    // The crate reads the first EVLR whole, sizing its data by the u64 length it states.
+    if let Some(evlr) = raw.evlr {
+        let at = evlr.start_of_first_evlr;
+        let fits = at
+            .checked_add(60)
+            .filter(|&data| data <= len)
+            .and_then(|data| {
+                let field = usize::try_from(at + 20).ok()?;
+                let length = u64::from_le_bytes(bytes.get(field..field + 8)?.try_into().ok()?);
+                (length <= len - data).then_some(())
+            });
+        if fits.is_none() {
             return Err(ReadError::at_byte(
                 FORMAT,
-                start,
-                "the LAZ point data ends before its chunk table offset",
+                at,
+                format!(
+                    "the first EVLR, said to start at byte {at}, runs past the file's {len} bytes"
+                ),
             ));
-        };
-        // -1: a writer that could not seek back; laz then reads without the table.
-        if offset != -1 {
-            let table = u64::try_from(offset)
-                .ok()
-                .filter(|&o| o >= start + 8 && o + 8 <= len);
-            let Some(table) = table else {
-                return Err(ReadError::at_byte(
-                    FORMAT,
-                    start,
-                    format!(
-                        "the LAZ chunk table is said to be at byte {offset}, outside the file's {len} bytes"
-                    ),
-                ));
-            };
-            let at = table as usize + 4;
-            let chunks = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
-            if u64::from(chunks) > declared.max(1) {
-                return Err(ReadError::at_byte(
-                    FORMAT,
-                    at as u64,
-                    format!(
-                        "the LAZ chunk table lists {chunks} chunks for the {declared} points the header declares"
-                    ),
-                ));
-            }
         }
+    }
+    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    if compressed {
+        check_laz(bytes, raw, start, declared)?;
         return Ok(declared);
     }
     let record = u64::from(raw.point_data_record_length);
@@ -164,4 +148,112 @@ fn check_header(bytes: &[u8], raw: &las::raw::Header, max_points: usize) -> Resu
         ));
     }
     Ok(declared)
+}
+
+/// The LAZ point data checked against what `laz` believes of it. `laz` reads the chunk table
+/// that the i64 at the point data's start points at (or, where that offset is not past the
+/// start, the one the file's last 8 bytes point at), sizes it by the number of chunks it
+/// states, and with variable-size chunks indexes it by chunk as the points decompress. So the
+/// table must lie inside the file, list no more chunks than there are points, and, for
+/// variable-size chunks, be there and hold at least the header's points: a 535-byte file
+/// whose table listed no chunk made `laz` index an empty table (found by fuzz/readers.sh).
+fn check_laz(
+    bytes: &[u8],
+    raw: &las::raw::Header,
+    start: u64,
+    declared: u64,
+) -> Result<(), ReadError> {
+    let len = bytes.len() as u64;
+    let i64_at = |at: u64| {
+        let at = usize::try_from(at).ok()?;
+        Some(i64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?))
+    };
+    let Some(first) = i64_at(start) else {
+        return Err(ReadError::at_byte(
+            FORMAT,
+            start,
+            "the LAZ point data ends before its chunk table offset",
+        ));
+    };
+    let table = if first > start as i64 {
+        Some((first, start))
+    } else {
+        // laz's fallback: a writer that could not seek back put the offset at the end.
+        len.checked_sub(8)
+            .and_then(|end| Some((i64_at(end)?, end)))
+            .filter(|&(offset, _)| offset > start as i64)
+    };
+    if let Some((offset, named_at)) = table {
+        let inside = u64::try_from(offset).ok().filter(|&o| o + 8 <= len);
+        let Some(table) = inside else {
+            return Err(ReadError::at_byte(
+                FORMAT,
+                named_at,
+                format!(
+                    "the LAZ chunk table is said to be at byte {offset}, outside the file's {len} bytes"
+                ),
+            ));
+        };
+        let at = table as usize + 4;
+        let chunks = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
+        if u64::from(chunks) > declared.max(1) {
+            return Err(ReadError::at_byte(
+                FORMAT,
+                at as u64,
+                format!(
+                    "the LAZ chunk table lists {chunks} chunks for the {declared} points the header declares"
+                ),
+            ));
+        }
+    }
+    let Some(vlr) = laz_vlr(bytes, raw) else {
+        return Err(ReadError::whole(
+            FORMAT,
+            "the point data is compressed (LAZ) but the file has no readable laszip VLR",
+        ));
+    };
+    if !vlr.uses_variable_size_chunks() || declared == 0 {
+        return Ok(());
+    }
+    let mut cursor = std::io::Cursor::new(bytes);
+    cursor.set_position(start);
+    let held: u64 = match laz::laszip::ChunkTable::read_from(&mut cursor, &vlr) {
+        Ok(table) => table.as_ref().iter().map(|e| e.point_count).sum(),
+        Err(e) => {
+            return Err(ReadError::at_byte(
+                FORMAT,
+                start,
+                format!(
+                    "the LAZ chunks are of variable size, and their chunk table cannot be read: {e}"
+                ),
+            ));
+        }
+    };
+    if held < declared {
+        return Err(ReadError::count_mismatch(
+            FORMAT,
+            Some(Location::Byte(COUNT_OFFSET)),
+            declared,
+            held,
+            "the points the LAZ chunk table lists",
+        ));
+    }
+    Ok(())
+}
+
+/// The laszip VLR (user "laszip encoded", record 22204) among the header's VLRs, parsed by
+/// `laz`; `None` where the VLRs cannot be read or none is the laszip one.
+fn laz_vlr(bytes: &[u8], raw: &las::raw::Header) -> Option<laz::LazVlr> {
+    let mut cursor = std::io::Cursor::new(bytes);
+    cursor.set_position(u64::from(raw.header_size));
+    // Each VLR's header alone is 54 bytes: a count beyond what the file could hold is false.
+    let count = u64::from(raw.number_of_variable_length_records).min(bytes.len() as u64 / 54);
+    for _ in 0..count {
+        let vlr = las::raw::Vlr::read_from(&mut cursor, false).ok()?;
+        let user = vlr.user_id.split(|&b| b == 0).next().unwrap_or(&[]);
+        if user == b"laszip encoded" && vlr.record_id == 22204 {
+            return laz::LazVlr::from_buffer(&vlr.data).ok();
+        }
+    }
+    None
 }

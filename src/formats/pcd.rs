@@ -255,7 +255,8 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
             )
         })?;
         // The shortest point line is one-digit values, each with a separator.
-        let mut points = Vec::with_capacity(capacity(n as u64, text.len(), 2 * per_point));
+        let mut points =
+            Vec::with_capacity(capacity(n as u64, text.len(), per_point.saturating_mul(2)));
         let mut lines = text
             .lines()
             .enumerate()

@@ -37,14 +37,19 @@ impl Dialect {
         if !line.contains(',') {
             return Ok(Dialect::Whitespace);
         }
-        // Commas with whitespace-separated fields that hold a comma between digits
+        // Whitespace-separated coordinates that each hold one comma between digits
         // (`1,5 2,5 3,5`) may be decimal commas or separators.
-        let tokens: Vec<&str> = line.split_whitespace().collect();
-        let inner_comma = |t: &str| {
-            let t = t.trim_matches(',');
-            t.contains(',') && !t.contains('.')
+        let decimal_comma = |t: &str| {
+            let t = t.trim_start_matches(['-', '+']);
+            t.split_once(',').is_some_and(|(a, b)| {
+                !a.is_empty()
+                    && !b.is_empty()
+                    && a.bytes().all(|c| c.is_ascii_digit())
+                    && b.bytes().all(|c| c.is_ascii_digit())
+            })
         };
-        if tokens.len() >= 2 && tokens.iter().filter(|t| inner_comma(t)).count() >= 2 {
+        let tokens: Vec<&str> = line.split_whitespace().take(3).collect();
+        if tokens.len() >= 2 && tokens.iter().filter(|t| decimal_comma(t)).count() >= 2 {
             return Err(format!(
                 "{:?} has commas inside whitespace-separated fields: decimal commas or field \
                  separators? Write decimal points, or semicolons between fields",
@@ -54,25 +59,34 @@ impl Dialect {
         Ok(Dialect::Comma)
     }
 
-    /// The fields of a line, each with a decimal comma turned into a point; an error for a
-    /// field this dialect cannot read as one number.
+    /// The fields of a line, the first three (the coordinates) with a decimal comma turned into
+    /// a point; an error for a coordinate this dialect cannot read as one number. Columns after
+    /// the coordinates are ignored, so they are not checked.
     fn fields(self, line: &str) -> Result<Vec<std::borrow::Cow<'_, str>>, String> {
         use std::borrow::Cow;
+        if self == Dialect::Comma && line.contains(';') && line.contains(',') {
+            return Err(format!(
+                "{:?} has semicolons and commas, and the first point line separates its fields by commas: decimal commas or separators?",
+                truncate(line)
+            ));
+        }
         let separator = |c: char| {
             c.is_whitespace()
                 || match self {
                     Dialect::Whitespace => false,
-                    Dialect::Comma => c == ',',
+                    Dialect::Comma => c == ',' || c == ';',
                     Dialect::Semicolon => c == ';',
                 }
         };
         line.split(separator)
             .filter(|f| !f.is_empty())
-            .map(|f| match self {
+            .enumerate()
+            .map(|(k, f)| match self {
+                _ if k >= 3 => Ok(Cow::Borrowed(f)),
                 Dialect::Semicolon if f.contains(',') => {
                     if f.contains('.') || f.matches(',').count() > 1 {
                         Err(format!(
-                            "{:?} has both decimal marks, or several commas, in one field",
+                            "{:?} has both decimal marks, or several commas, in one coordinate",
                             truncate(f)
                         ))
                     } else {
@@ -152,12 +166,6 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
                 }
             }
         };
-        if this == Dialect::Comma && line.contains(';') {
-            return Err(at(format!(
-                "{:?} has semicolons, and the first point line separates its fields by commas",
-                truncate(line)
-            )));
-        }
         let f = this.fields(line).map_err(at)?;
         let mut f = f.iter().map(|c| c.as_ref());
         let mut p = [0.0; 3];

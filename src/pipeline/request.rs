@@ -472,6 +472,10 @@ pub struct BoundaryUsed {
     pub holes: usize,
 }
 
+/// The most neighbours a point may have on average for a request to be light (the default
+/// radius gives about 50).
+const LIGHT_NEIGHBOURS: f64 = 256.0;
+
 impl Request {
     /// Whether this request is light: the pipeline runs it on the calling thread alone,
     /// rayon untouched, and in milliseconds. That is a closed-form method on fewer points
@@ -494,10 +498,18 @@ impl Request {
         let light_correction = self.correction.as_ref().is_none_or(|c| {
             c.iterations.unwrap_or(DEFAULT_CORRECTION_ITERATIONS) <= DEFAULT_CORRECTION_ITERATIONS
         });
+        // A radius that links most points to most others makes even a small cloud's graph
+        // large (a complete graph at 2,047 points is 4M edges): about π·r²·m neighbours a point
+        // in the unit-cube frame, light up to LIGHT_NEIGHBOURS.
+        let m = self.points.len() as f64;
+        let light_graph = self
+            .radius
+            .is_none_or(|r| std::f64::consts::PI * r * r * m <= LIGHT_NEIGHBOURS);
         self.method != MethodName::Pargcn
             && self.points.len() < parallel_from
             && light_fit
             && light_correction
+            && light_graph
     }
 
     /// The validated cloud and the options of this request.
