@@ -186,10 +186,16 @@ pub struct WriteTimeout<S> {
 
 /// The problem+json answer for a body-less head of hyper's automatic 400, 414 or 431.
 fn hyper_problem(head: &[u8]) -> Option<Vec<u8>> {
-    if !head.ends_with(b"\r\n\r\n")
+    let automatic = [
+        b"HTTP/1.1 400 ".as_slice(),
+        b"HTTP/1.1 414 ",
+        b"HTTP/1.1 431 ",
+    ];
+    if !automatic.iter().any(|s| head.starts_with(s))
+        || !head.ends_with(b"\r\n\r\n")
         || !head
-            .windows(19)
-            .any(|w| w.eq_ignore_ascii_case(b"content-length: 0\r\n"))
+            .windows(21)
+            .any(|w| w.eq_ignore_ascii_case(b"\r\ncontent-length: 0\r\n"))
     {
         return None;
     }

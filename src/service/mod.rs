@@ -182,9 +182,15 @@ async fn require_key(State(state): State<Arc<AppState>>, request: Request, next:
     };
     match keys.admit(request.headers()) {
         Ok(slot) => {
-            let response = next.run(request).await;
-            drop(slot);
-            response
+            // The slot is held until the answer's body is dropped: its last frame taken, or
+            // its connection gone; a slow download counts against its key.
+            use http_body_util::BodyExt;
+            next.run(request).await.map(|body| {
+                axum::body::Body::new(body.map_frame(move |frame| {
+                    let _ = &slot;
+                    frame
+                }))
+            })
         }
         Err(problem) => {
             let mut response = axum::response::IntoResponse::into_response(problem);
