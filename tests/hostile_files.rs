@@ -333,6 +333,32 @@ fn an_e57_scan_of_only_constant_fields_is_refused_not_generated_forever() {
 }
 
 #[test]
+fn an_e57_xml_section_past_the_file_is_refused_before_it_is_allocated() {
+    use e57::{E57Writer, Record, RecordValue};
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    {
+        let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
+        let prototype = vec![
+            Record::CARTESIAN_X_F64,
+            Record::CARTESIAN_Y_F64,
+            Record::CARTESIAN_Z_F64,
+        ];
+        let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
+        for p in POINTS {
+            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
+                .unwrap();
+        }
+        scan.finalize().unwrap();
+        writer.finalize().unwrap();
+    }
+    let mut bytes = bytes.into_inner();
+    // The crate zero-filled the stated length (up to 50 MiB) before reading it.
+    bytes[32..40].copy_from_slice(&(50u64 << 20).to_le_bytes());
+    let e = read_points(&bytes, PointFormat::E57).unwrap_err();
+    assert!(e.message.contains("past the file"), "{e}");
+}
+
+#[test]
 fn text_files_are_read_in_their_own_dialect() {
     // Semicolons between fields and decimal commas: a European spreadsheet's export, once
     // read as (5, 6064, 9).

@@ -24,6 +24,7 @@ const FORMAT: PointFormat = PointFormat::E57;
 const MIN_RECORD_BYTES: usize = 9;
 
 pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
+    check_header(bytes)?;
     let (counting, furthest) = Counting::new(bytes);
     let mut reader = E57Reader::new(counting).map_err(|e| {
         ReadError::at_byte(
@@ -84,6 +85,37 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
         }
     }
     Ok(points)
+}
+
+/// The file header's XML section checked against the file: the crate allocates the length it
+/// states (up to 50 MiB) before reading a byte of it, so a 2 KiB file could cost 50 MiB
+/// (found by fuzz/readers.sh's allocation bound).
+fn check_header(bytes: &[u8]) -> Result<(), ReadError> {
+    let u64_at = |at: usize| {
+        bytes
+            .get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+    };
+    let (Some(offset), Some(length)) = (u64_at(24), u64_at(32)) else {
+        return Err(ReadError::whole(
+            FORMAT,
+            format!(
+                "{} bytes: shorter than an E57 file header (48 bytes)",
+                bytes.len()
+            ),
+        ));
+    };
+    let len = bytes.len() as u64;
+    if offset.checked_add(length).is_none_or(|end| end > len) {
+        return Err(ReadError::at_byte(
+            FORMAT,
+            32,
+            format!(
+                "the XML section is said to be {length} bytes at byte {offset}, past the file's {len} bytes"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Whether a prototype field is stored in no bits at all (an integer whose min equals its max).
