@@ -73,16 +73,7 @@ fn mutated_requests_never_panic_and_answers_are_finite() {
         }));
         let outcome = match result {
             Ok(o) => o,
-            Err(_) => {
-                let dir = common::root().join("target/fuzz-failures");
-                std::fs::create_dir_all(&dir).unwrap();
-                let path = dir.join(format!("{target}-{case}"));
-                std::fs::write(&path, &input).unwrap();
-                panic!(
-                    "case {case} ({target}) panicked; input in {}",
-                    path.display()
-                );
-            }
+            Err(_) => keep_failure(target, case, &input),
         };
         *counts.entry((target, format!("{outcome:?}"))).or_default() += 1;
         case += 1;
@@ -157,16 +148,21 @@ fn mutated_point_files_and_forms_never_panic() {
                 None => multipart_target(&input),
             }));
         let Ok(outcome) = result else {
-            let dir = common::root().join("target/fuzz-failures");
-            std::fs::create_dir_all(&dir).unwrap();
-            let path = dir.join(format!("{target}-{case}"));
-            std::fs::write(&path, &input).unwrap();
-            panic!(
-                "case {case} ({target}) panicked; input in {}",
-                path.display()
-            );
+            keep_failure(target, case, &input)
         };
         *counts.entry((target, format!("{outcome:?}"))).or_default() += 1;
     }
     println!("{cases} cases: {counts:?}");
+}
+
+/// Writes the input of a case that panicked to `target/fuzz-failures/`, and fails the test.
+fn keep_failure(target: &str, case: usize, input: &[u8]) -> ! {
+    let dir = common::root().join("target/fuzz-failures");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{target}-{case}"));
+    std::fs::write(&path, input).unwrap();
+    panic!(
+        "case {case} ({target}) panicked; input in {}",
+        path.display()
+    );
 }

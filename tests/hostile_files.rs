@@ -49,6 +49,27 @@ fn las_file(points: &[[f64; 3]], compressed: bool) -> Vec<u8> {
     writer.into_inner().unwrap().into_inner()
 }
 
+/// An E57 file of `POINTS` as doubles, its XML passed through `edit` (a broken writer's).
+fn e57_file(edit: &dyn Fn(String) -> String) -> Vec<u8> {
+    use e57::{E57Writer, Record, RecordValue};
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
+    let prototype = vec![
+        Record::CARTESIAN_X_F64,
+        Record::CARTESIAN_Y_F64,
+        Record::CARTESIAN_Z_F64,
+    ];
+    let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
+    for p in POINTS {
+        scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
+            .unwrap();
+    }
+    scan.finalize().unwrap();
+    writer.finalize_customized_xml(|xml| Ok(edit(xml))).unwrap();
+    drop(writer);
+    bytes.into_inner()
+}
+
 fn with_las_count(mut bytes: Vec<u8>, count: u32) -> Vec<u8> {
     bytes[107..111].copy_from_slice(&count.to_le_bytes());
     bytes
@@ -250,28 +271,12 @@ fn every_reader_refuses_a_count_that_disagrees_with_its_data_naming_both() {
         4,
     );
     // E57: a recordCount below the data was once the first N points, silently.
-    let e57 = |edit: &dyn Fn(String) -> String| {
-        use e57::{E57Writer, Record, RecordValue};
-        let mut bytes = std::io::Cursor::new(Vec::new());
-        let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
-        let prototype = vec![
-            Record::CARTESIAN_X_F64,
-            Record::CARTESIAN_Y_F64,
-            Record::CARTESIAN_Z_F64,
-        ];
-        let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
-        for p in POINTS {
-            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
-                .unwrap();
-        }
-        scan.finalize().unwrap();
-        writer.finalize_customized_xml(|xml| Ok(edit(xml))).unwrap();
-        drop(writer);
-        bytes.into_inner()
-    };
-    assert_eq!(read_points(&e57(&|x| x), PointFormat::E57).unwrap(), POINTS);
+    assert_eq!(
+        read_points(&e57_file(&|x| x), PointFormat::E57).unwrap(),
+        POINTS
+    );
     for count in [2, 6] {
-        let file = e57(&|xml: String| {
+        let file = e57_file(&|xml: String| {
             assert!(xml.contains("recordCount=\"4\""), "{xml}");
             xml.replace("recordCount=\"4\"", &format!("recordCount=\"{count}\""))
         });
@@ -334,24 +339,7 @@ fn an_e57_scan_of_only_constant_fields_is_refused_not_generated_forever() {
 
 #[test]
 fn an_e57_xml_section_past_the_file_is_refused_before_it_is_allocated() {
-    use e57::{E57Writer, Record, RecordValue};
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    {
-        let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
-        let prototype = vec![
-            Record::CARTESIAN_X_F64,
-            Record::CARTESIAN_Y_F64,
-            Record::CARTESIAN_Z_F64,
-        ];
-        let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
-        for p in POINTS {
-            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
-                .unwrap();
-        }
-        scan.finalize().unwrap();
-        writer.finalize().unwrap();
-    }
-    let mut bytes = bytes.into_inner();
+    let mut bytes = e57_file(&|x| x);
     // The crate zero-filled the stated length (up to 50 MiB) before reading it.
     bytes[32..40].copy_from_slice(&(50u64 << 20).to_le_bytes());
     let e = read_points(&bytes, PointFormat::E57).unwrap_err();
