@@ -171,6 +171,11 @@ fn a_laz_chunk_table_that_cannot_hold_the_points_is_refused() {
         e.message.contains("declares 24 points, the data holds 0"),
         "{e}"
     );
+    // Another: the laszip VLR's items larger than the header's point record, which laz cut
+    // the record into (a panic).
+    let file = include_bytes!("fixtures/laz-items-larger-than-the-record.las");
+    let e = read_points(file, PointFormat::Las).unwrap_err();
+    assert!(e.message.contains("the laszip VLR's items take"), "{e}");
 }
 
 #[test]

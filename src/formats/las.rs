@@ -23,6 +23,21 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
     let raw = las::raw::Header::read_from(bytes)
         .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
     let declared = check_header(bytes, &raw, max_points)?;
+    // laz indexes and slices by what the compressed stream says; a file the checks above
+    // do not foresee can still make it panic. That is a malformed file, not a failure of the
+    // server: caught and answered as one (under cargo-fuzz a panic still aborts, so fuzzing
+    // keeps finding them).
+    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    std::panic::catch_unwind(|| read_checked(bytes, declared, compressed)).unwrap_or_else(|_| {
+        Err(ReadError::whole(
+            FORMAT,
+            "the compressed point data is malformed (the LAZ decompressor could not read it)",
+        ))
+    })
+}
+
+/// The points of a file whose header [`check_header`] passed.
+fn read_checked(bytes: &[u8], declared: u64, compressed: bool) -> Result<Vec<[f64; 3]>, ReadError> {
     let (counting, furthest) = Counting::new(bytes.to_vec());
     let at = || furthest.get();
     let mut reader = las::Reader::new(counting).map_err(|e| {
@@ -32,7 +47,6 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
     let chunk = (CHUNK_BYTES / record).max(1);
     // Uncompressed, the count was checked against the records there; compressed, the vector
     // grows with what decompresses.
-    let compressed = raw.point_data_record_format & 0xC0 != 0;
     let mut points = Vec::with_capacity(if compressed { 0 } else { declared as usize });
     let mut data = las::PointDataBuilder::new()
         .for_header(reader.header())
@@ -212,6 +226,18 @@ fn check_laz(
             "the point data is compressed (LAZ) but the file has no readable laszip VLR",
         ));
     };
+    // laz cuts each decompressed record into its items' sizes: they must make up the record.
+    let record = u64::from(raw.point_data_record_length);
+    if vlr.items_size() != record {
+        return Err(ReadError::at_byte(
+            FORMAT,
+            105,
+            format!(
+                "the laszip VLR's items take {} bytes a point, the header's point records {record}",
+                vlr.items_size()
+            ),
+        ));
+    }
     if !vlr.uses_variable_size_chunks() || declared == 0 {
         return Ok(());
     }
