@@ -10,6 +10,13 @@
 //!
 //! The largest allocation above twice the input seen so far is written to the file that
 //! `PARGCN_FUZZ_ALLOC_LOG` names, when set, each time it grows: the figure the README reports.
+//!
+//! Panics: libFuzzer's Rust glue installs a hook that aborts at any panic, before it unwinds.
+//! The LAS reader catches what `laz` panics on in a corrupt compressed stream (its decoder
+//! asserts on bits it did not expect) and answers a malformed file, as the server does; so
+//! [`bounded`] puts a hook in its place that counts and reports each panic and lets it unwind.
+//! A panic that no reader catches still reaches the glue's `catch_unwind`, which aborts: it is
+//! a crash as before. The panics caught are counted in the file `PARGCN_FUZZ_PANIC_LOG` names.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -74,8 +81,25 @@ unsafe impl GlobalAlloc for Bounded {
     }
 }
 
+static PANICS: AtomicUsize = AtomicUsize::new(0);
+
+/// Replaces the aborting panic hook, once, with one that counts, prints and unwinds.
+fn count_panics() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        std::panic::set_hook(Box::new(|info| {
+            let n = PANICS.fetch_add(1, Ordering::Relaxed) + 1;
+            eprintln!("panic {n} (unwinding; a reader may catch it): {info}");
+            if let Ok(path) = std::env::var("PARGCN_FUZZ_PANIC_LOG") {
+                let _ = std::fs::write(path, format!("panics unwound: {n}\n"));
+            }
+        }));
+    });
+}
+
 /// Runs `f` on an input of `len` bytes with the bound in force.
 pub fn bounded<T>(len: usize, f: impl FnOnce() -> T) -> T {
+    count_panics();
     INPUT.store(len, Ordering::Relaxed);
     LIMIT.store(2 * len + CONSTANT, Ordering::Relaxed);
     let out = f();

@@ -244,7 +244,10 @@ fn check_laz(
     let mut cursor = std::io::Cursor::new(bytes);
     cursor.set_position(start);
     let held: u64 = match laz::laszip::ChunkTable::read_from(&mut cursor, &vlr) {
-        Ok(table) => table.as_ref().iter().map(|e| e.point_count).sum(),
+        Ok(table) => table
+            .as_ref()
+            .iter()
+            .fold(0u64, |sum, e| sum.saturating_add(e.point_count)),
         Err(e) => {
             return Err(ReadError::at_byte(
                 FORMAT,
