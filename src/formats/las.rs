@@ -243,7 +243,12 @@ fn check_laz(
     }
     let mut cursor = std::io::Cursor::new(bytes);
     cursor.set_position(start);
-    let held: u64 = match laz::laszip::ChunkTable::read_from(&mut cursor, &vlr) {
+    // The table is arithmetic-coded: laz's decoder asserts on a corrupt one (see `read`).
+    let table = std::panic::catch_unwind(move || {
+        laz::laszip::ChunkTable::read_from(&mut cursor, &vlr).map_err(|e| e.to_string())
+    })
+    .unwrap_or_else(|_| Err("the table's coding is corrupt".into()));
+    let held: u64 = match table {
         Ok(table) => table
             .as_ref()
             .iter()
