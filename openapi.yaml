@@ -39,7 +39,8 @@ info:
     `--write-timeout` seconds (default 30) is dropped, and one address may hold at most
     `--max-connections-per-client` connections (default 64; beyond, 503
     `too-many-connections` and the connection closed). A multipart form's `cloud` and
-    `options` parts may each come once (a repeat is 400 `malformed-body` naming it).
+    `options` parts may each come once (a repeat is 400 `malformed-body` naming it). A server
+    run with `--refuse-laz` answers a LAZ `cloud` with 415 `unsupported-media-type`.
 
     With `--api-keys FILE`, `/v1/parameterize` and `/v1/models` require `Authorization: Bearer
     <key>` (401 `unauthorized` without one of the file's keys; 429 `too-many-requests` when a

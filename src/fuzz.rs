@@ -127,6 +127,7 @@ pub fn multipart_target(bytes: &[u8]) -> Outcome {
         body,
         MULTIPART_BOUNDARY.to_string(),
         READER_POINTS,
+        false,
     ));
     match decoded {
         Ok(_) => Outcome::Answered,

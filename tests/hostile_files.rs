@@ -438,3 +438,20 @@ fn a_repeated_form_part_is_refused_naming_it() {
         );
     }
 }
+
+#[test]
+fn with_refuse_laz_a_laz_file_is_415_and_las_still_read() {
+    let server = Server::start(&["--refuse-laz"]);
+    let reply = post_file(&server, "scan.laz", &las_file(&POINTS, true));
+    assert_eq!(reply.status, 415, "{}", reply.text());
+    assert!(reply.text().contains("--refuse-laz"), "{}", reply.text());
+    // An uncompressed LAS passes the check (and gets the pipeline's answer for four points).
+    let reply = post_file(&server, "scan.las", &las_file(&POINTS, false));
+    assert_ne!(reply.status, 415, "{}", reply.text());
+    assert!(pargcn::formats::las::is_compressed(&las_file(
+        &POINTS, true
+    )));
+    assert!(!pargcn::formats::las::is_compressed(&las_file(
+        &POINTS, false
+    )));
+}

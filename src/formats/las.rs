@@ -19,6 +19,12 @@ const CHUNK_BYTES: u64 = 4 << 20;
 /// Where the legacy point count sits in every LAS header.
 const COUNT_OFFSET: u64 = 107;
 
+/// Whether `bytes` begin as a LAS file whose point data is compressed (LAZ): the point data
+/// record format's two high bits (byte 104).
+pub fn is_compressed(bytes: &[u8]) -> bool {
+    bytes.starts_with(b"LASF") && bytes.get(104).is_some_and(|f| f & 0xC0 != 0)
+}
+
 pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let raw = las::raw::Header::read_from(bytes)
         .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;

@@ -103,6 +103,7 @@ pub(crate) async fn multipart_request(
     bytes: Bytes,
     boundary: String,
     max_points: usize,
+    refuse_laz: bool,
 ) -> Result<Request, Problem> {
     let stream =
         futures_util::stream::once(async move { Ok::<Bytes, std::convert::Infallible>(bytes) });
@@ -183,6 +184,15 @@ pub(crate) async fn multipart_request(
             "the form has no `cloud` part; send the point file as `cloud`".into(),
         ));
     };
+    if refuse_laz && format == Some(PointFormat::Las) && crate::formats::las::is_compressed(&data) {
+        return Err(Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "LAZ not accepted",
+            "this server does not decompress LAZ (--refuse-laz); send the points as LAS, PLY or another format",
+        )
+        .with_field("cloud"));
+    }
     // Reading a scan is seconds of CPU for a large one: off the executor's threads.
     let options = options.unwrap_or_default();
     let read =
@@ -380,7 +390,7 @@ pub async fn parameterize(
                 .min(crate::pipeline::memory::max_points_within(
                     limits.memory.limit,
                 ));
-            multipart_request(bytes, boundary, max_points).await?
+            multipart_request(bytes, boundary, max_points, limits.refuse_laz).await?
         }
     };
     if request.points.len() > limits.max_points {

@@ -95,6 +95,11 @@ pub struct ServeArgs {
     /// refused up front with 413 `work-limit`, saying what would fit. Off by default.
     #[arg(long, env = "PARGCN_MAX_WORK")]
     pub max_work: Option<f64>,
+    /// Refuse LAZ point files (415) instead of decompressing them: `laz`, the decompressor,
+    /// can write out of bounds on a corrupt stream (README, "The reader fuzz campaign"), so a
+    /// server that takes files from the open internet should set this until that is fixed.
+    #[arg(long, env = "PARGCN_REFUSE_LAZ")]
+    pub refuse_laz: bool,
     /// How long a write of an answer may wait for the client to read, seconds: a client that
     /// reads nothing for this long is dropped, and its answer's memory freed.
     #[arg(long, env = "PARGCN_WRITE_TIMEOUT", default_value_t = 30.0)]
@@ -304,6 +309,7 @@ pub fn state(args: &ServeArgs) -> Result<Arc<AppState>, String> {
                 per_client: args.max_connections_per_client.max(1),
             },
             max_work: args.max_work.filter(|w| *w > 0.0),
+            refuse_laz: args.refuse_laz,
             memory: Arc::new(crate::pipeline::memory::Budget::new(
                 args.max_memory.unwrap_or_else(default_max_memory),
             )),

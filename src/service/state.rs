@@ -368,6 +368,8 @@ pub struct Limits {
     pub max_points: usize,
     /// The longest a request's body may take to arrive (then 408).
     pub body_timeout: Duration,
+    /// `--refuse-laz`: LAZ point files are answered 415 instead of decompressed.
+    pub refuse_laz: bool,
     /// `--max-work`: the most work one request may need, seconds of one core.
     pub max_work: Option<f64>,
     /// What one connection and one client may hold.
