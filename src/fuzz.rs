@@ -193,63 +193,13 @@ pub fn reader_seeds() -> Vec<(&'static str, Vec<u8>)> {
     out.push(("pcd", binary));
     out.push(("pcd", ascii.into_bytes()));
     for compressed in [false, true] {
-        let mut builder = las::Builder::from((1, 2));
-        builder.point_format.is_compressed = compressed;
-        let header = builder.into_header().expect("a LAS 1.2 header");
-        let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header)
-            .expect("an in-memory LAS writer");
-        for p in &points {
-            let point = las::Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-                ..Default::default()
-            };
-            writer.write_point(point).expect("an in-memory write");
-        }
-        let bytes = writer
-            .into_inner()
-            .expect("a finished LAS file")
-            .into_inner();
-        out.push(("las", bytes));
+        out.push((
+            "las",
+            crate::formats::las::write(&points, (1, 2), compressed),
+        ));
     }
-    let mut e57 = std::io::Cursor::new(Vec::new());
-    {
-        use e57::{E57Writer, Record, RecordValue};
-        let mut writer = E57Writer::new(&mut e57, "fuzz-file").expect("an E57 writer");
-        let prototype = vec![
-            Record::CARTESIAN_X_F64,
-            Record::CARTESIAN_Y_F64,
-            Record::CARTESIAN_Z_F64,
-        ];
-        let mut scan = writer
-            .add_pointcloud("fuzz-scan", prototype)
-            .expect("a scan");
-        for p in &points {
-            let values = p.iter().map(|&c| RecordValue::Double(c)).collect();
-            scan.add_point(values).expect("a point");
-        }
-        scan.finalize().expect("a finished scan");
-        writer.finalize().expect("a finished E57 file");
-    }
-    out.push(("e57", e57.into_inner()));
-    let form = |parts: &[(&str, Option<&str>, &[u8])]| {
-        let mut body = Vec::new();
-        for (name, file, data) in parts {
-            body.extend_from_slice(format!("--{MULTIPART_BOUNDARY}\r\n").as_bytes());
-            let disposition = match file {
-                Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
-                None => format!("form-data; name=\"{name}\""),
-            };
-            body.extend_from_slice(
-                format!("Content-Disposition: {disposition}\r\n\r\n").as_bytes(),
-            );
-            body.extend_from_slice(data);
-            body.extend_from_slice(b"\r\n");
-        }
-        body.extend_from_slice(format!("--{MULTIPART_BOUNDARY}--\r\n").as_bytes());
-        body
-    };
+    out.push(("e57", crate::formats::e57::write(&points, &|xml| xml)));
+    let form = |parts: &[(&str, Option<&str>, &[u8])]| multipart_body(MULTIPART_BOUNDARY, parts);
     let xyz = lines(" ").into_bytes();
     out.push(("multipart", form(&[("cloud", Some("scan.xyz"), &xyz)])));
     out.push((
@@ -260,6 +210,25 @@ pub fn reader_seeds() -> Vec<(&'static str, Vec<u8>)> {
         ]),
     ));
     out
+}
+
+/// A multipart/form-data body with `boundary` of (name, file name, data) parts: the seeds of
+/// [`multipart_target`], and the soak's forms.
+pub fn multipart_body(boundary: &str, parts: &[(&str, Option<&str>, &[u8])]) -> Vec<u8> {
+    let mut body = Vec::new();
+    for (name, file, data) in parts {
+        let disposition = match file {
+            Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
+            None => format!("form-data; name=\"{name}\""),
+        };
+        body.extend_from_slice(
+            format!("--{boundary}\r\nContent-Disposition: {disposition}\r\n\r\n").as_bytes(),
+        );
+        body.extend_from_slice(data);
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    body
 }
 
 /// Makes inputs from seeds: byte-level edits for the decoders, and for JSON seeds also edits

@@ -272,24 +272,7 @@ fn las_and_laz_apply_scale_and_offset() {
 
 #[test]
 fn e57_reads_the_first_scan() {
-    use e57::{E57Writer, Record, RecordValue};
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    {
-        let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
-        let prototype = vec![
-            Record::CARTESIAN_X_F64,
-            Record::CARTESIAN_Y_F64,
-            Record::CARTESIAN_Z_F64,
-        ];
-        let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
-        for p in POINTS {
-            scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
-                .unwrap();
-        }
-        scan.finalize().unwrap();
-        writer.finalize().unwrap();
-    }
-    let bytes = bytes.into_inner();
+    let bytes = pargcn::formats::e57::write(&POINTS, &|xml| xml);
     assert_eq!(read(&bytes, PointFormat::E57).unwrap(), POINTS);
     assert!(read(&bytes[..bytes.len() / 2], PointFormat::E57).is_err());
 }

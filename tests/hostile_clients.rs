@@ -32,28 +32,11 @@ fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
     }
 }
 
-/// A 100k-point height field as an XYZ scan (its boundary is detected): seconds of pargcn.
-fn large_scan() -> Vec<u8> {
-    let n = 317;
-    let mut out = String::new();
-    for i in 0..n {
-        for j in 0..n {
-            // A small, fixed jitter keeps the grid from being degenerate.
-            let (x, y) = (
-                (i as f64 + 0.3 * ((i * 7 + j * 13) % 11) as f64 / 11.0) / n as f64,
-                (j as f64 + 0.3 * ((i * 5 + j * 3) % 7) as f64 / 7.0) / n as f64,
-            );
-            let z = 0.2 * (3.0 * x).sin() * (2.0 * y).cos();
-            out.push_str(&format!("{x:.6} {y:.6} {z:.6}\n"));
-        }
-    }
-    out.into_bytes()
-}
-
 #[test]
 fn a_light_request_answers_while_heavy_fits_hold_every_worker_and_the_queue() {
     let server = Server::start(&["--workers", "2", "--queue", "8"]);
-    let scan = large_scan();
+    // A 100k-point height field as an XYZ scan (its boundary is detected).
+    let scan = pargcn::bench::soak::grid_scan(317);
     // pargcn and 40 corrections of a bicubic B-spline on 100k points: tens of seconds each,
     // so that no heavy fit can finish while the test waits for all six to be in flight.
     let options =

@@ -18,56 +18,21 @@ const POINTS: [[f64; 3]; 4] = [
 ];
 
 /// A LAS 1.2 header alone (227 bytes) whose point record length is 65,535 bytes and whose
-/// count is `count`, with no point data: issue 37's finding 1.
+/// count is `count`, with no point data: issue 37's finding 1 (the soak sends it too).
 fn las_header_only(count: u32) -> Vec<u8> {
-    let header = las::Builder::from((1, 2)).into_header().unwrap();
-    let raw = header.into_raw().unwrap();
-    let mut bytes = Vec::new();
-    raw.write_to(&mut bytes).unwrap();
+    let bytes = pargcn::bench::soak::las_header_only(count).unwrap();
     assert_eq!(bytes.len(), 227);
-    bytes[105..107].copy_from_slice(&u16::MAX.to_le_bytes());
-    bytes[107..111].copy_from_slice(&count.to_le_bytes());
     bytes
 }
 
-/// A LAS (or LAZ) file of `points`.
+/// A LAS 1.2 (or LAZ) file of `points`.
 fn las_file(points: &[[f64; 3]], compressed: bool) -> Vec<u8> {
-    let mut builder = las::Builder::from((1, 2));
-    builder.point_format.is_compressed = compressed;
-    let header = builder.into_header().unwrap();
-    let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header).unwrap();
-    for p in points {
-        writer
-            .write_point(las::Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-                ..Default::default()
-            })
-            .unwrap();
-    }
-    writer.into_inner().unwrap().into_inner()
+    pargcn::formats::las::write(points, (1, 2), compressed)
 }
 
-/// An E57 file of `POINTS` as doubles, its XML passed through `edit` (a broken writer's).
+/// An E57 file of `POINTS`, its XML passed through `edit` (a broken writer's).
 fn e57_file(edit: &dyn Fn(String) -> String) -> Vec<u8> {
-    use e57::{E57Writer, Record, RecordValue};
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    let mut writer = E57Writer::new(&mut bytes, "file-guid").unwrap();
-    let prototype = vec![
-        Record::CARTESIAN_X_F64,
-        Record::CARTESIAN_Y_F64,
-        Record::CARTESIAN_Z_F64,
-    ];
-    let mut scan = writer.add_pointcloud("scan-guid", prototype).unwrap();
-    for p in POINTS {
-        scan.add_point(p.iter().map(|&c| RecordValue::Double(c)).collect())
-            .unwrap();
-    }
-    scan.finalize().unwrap();
-    writer.finalize_customized_xml(|xml| Ok(edit(xml))).unwrap();
-    drop(writer);
-    bytes.into_inner()
+    pargcn::formats::e57::write(&POINTS, edit)
 }
 
 fn with_las_count(mut bytes: Vec<u8>, count: u32) -> Vec<u8> {
@@ -182,19 +147,7 @@ fn a_laz_chunk_table_that_cannot_hold_the_points_is_refused() {
 fn an_evlr_that_runs_past_the_file_is_refused_before_the_crate_reads_it() {
     // LAS 1.4: the first EVLR's u64 length sizes the crate's buffer. Here 64 GiB, in a file
     // of a few hundred bytes.
-    let header = las::Builder::from((1, 4)).into_header().unwrap();
-    let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header).unwrap();
-    for p in POINTS {
-        writer
-            .write_point(las::Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-                ..Default::default()
-            })
-            .unwrap();
-    }
-    let mut bytes = writer.into_inner().unwrap().into_inner();
+    let mut bytes = pargcn::formats::las::write(&POINTS, (1, 4), false);
     assert_eq!(read_points(&bytes, PointFormat::Las).unwrap().len(), 4);
     let at = bytes.len() as u64;
     bytes[235..243].copy_from_slice(&at.to_le_bytes());

@@ -156,8 +156,9 @@ fn kinds(cases: &Path) -> Result<Vec<Kind>, String> {
 /// The soak server's `--max-memory`.
 pub const MAX_MEMORY: &str = "2G";
 
-/// A jittered grid of `side`² points on a smooth height field, as an XYZ scan.
-fn grid_scan(side: usize) -> Vec<u8> {
+/// A jittered grid of `side`² points on a smooth height field, as an XYZ scan (its boundary
+/// is detected): what the soak's heavy clients and the light-lane test send.
+pub fn grid_scan(side: usize) -> Vec<u8> {
     let mut out = String::new();
     for i in 0..side {
         for j in 0..side {
@@ -173,24 +174,13 @@ fn grid_scan(side: usize) -> Vec<u8> {
 /// A multipart/form-data body of (name, file name, data) parts, and its content type.
 fn form(parts: &[(&str, Option<&str>, &[u8])]) -> (String, Vec<u8>) {
     let boundary = "pargcn-soak-boundary";
-    let mut body = Vec::new();
-    for (name, file, data) in parts {
-        let disposition = match file {
-            Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
-            None => format!("form-data; name=\"{name}\""),
-        };
-        body.extend_from_slice(
-            format!("--{boundary}\r\nContent-Disposition: {disposition}\r\n\r\n").as_bytes(),
-        );
-        body.extend_from_slice(data);
-        body.extend_from_slice(b"\r\n");
-    }
-    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    let body = crate::fuzz::multipart_body(boundary, parts);
     (format!("multipart/form-data; boundary={boundary}"), body)
 }
 
-/// The 227-byte LAS 1.2 header of issue 37: 65,536 records of 65,535 bytes promised, none there.
-fn las_header_only() -> Result<Vec<u8>, String> {
+/// The 227-byte LAS 1.2 header of issue 37: `count` records of 65,535 bytes promised, none
+/// there.
+pub fn las_header_only(count: u32) -> Result<Vec<u8>, String> {
     let header = las::Builder::from((1, 2))
         .into_header()
         .map_err(|e| e.to_string())?;
@@ -200,7 +190,7 @@ fn las_header_only() -> Result<Vec<u8>, String> {
         .and_then(|raw| raw.write_to(&mut bytes))
         .map_err(|e| e.to_string())?;
     bytes[105..107].copy_from_slice(&u16::MAX.to_le_bytes());
-    bytes[107..111].copy_from_slice(&65_536u32.to_le_bytes());
+    bytes[107..111].copy_from_slice(&count.to_le_bytes());
     Ok(bytes)
 }
 
@@ -348,7 +338,7 @@ pub fn run(seconds: f64, cases: &Path) -> Result<SoakReport, String> {
         ("cloud", Some("scan.xyz"), &scan),
         ("options", None, heavy_options),
     ]);
-    let las = las_header_only()?;
+    let las = las_header_only(65_536)?;
     let (las_type, las_body) = form(&[("cloud", Some("scan.las"), &las)]);
     let xyz = b"0 0 0\n1 0 0\n0 1 0\n1 1 0.1\n0.5 0.5 0.2\n";
     let (twice_type, twice_body) =

@@ -212,3 +212,30 @@ fn records_held(bytes: &[u8], pc: &e57::PointCloud) -> Option<(u64, u64)> {
     };
     Some((stream_bytes.checked_mul(8)? / width, slack))
 }
+
+/// An E57 file of one scan of `points` as Cartesian doubles, its XML passed through `edit` (the
+/// identity for a file as written; tests give a broken writer's XML), the way tests and fuzz
+/// seeds hand a cloud to [`read`].
+pub fn write(points: &[[f64; 3]], edit: &dyn Fn(String) -> String) -> Vec<u8> {
+    use e57::{E57Writer, Record, RecordValue};
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let mut writer = E57Writer::new(&mut bytes, "pargcn-file").expect("an E57 writer");
+    let prototype = vec![
+        Record::CARTESIAN_X_F64,
+        Record::CARTESIAN_Y_F64,
+        Record::CARTESIAN_Z_F64,
+    ];
+    let mut scan = writer
+        .add_pointcloud("pargcn-scan", prototype)
+        .expect("a scan");
+    for p in points {
+        let values = p.iter().map(|&c| RecordValue::Double(c)).collect();
+        scan.add_point(values).expect("a point");
+    }
+    scan.finalize().expect("a finished scan");
+    writer
+        .finalize_customized_xml(|xml| Ok(edit(xml)))
+        .expect("a finished E57 file");
+    drop(writer);
+    bytes.into_inner()
+}

@@ -297,3 +297,27 @@ fn laz_vlr(bytes: &[u8], raw: &las::raw::Header) -> Option<laz::LazVlr> {
     }
     None
 }
+
+/// A LAS file of `points` (LAZ when `compressed`), of LAS `version`, point format 0 at the
+/// crate's default scale of 0.001, the way tests and fuzz seeds hand a cloud to [`read`], as
+/// `ply::write_binary` does for PLY.
+pub fn write(points: &[[f64; 3]], version: (u8, u8), compressed: bool) -> Vec<u8> {
+    let mut builder = las::Builder::from(version);
+    builder.point_format.is_compressed = compressed;
+    let header = builder.into_header().expect("a default LAS header");
+    let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header)
+        .expect("an in-memory LAS writer");
+    for p in points {
+        let point = las::Point {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            ..Default::default()
+        };
+        writer.write_point(point).expect("an in-memory write");
+    }
+    writer
+        .into_inner()
+        .expect("a finished LAS file")
+        .into_inner()
+}
