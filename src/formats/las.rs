@@ -33,7 +33,7 @@ pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError>
     // do not foresee can still make it panic. That is a malformed file, not a failure of the
     // server: caught and answered as one (under cargo-fuzz a panic still aborts, so fuzzing
     // keeps finding them).
-    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    let compressed = is_compressed(bytes);
     std::panic::catch_unwind(|| read_checked(bytes, declared, compressed)).unwrap_or_else(|_| {
         Err(ReadError::whole(
             FORMAT,
@@ -136,7 +136,7 @@ fn check_header(bytes: &[u8], raw: &las::raw::Header, max_points: usize) -> Resu
             ));
         }
     }
-    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    let compressed = is_compressed(bytes);
     if compressed {
         check_laz(bytes, raw, start, declared)?;
         return Ok(declared);
