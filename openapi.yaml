@@ -528,9 +528,32 @@ components:
             type: integer
           minItems: 2
           maxItems: 2
+    Face:
+      type: object
+      required: [surface, mse, max_error, closest_mse, closest_max_error]
+      description: One fitted face - its surface and its own error figures (unit-cube frame,
+        as the top-level ones).
+      properties:
+        surface:
+          $ref: '#/components/schemas/Surface'
+        points:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: The indices of the points the face covers, increasing; absent when it
+            covers them all.
+        mse:
+          type: [number, 'null']
+        max_error:
+          type: [number, 'null']
+        closest_mse:
+          type: [number, 'null']
+        closest_max_error:
+          type: [number, 'null']
     ParameterizeResponse:
       type: object
-      required: [params, surface, mse, max_error, closest_mse, closest_max_error, method, model, radius, postprocess, fit, diagnostics, timings_ms]
+      required: [params, surface, mse, max_error, closest_mse, closest_max_error, method, model, radius, postprocess, fit, diagnostics, timings_ms, faces]
       properties:
         params:
           type: array
@@ -590,6 +613,12 @@ components:
             $ref: '#/components/schemas/Point3'
           description: With `report.points` - the cloud as the server read it (from a point
             file, say), caller's coordinates, input order.
+        faces:
+          type: array
+          items:
+            $ref: '#/components/schemas/Face'
+          description: The answer's faces - one for a one-patch answer, equal to `surface` and
+            the top-level errors; none without a fit.
         outliers:
           type: object
           required: [share, indices]

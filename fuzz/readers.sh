@@ -15,6 +15,9 @@ out=target/fuzz-readers
 mkdir -p "$out"
 export RUSTC_BOOTSTRAP=1
 cargo fuzz build -s none -a || exit 1
+# The las target decompresses LAZ in this binary's laz-child, as the server does.
+(cd .. && cargo build --release --bin pargcn) || exit 1
+export PARGCN_LAZ_CHILD="$PWD/../target/release/pargcn"
 for t in $targets; do
   mkdir -p "corpus/$t" "artifacts/$t"
   log="$out/$t.log"

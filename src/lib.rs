@@ -56,6 +56,7 @@ pub mod model;
 pub mod pipeline;
 #[cfg(feature = "server")]
 pub mod service;
+pub mod shape;
 pub mod synth;
 #[cfg(feature = "train")]
 pub mod train;

@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand};
 use pargcn::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use pargcn::model::checkpoint::{ModelInfo, load, save};
 use pargcn::model::{Models, PargcnConfig};
-use pargcn::pipeline::{MethodName, parameterize_with};
+use pargcn::pipeline::MethodName;
 use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,8 +31,19 @@ struct Cli {
     command: Command,
 }
 
+/// How long one LAZ file may take to decompress (a valid 10-million-point file takes a few
+/// seconds).
+const LAZ_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
+
 #[derive(Subcommand)]
 enum Command {
+    /// Decompress the LAS/LAZ file on stdin for a parent pargcn (`formats::laz_child`): its
+    /// points on stdout as f64 triples, or its error as JSON on stderr.
+    #[command(hide = true)]
+    LazChild {
+        /// The most points to read.
+        max_points: usize,
+    },
     /// Parameterize one cloud: read a request (DESIGN §5, JSON) or a point file (PLY, XYZ,
     /// PTS, TXT, CSV, OBJ, PCD, LAS, LAZ, E57) from FILE or `-` (stdin, JSON), print the
     /// response as JSON on stdout, and with --output write the surface as a file too.
@@ -144,7 +155,16 @@ fn main() -> ExitCode {
     // wake-up latency to the small dense fits and did not speed up the sparse LU (`pargcn
     // bench --kernels`, 20k unknowns: one thread 1.2–1.6× faster than two).
     faer::set_global_parallelism(faer::Par::Seq);
+    if let Command::LazChild { max_points } = cli.command {
+        return pargcn::formats::laz_child::child_main(max_points);
+    }
+    // A corrupt LAZ stream can overflow the decompressor's stack, which aborts the process
+    // that runs it: this one reads point files from others, so it decompresses in a child.
+    if let Some(isolation) = pargcn::formats::laz_child::own_child(LAZ_TIMEOUT) {
+        pargcn::formats::laz_child::isolate(isolation);
+    }
     let result = match cli.command {
+        Command::LazChild { .. } => unreachable!("answered above"),
         Command::Parameterize {
             file,
             options,
@@ -253,8 +273,9 @@ fn run_parameterize(
     for (path, e) in broken {
         eprintln!("warning: skipping {}: {e}", path.display());
     }
-    let response = parameterize_with(&request, &models)
-        .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
+    let pargcn::pipeline::Answer { shape, response } =
+        pargcn::pipeline::answer(&request, &models, Default::default())
+            .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
     let out = if pretty {
         serde_json::to_string_pretty(&response)
     } else {
@@ -262,8 +283,14 @@ fn run_parameterize(
     };
     emit(&out.map_err(|e| e.to_string())?);
     if let (Some(path), Some(answer)) = (output, answer) {
-        let file = write_answer(answer, &response, &request.points, resolution)
-            .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
+        let file = write_answer(
+            answer,
+            &shape,
+            &response.params,
+            &request.points,
+            resolution,
+        )
+        .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
         std::fs::write(&path, file).map_err(|e| format!("writing {}: {e}", path.display()))?;
     }
     Ok(())

@@ -408,3 +408,62 @@ fn with_refuse_laz_a_laz_file_is_415_and_las_still_read() {
         &POINTS, false
     )));
 }
+
+/// A 1,610-byte LAZ file the las fuzz target found under AddressSanitizer: its GPS-time stream
+/// keeps "switching sequence", and laz's decoder recurses once per switch until the stack
+/// overflows, which aborted the whole server (SIGABRT; Rust cannot catch a stack overflow). The
+/// server decompresses LAZ in a child (`formats::laz_child`): the file is a 422 and the server
+/// answers the next request, a valid LAZ file read as before.
+#[test]
+fn a_laz_stream_that_overflows_the_decoders_stack_is_a_422_and_the_server_stays_up() {
+    let file = include_bytes!("fixtures/laz-gps-time-recursion.las");
+    let server = Server::start(&[]);
+    let reply = post_file(&server, "scan.laz", file);
+    assert_eq!(reply.status, 422, "{}", reply.text());
+    assert!(reply.text().contains("point-file"), "{}", reply.text());
+    assert!(reply.text().contains("crashed"), "{}", reply.text());
+    let health = request(&server.addr, "GET", "/healthz", &[], b"");
+    assert_eq!(health.status, 200);
+    // A valid LAZ scan still decompresses, through the same child: 4 points are too few for
+    // the pipeline, and that is its answer, not the reader's.
+    let reply = post_file(&server, "scan.laz", &las_file(&POINTS, true));
+    assert_eq!(reply.status, 422, "{}", reply.text());
+    assert!(!reply.text().contains("point-file"), "{}", reply.text());
+}
+
+/// The child's answers, each kind: points as read in-process, the reader's own error with its
+/// location, a crash, and a child past its time killed.
+#[test]
+fn the_laz_child_answers_points_errors_crashes_and_timeouts() {
+    use pargcn::formats::laz_child::Isolation;
+    let child = Isolation {
+        command: vec![env!("CARGO_BIN_EXE_pargcn").into(), "laz-child".into()],
+        timeout: Duration::from_secs(60),
+    };
+    let valid = las_file(&POINTS, true);
+    assert_eq!(child.decompress(&valid, 100).unwrap(), POINTS.to_vec());
+    // An error of the reader comes back as it was made, location and all.
+    let truncated = &valid[..valid.len() - 8];
+    let inside = read_points_at_most(truncated, PointFormat::Las, 100);
+    let outside = child.decompress(truncated, 100);
+    assert_eq!(outside, inside.map(|p| p.to_vec()));
+    assert!(outside.is_err());
+    let crash = child
+        .decompress(
+            include_bytes!("fixtures/laz-gps-time-recursion.las"),
+            1 << 20,
+        )
+        .unwrap_err();
+    assert!(crash.message.contains("crashed"), "{crash}");
+    let hang = Isolation {
+        command: vec![
+            "sh".into(),
+            "-c".into(),
+            "exec sleep 30".into(),
+            "sh".into(),
+        ],
+        timeout: Duration::from_millis(200),
+    };
+    let e = hang.decompress(&valid, 100).unwrap_err();
+    assert!(e.message.contains("longer than 0.2 s"), "{e}");
+}

@@ -356,3 +356,77 @@ fn a_radius_that_links_everything_is_refused_not_an_out_of_memory() {
     assert_eq!((e.kind(), e.field().as_str()), ("invalid-option", "radius"));
     assert!(e.to_string().contains("smaller radius"), "{e}");
 }
+
+/// The shape seam: a one-patch answer is one untrimmed face over every point whose surface,
+/// parameters and error figures are the response's top-level ones, on the wire (`faces[0]`)
+/// as in the shape the writers take; `fit: null` is a shape without faces. A second face
+/// doubles what the writers write.
+#[test]
+fn a_one_patch_answer_is_one_face_equal_to_the_top_level_surface() {
+    use pargcn::formats::{AnswerFormat, write_answer};
+    use pargcn::pipeline::{Bounds, answer};
+    let fits = [
+        Some(FitRequest::Bezier {
+            degree: [2, 2],
+            outliers: None,
+        }),
+        Some(FitRequest::Bezier {
+            degree: [3, 3],
+            outliers: Some(0.05),
+        }),
+        None,
+    ];
+    for fit in fits {
+        let mut request = synthetic_request(3);
+        request.fit = fit;
+        let a = answer(&request, &Default::default(), Bounds::default()).unwrap();
+        let r = &a.response;
+        if fit.is_none() {
+            assert!(a.shape.faces.is_empty() && r.faces.is_empty());
+            continue;
+        }
+        assert_eq!(a.shape.faces.len(), 1);
+        assert_eq!(r.faces.len(), 1);
+        let (face, wire) = (&a.shape.faces[0], &r.faces[0]);
+        let top = r.surface.as_ref().unwrap();
+        assert_eq!(&wire.surface, top);
+        assert_eq!(face.surface, top.to_surface());
+        assert!(face.trims.is_empty());
+        assert_eq!(wire.points, None, "a face over every point lists none");
+        assert_eq!(face.points, (0..r.params.len()).collect::<Vec<_>>());
+        assert_eq!(face.params, r.params);
+        assert_eq!(
+            [
+                wire.mse,
+                wire.max_error,
+                wire.closest_mse,
+                wire.closest_max_error
+            ],
+            [r.mse, r.max_error, r.closest_mse, r.closest_max_error]
+        );
+        assert!(wire.mse.is_some() && wire.closest_mse.is_some());
+
+        let mut two = a.shape.clone();
+        let mut second = two.faces[0].clone();
+        second.surface = second.surface.map_control(|p| [p[0] + 5.0, p[1], p[2]]);
+        two.faces.push(second);
+        let write = |shape, format| {
+            write_answer(format, shape, &r.params, &request.points, Some(4)).unwrap()
+        };
+        let step = String::from_utf8(write(&two, AnswerFormat::Step)).unwrap();
+        assert_eq!(step.matches("=ADVANCED_FACE(").count(), 2);
+        assert_eq!(step.matches("=OPEN_SHELL(").count(), 1);
+        let iges = String::from_utf8(write(&two, AnswerFormat::Iges)).unwrap();
+        let directory = iges.lines().filter(|l| l.as_bytes().get(72) == Some(&b'D'));
+        assert_eq!(directory.count(), 4, "two entries of two lines");
+        let obj = String::from_utf8(write(&two, AnswerFormat::Obj)).unwrap();
+        let one = String::from_utf8(write(&a.shape, AnswerFormat::Obj)).unwrap();
+        let count = |s: &str, p: &str| s.lines().filter(|l| l.starts_with(p)).count();
+        assert_eq!(count(&obj, "v "), 2 * count(&one, "v "));
+        assert_eq!(count(&obj, "f "), 2 * count(&one, "f "));
+        let last = obj.lines().last().unwrap();
+        assert!(last.contains(&format!("{}/", count(&obj, "v "))), "{last}");
+        let stl = write(&two, AnswerFormat::Stl);
+        assert_eq!(stl.len(), 84 + 50 * 2 * 2 * 16);
+    }
+}

@@ -276,8 +276,11 @@ function showNumbers(a) {
   const detected = a.boundary?.detected ? ' (detected)' : '';
   $('cloud-info').textContent =
     `${num(a.radius)} · ${d.interior + d.boundary} · ${d.boundary}${detected} · ${d.holes}`;
-  $('surface-info').textContent = a.surface
-    ? `${a.surface.kind}, degree ${a.surface.degree.join('×')}, ${a.surface.size.join('×')} poles`
+  // The shape's faces (one for a one-patch answer).
+  const faces = a.faces ?? [];
+  $('surface-info').textContent = faces.length
+    ? faces.map(({ surface: s }) =>
+      `${s.kind}, degree ${s.degree.join('×')}, ${s.size.join('×')} poles`).join('; ')
     : 'none';
   const body = $('timings').tBodies[0];
   body.replaceChildren();
@@ -438,7 +441,7 @@ async function startView() {
       o.geometry.dispose();
     }
     objects = [];
-    const surface = a.surface;
+    const faces = a.faces ?? [];
     if (points) {
       const g = new THREE.BufferGeometry();
       g.setAttribute('position', new THREE.Float32BufferAttribute(points.flat(), 3));
@@ -450,7 +453,7 @@ async function startView() {
       cloud.name = 'points';
       objects.push(cloud);
     }
-    if (surface && a.surface_grid) {
+    if (faces.length && a.surface_grid) {
       const res = a.surface_grid.resolution + 1;
       const g = new THREE.BufferGeometry();
       g.setAttribute('position', new THREE.Float32BufferAttribute(a.surface_grid.points.flat(), 3));
@@ -468,14 +471,17 @@ async function startView() {
         shininess: 40, polygonOffset: true, polygonOffsetFactor: 1 }));
       mesh.name = 'surface';
       objects.push(mesh);
-      const [nu, nv] = surface.size;
-      const cp = surface.control_points;
+      // The control net of every face.
       const net = [];
-      for (let b = 0; b < nv; b++) {
-        for (let a2 = 0; a2 < nu; a2++) {
-          const c = cp[a2 + b * nu];
-          if (a2 + 1 < nu) net.push(...c, ...cp[a2 + 1 + b * nu]);
-          if (b + 1 < nv) net.push(...c, ...cp[a2 + (b + 1) * nu]);
+      for (const { surface } of faces) {
+        const [nu, nv] = surface.size;
+        const cp = surface.control_points;
+        for (let b = 0; b < nv; b++) {
+          for (let a2 = 0; a2 < nu; a2++) {
+            const c = cp[a2 + b * nu];
+            if (a2 + 1 < nu) net.push(...c, ...cp[a2 + 1 + b * nu]);
+            if (b + 1 < nv) net.push(...c, ...cp[a2 + (b + 1) * nu]);
+          }
         }
       }
       const ng = new THREE.BufferGeometry();

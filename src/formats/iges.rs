@@ -1,5 +1,5 @@
-//! IGES 5.3 of a fitted surface: one Rational B-Spline Surface entity (type 128, form 0, all
-//! weights 1, flagged polynomial), with the fit's exact degrees, knots and poles in the
+//! IGES 5.3 of a fitted shape: per face one Rational B-Spline Surface entity (type 128, form 0,
+//! all weights 1, flagged polynomial), with the fit's exact degrees, knots and poles in the
 //! caller's coordinates, declared as millimetres.
 //!
 //! An untrimmed 128 is what FreeCAD, Open CASCADE and Rhino import as a face over the
@@ -7,15 +7,14 @@
 //! written, since the patch's boundary is its parameter domain's.
 
 use crate::fit::Surface;
+use crate::shape::Shape;
 
-/// The IGES file of `surface` (caller's coordinates), named `name` in its global section.
-pub fn write(surface: &Surface, name: &str) -> String {
-    let nu = surface.u.len();
-    let nv = surface.v.len();
+/// The IGES file of `shape` (caller's coordinates), named `name` in its global section.
+pub fn write(shape: &Shape, name: &str) -> String {
     let real = super::step::real;
-    let max_coordinate = surface
-        .control
-        .iter()
+    let max_coordinate = shape
+        .surfaces()
+        .flat_map(|s| s.control.iter())
         .flat_map(|p| p.iter().map(|c| c.abs()))
         .fold(0.0, f64::max);
 
@@ -48,6 +47,71 @@ pub fn write(surface: &Surface, name: &str) -> String {
         hollerith(&stamp),
     ];
 
+    let start = vec![format!(
+        "Tensor-product B-spline surface fitted by {}.",
+        super::GENERATOR
+    )];
+    let global_lines = pack(&global, 72);
+    // Per face its directory entry (two lines, numbered 2k + 1) and its parameter lines, each
+    // pointing back to the entry.
+    let mut directory = Vec::new();
+    let mut parameter_lines: Vec<(String, String)> = Vec::new();
+    for surface in shape.surfaces() {
+        let lines = pack(&parameters(surface), 64);
+        let entry = (directory.len() + 1).to_string();
+        directory.push(field_line(&[
+            "128",
+            &(parameter_lines.len() + 1).to_string(),
+            "0",
+            "0",
+            "0",
+            "0",
+            "0",
+            "0",
+            "00000000",
+        ]));
+        directory.push(field_line(&[
+            "128",
+            "0",
+            "0",
+            &lines.len().to_string(),
+            "0",
+            "",
+            "",
+            "PARGCN",
+            "0",
+        ]));
+        parameter_lines.extend(lines.into_iter().map(|l| (l, entry.clone())));
+    }
+
+    let mut out = String::new();
+    let mut section = |lines: &[String], letter: char| {
+        for (k, line) in lines.iter().enumerate() {
+            out.push_str(&format!("{line:<72}{letter}{:>7}\n", k + 1));
+        }
+    };
+    section(&start, 'S');
+    section(&global_lines, 'G');
+    section(&directory, 'D');
+    for (k, (line, entry)) in parameter_lines.iter().enumerate() {
+        out.push_str(&format!("{line:<64}{entry:>8}P{:>7}\n", k + 1));
+    }
+    let terminate = format!(
+        "S{:>7}G{:>7}D{:>7}P{:>7}",
+        start.len(),
+        global_lines.len(),
+        directory.len(),
+        parameter_lines.len()
+    );
+    out.push_str(&format!("{terminate:<72}T{:>7}\n", 1));
+    out
+}
+
+/// The parameter data of `surface`'s entity 128.
+fn parameters(surface: &Surface) -> Vec<String> {
+    let nu = surface.u.len();
+    let nv = surface.v.len();
+    let real = super::step::real;
     let mut parameters: Vec<String> = vec![
         "128".into(),
         (nu - 1).to_string(),
@@ -69,50 +133,7 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let (u0, u1) = (surface.u.knots[0], *surface.u.knots.last().unwrap());
     let (v0, v1) = (surface.v.knots[0], *surface.v.knots.last().unwrap());
     parameters.extend([real(u0), real(u1), real(v0), real(v1)]);
-
-    let start = vec![format!(
-        "Tensor-product B-spline surface fitted by {}.",
-        super::GENERATOR
-    )];
-    let global_lines = pack(&global, 72);
-    let parameter_lines = pack(&parameters, 64);
-    let directory = [
-        field_line(&["128", "1", "0", "0", "0", "0", "0", "0", "00000000"]),
-        field_line(&[
-            "128",
-            "0",
-            "0",
-            &parameter_lines.len().to_string(),
-            "0",
-            "",
-            "",
-            "PARGCN",
-            "0",
-        ]),
-    ];
-
-    let mut out = String::new();
-    let mut section = |lines: &[String], letter: char, pointer: Option<&str>| {
-        for (k, line) in lines.iter().enumerate() {
-            match pointer {
-                Some(p) => out.push_str(&format!("{line:<64}{p:>8}{letter}{:>7}\n", k + 1)),
-                None => out.push_str(&format!("{line:<72}{letter}{:>7}\n", k + 1)),
-            }
-        }
-    };
-    section(&start, 'S', None);
-    section(&global_lines, 'G', None);
-    section(&directory, 'D', None);
-    section(&parameter_lines, 'P', Some("1"));
-    let terminate = format!(
-        "S{:>7}G{:>7}D{:>7}P{:>7}",
-        start.len(),
-        global_lines.len(),
-        directory.len(),
-        parameter_lines.len()
-    );
-    out.push_str(&format!("{terminate:<72}T{:>7}\n", 1));
-    out
+    parameters
 }
 
 /// `s` as an IGES Hollerith string (`5Hhello`), printable ASCII only.

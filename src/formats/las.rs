@@ -25,7 +25,22 @@ pub fn is_compressed(bytes: &[u8]) -> bool {
     bytes.starts_with(b"LASF") && bytes.get(104).is_some_and(|f| f & 0xC0 != 0)
 }
 
+/// The points of a LAS or LAZ file; LAZ is decompressed in a child process once
+/// [`super::laz_child::isolate`] was called, in this one otherwise.
 pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
+    let raw = las::raw::Header::read_from(bytes)
+        .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
+    check_header(bytes, &raw, max_points)?;
+    if is_compressed(bytes)
+        && let Some(points) = super::laz_child::decompress(bytes, max_points)
+    {
+        return points;
+    }
+    read_in_process(bytes, max_points)
+}
+
+/// [`read`] in this process, whatever [`super::laz_child::isolate`] said: what the child runs.
+pub(super) fn read_in_process(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
     let raw = las::raw::Header::read_from(bytes)
         .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
     let declared = check_header(bytes, &raw, max_points)?;

@@ -14,6 +14,7 @@
 pub mod e57;
 pub mod iges;
 pub mod las;
+pub mod laz_child;
 pub mod mesh;
 pub mod obj;
 pub mod pcd;
@@ -442,14 +443,15 @@ impl AnswerFormat {
 /// the mesh grid of OBJ and STL ([`mesh::DEFAULT_RESOLUTION`] when `None`).
 pub fn write_answer(
     format: AnswerFormat,
-    response: &crate::pipeline::Response,
+    shape: &crate::shape::Shape,
+    params: &[[f64; 2]],
     points: &[[f64; 3]],
     resolution: Option<usize>,
 ) -> crate::Result<Vec<u8>> {
     if format == AnswerFormat::Csv {
-        return Ok(text::write_params(points, &response.params).into_bytes());
+        return Ok(text::write_params(points, params).into_bytes());
     }
-    let Some(surface) = &response.surface else {
+    if shape.faces.is_empty() {
         return Err(crate::Error::InvalidOption {
             field: "fit",
             reason: format!(
@@ -457,7 +459,7 @@ pub fn write_answer(
                 format.article_name()
             ),
         });
-    };
+    }
     let resolution = resolution.unwrap_or(mesh::DEFAULT_RESOLUTION);
     if !(1..=mesh::MAX_RESOLUTION).contains(&resolution) {
         return Err(crate::Error::InvalidOption {
@@ -465,12 +467,11 @@ pub fn write_answer(
             reason: format!("must be in 1..={}, got {resolution}", mesh::MAX_RESOLUTION),
         });
     }
-    let surface = surface.to_surface();
     Ok(match format {
-        AnswerFormat::Step => step::write(&surface, "pargcn surface").into_bytes(),
-        AnswerFormat::Iges => iges::write(&surface, "pargcn surface").into_bytes(),
-        AnswerFormat::Obj => mesh::write_obj(&surface, resolution).into_bytes(),
-        AnswerFormat::Stl => mesh::write_stl(&surface, resolution),
+        AnswerFormat::Step => step::write(shape, "pargcn surface").into_bytes(),
+        AnswerFormat::Iges => iges::write(shape, "pargcn surface").into_bytes(),
+        AnswerFormat::Obj => mesh::write_obj(shape, resolution).into_bytes(),
+        AnswerFormat::Stl => mesh::write_stl(shape, resolution),
         AnswerFormat::Csv => unreachable!("answered above"),
     })
 }

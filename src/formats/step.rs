@@ -1,5 +1,5 @@
-//! STEP (ISO 10303-21, AP214 "automotive_design") of a fitted surface: one ADVANCED_FACE on
-//! the B_SPLINE_SURFACE_WITH_KNOTS, bounded by its four boundary curves, in an OPEN_SHELL of a
+//! STEP (ISO 10303-21, AP214 "automotive_design") of a fitted shape: per face one ADVANCED_FACE
+//! on its B_SPLINE_SURFACE_WITH_KNOTS, bounded by its four boundary curves, in an OPEN_SHELL of a
 //! SHELL_BASED_SURFACE_MODEL, with the product structure CAD systems need to import it.
 //!
 //! The surface carries the fit's exact degrees, knots (as distinct values and multiplicities)
@@ -9,17 +9,16 @@
 //! columns of poles, so edge and face agree exactly.
 
 use crate::fit::{KnotVector, Surface};
+use crate::shape::Shape;
 use std::fmt::Write;
 
-/// The STEP file of `surface` (caller's coordinates), named `name` in its header.
-pub fn write(surface: &Surface, name: &str) -> String {
+/// The STEP file of `shape` (caller's coordinates), named `name` in its header: each face an
+/// ADVANCED_FACE of the one OPEN_SHELL.
+pub fn write(shape: &Shape, name: &str) -> String {
     let mut w = Writer {
         out: String::new(),
         next: 1,
     };
-    let nu = surface.u.len();
-    let nv = surface.v.len();
-    let pole = |a: usize, b: usize| surface.control[a + b * nu];
 
     let context = w.entity("APPLICATION_CONTEXT('automotive_design')");
     w.entity(&format!(
@@ -38,7 +37,7 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let definition = w.entity(&format!(
         "PRODUCT_DEFINITION('design','',#{formation},#{definition_context})"
     ));
-    let shape = w.entity(&format!("PRODUCT_DEFINITION_SHAPE('','',#{definition})"));
+    let definition_shape = w.entity(&format!("PRODUCT_DEFINITION_SHAPE('','',#{definition})"));
     let length = w.entity("(LENGTH_UNIT()NAMED_UNIT(*)SI_UNIT(.MILLI.,.METRE.))");
     let angle = w.entity("(NAMED_UNIT(*)PLANE_ANGLE_UNIT()SI_UNIT($,.RADIAN.))");
     let solid = w.entity("(NAMED_UNIT(*)SI_UNIT($,.STERADIAN.)SOLID_ANGLE_UNIT())");
@@ -48,6 +47,50 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let geometric_context = w.entity(&format!(
         "(GEOMETRIC_REPRESENTATION_CONTEXT(3)GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT((#{uncertainty}))GLOBAL_UNIT_ASSIGNED_CONTEXT((#{length},#{angle},#{solid}))REPRESENTATION_CONTEXT('',''))"
     ));
+
+    let faces: Vec<usize> = shape.surfaces().map(|s| face(&mut w, s)).collect();
+    let shell = w.entity(&format!("OPEN_SHELL('',({}))", refs(faces)));
+    let model = w.entity(&format!("SHELL_BASED_SURFACE_MODEL('',(#{shell}))"));
+    let origin = w.entity("CARTESIAN_POINT('',(0.,0.,0.))");
+    let z = w.entity("DIRECTION('',(0.,0.,1.))");
+    let x = w.entity("DIRECTION('',(1.,0.,0.))");
+    let placement = w.entity(&format!("AXIS2_PLACEMENT_3D('',#{origin},#{z},#{x})"));
+    let representation = w.entity(&format!(
+        "MANIFOLD_SURFACE_SHAPE_REPRESENTATION('{}',(#{model},#{placement}),#{geometric_context})",
+        step_string(name)
+    ));
+    w.entity(&format!(
+        "SHAPE_DEFINITION_REPRESENTATION(#{definition_shape},#{representation})"
+    ));
+
+    let mut file = String::new();
+    file.push_str("ISO-10303-21;\nHEADER;\n");
+    let _ = writeln!(
+        file,
+        "FILE_DESCRIPTION(('tensor-product B-spline surface fitted by {}'),'2;1');",
+        super::GENERATOR
+    );
+    let _ = writeln!(
+        file,
+        "FILE_NAME('{}','{}',(''),(''),'{g}','{g}','');",
+        step_string(name),
+        super::timestamp(),
+        g = super::GENERATOR
+    );
+    file.push_str(
+        "FILE_SCHEMA(('AUTOMOTIVE_DESIGN { 1 0 10303 214 1 1 1 1 }'));\nENDSEC;\nDATA;\n",
+    );
+    file.push_str(&w.out);
+    file.push_str("ENDSEC;\nEND-ISO-10303-21;\n");
+    file
+}
+
+/// The ADVANCED_FACE of `surface` bounded by its four isoparametric edges, with its poles,
+/// surface, vertices and edge curves; returns the face's id.
+fn face(w: &mut Writer, surface: &Surface) -> usize {
+    let nu = surface.u.len();
+    let nv = surface.v.len();
+    let pole = |a: usize, b: usize| surface.control[a + b * nu];
 
     // Poles, once each; curves reuse the surface's.
     let mut ids = vec![0usize; nu * nv];
@@ -75,10 +118,10 @@ pub fn write(surface: &Surface, name: &str) -> String {
     let corner = |w: &mut Writer, a: usize, b: usize| {
         w.entity(&format!("VERTEX_POINT('',#{})", ids[a + b * nu]))
     };
-    let v00 = corner(&mut w, 0, 0);
-    let v10 = corner(&mut w, nu - 1, 0);
-    let v11 = corner(&mut w, nu - 1, nv - 1);
-    let v01 = corner(&mut w, 0, nv - 1);
+    let v00 = corner(w, 0, 0);
+    let v10 = corner(w, nu - 1, 0);
+    let v11 = corner(w, nu - 1, nv - 1);
+    let v01 = corner(w, 0, nv - 1);
     let curve = |w: &mut Writer, knots: &KnotVector, poles: Vec<usize>| {
         let (m, k) = multiplicities(knots);
         w.entity(&format!(
@@ -89,18 +132,18 @@ pub fn write(surface: &Surface, name: &str) -> String {
             reals(&k)
         ))
     };
-    let bottom = curve(&mut w, &surface.u, (0..nu).map(|a| ids[a]).collect());
+    let bottom = curve(w, &surface.u, (0..nu).map(|a| ids[a]).collect());
     let right = curve(
-        &mut w,
+        w,
         &surface.v,
         (0..nv).map(|b| ids[nu - 1 + b * nu]).collect(),
     );
     let top = curve(
-        &mut w,
+        w,
         &surface.u,
         (0..nu).map(|a| ids[a + (nv - 1) * nu]).collect(),
     );
-    let left = curve(&mut w, &surface.v, (0..nv).map(|b| ids[b * nu]).collect());
+    let left = curve(w, &surface.v, (0..nv).map(|b| ids[b * nu]).collect());
     // Each edge runs with its curve; the loop walks (0,0) → (1,0) → (1,1) → (0,1), so the top
     // and left edges are used against their curves' direction.
     let edges = [
@@ -119,41 +162,7 @@ pub fn write(surface: &Surface, name: &str) -> String {
     }
     let edge_loop = w.entity(&format!("EDGE_LOOP('',({}))", refs(oriented)));
     let bound = w.entity(&format!("FACE_OUTER_BOUND('',#{edge_loop},.T.)"));
-    let face = w.entity(&format!("ADVANCED_FACE('',(#{bound}),#{face_surface},.T.)"));
-    let shell = w.entity(&format!("OPEN_SHELL('',(#{face}))"));
-    let model = w.entity(&format!("SHELL_BASED_SURFACE_MODEL('',(#{shell}))"));
-    let origin = w.entity("CARTESIAN_POINT('',(0.,0.,0.))");
-    let z = w.entity("DIRECTION('',(0.,0.,1.))");
-    let x = w.entity("DIRECTION('',(1.,0.,0.))");
-    let placement = w.entity(&format!("AXIS2_PLACEMENT_3D('',#{origin},#{z},#{x})"));
-    let representation = w.entity(&format!(
-        "MANIFOLD_SURFACE_SHAPE_REPRESENTATION('{}',(#{model},#{placement}),#{geometric_context})",
-        step_string(name)
-    ));
-    w.entity(&format!(
-        "SHAPE_DEFINITION_REPRESENTATION(#{shape},#{representation})"
-    ));
-
-    let mut file = String::new();
-    file.push_str("ISO-10303-21;\nHEADER;\n");
-    let _ = writeln!(
-        file,
-        "FILE_DESCRIPTION(('tensor-product B-spline surface fitted by {}'),'2;1');",
-        super::GENERATOR
-    );
-    let _ = writeln!(
-        file,
-        "FILE_NAME('{}','{}',(''),(''),'{g}','{g}','');",
-        step_string(name),
-        super::timestamp(),
-        g = super::GENERATOR
-    );
-    file.push_str(
-        "FILE_SCHEMA(('AUTOMOTIVE_DESIGN { 1 0 10303 214 1 1 1 1 }'));\nENDSEC;\nDATA;\n",
-    );
-    file.push_str(&w.out);
-    file.push_str("ENDSEC;\nEND-ISO-10303-21;\n");
-    file
+    w.entity(&format!("ADVANCED_FACE('',(#{bound}),#{face_surface},.T.)"))
 }
 
 struct Writer {

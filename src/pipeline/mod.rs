@@ -19,6 +19,7 @@ pub use run::{
 use crate::cancel::Cancel;
 use crate::error::Result;
 use crate::model::Models;
+use crate::shape::{FaceErrors, Shape};
 use std::time::Instant;
 
 /// Validates `request`, runs the pipeline and builds the response (closed-form methods only;
@@ -52,6 +53,19 @@ pub fn parameterize_bounded(
     models: &Models,
     bounds: Bounds,
 ) -> Result<Response> {
+    answer(request, models, bounds).map(|a| a.response)
+}
+
+/// What the pipeline answers: the fitted [`Shape`] (what the CAD and mesh writers take) and
+/// the response built from it (what the JSON and protobuf encoders take).
+#[derive(Debug, Clone)]
+pub struct Answer {
+    pub shape: Shape,
+    pub response: Response,
+}
+
+/// [`parameterize_bounded`], with the shape beside the response.
+pub fn answer(request: &Request, models: &Models, bounds: Bounds) -> Result<Answer> {
     let start = Instant::now();
     let Prepared {
         cloud,
@@ -76,8 +90,22 @@ pub fn parameterize_bounded(
         Some(s) if asked.surface_grid => Some(response::SurfaceGrid::new(s, &cloud.frame)),
         _ => None,
     };
+    let shape = match &outcome.surface {
+        Some(s) => Shape::single(
+            s.map_control(|c| cloud.frame.to_caller(c)),
+            &outcome.params,
+            FaceErrors {
+                mse: outcome.mse,
+                max_error: outcome.max_error,
+                closest_mse: outcome.closest_mse,
+                closest_max_error: outcome.closest_max_error,
+            },
+        ),
+        None => Shape::default(),
+    };
     let mut response = Response::new(
         outcome,
+        &shape,
         &cloud.frame,
         options.method.name(),
         options.radius,
@@ -100,5 +128,5 @@ pub fn parameterize_bounded(
     response.boundary = Some(boundary);
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
     response.check_finite()?;
-    Ok(response)
+    Ok(Answer { shape, response })
 }

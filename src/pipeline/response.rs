@@ -4,6 +4,7 @@
 use super::run::{Diagnostics, Outcome, Timings};
 use crate::fit::{FitSpec, Surface, SurfaceKind};
 use crate::geometry::Frame;
+use crate::shape::{Face, Shape};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -51,6 +52,37 @@ pub struct Response {
     /// With `fit.outliers`: the points the fit ignored.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub outliers: Option<OutliersOut>,
+    /// The answer's faces ([`crate::shape::Shape`]): one for today's one-patch answer, equal
+    /// to `surface` and the top-level errors; none without a fit.
+    #[serde(default)]
+    pub faces: Vec<FaceOut>,
+}
+
+/// One face of the answer: its surface and its own error figures (unit-cube frame, as the
+/// top-level ones).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FaceOut {
+    pub surface: SurfaceOut,
+    /// The indices of the points the face covers, increasing; absent when it covers all.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub points: Option<Vec<usize>>,
+    pub mse: Option<f64>,
+    pub max_error: Option<f64>,
+    pub closest_mse: Option<f64>,
+    pub closest_max_error: Option<f64>,
+}
+
+impl FaceOut {
+    pub fn new(face: &Face, m: usize) -> FaceOut {
+        FaceOut {
+            surface: SurfaceOut::new(&face.surface),
+            points: (!face.covers_all(m)).then(|| face.points.clone()),
+            mse: face.errors.mse,
+            max_error: face.errors.max_error,
+            closest_mse: face.errors.closest_mse,
+            closest_max_error: face.errors.closest_max_error,
+        }
+    }
 }
 
 /// The fitted surface at the (resolution + 1)² parameters (i/r, j/r), u fastest: enough to
@@ -185,9 +217,9 @@ pub struct ParamError {
 }
 
 impl SurfaceOut {
-    /// The surface in the caller's frame.
-    pub fn new(surface: &Surface, frame: &Frame) -> SurfaceOut {
-        let s = surface.map_control(|c| frame.to_caller(c));
+    /// The wire form of `surface` (caller's coordinates, as a [`Shape`] holds it).
+    pub fn new(surface: &Surface) -> SurfaceOut {
+        let s = surface.clone();
         SurfaceOut {
             kind: match s.kind {
                 SurfaceKind::Bezier => "bezier",
@@ -302,6 +334,7 @@ impl Response {
     )]
     pub(crate) fn new(
         outcome: Outcome,
+        shape: &Shape,
         frame: &Frame,
         method: &str,
         radius: f64,
@@ -312,7 +345,12 @@ impl Response {
     ) -> Response {
         Response {
             param_error: truth.map(|t| ParamError::new(&outcome.params, t)),
-            surface: outcome.surface.as_ref().map(|s| SurfaceOut::new(s, frame)),
+            surface: shape.faces.first().map(|f| SurfaceOut::new(&f.surface)),
+            faces: shape
+                .faces
+                .iter()
+                .map(|f| FaceOut::new(f, outcome.params.len()))
+                .collect(),
             params: outcome.params,
             mse: outcome.mse,
             max_error: outcome.max_error,
@@ -411,6 +449,13 @@ impl Response {
         for (name, value) in scalars {
             if value.is_some_and(|x| !x.is_finite()) {
                 return bad(name.to_string());
+            }
+        }
+        for (k, face) in self.faces.iter().enumerate() {
+            for (i, c) in face.surface.control_points.iter().enumerate() {
+                if let Some(a) = c.iter().position(|x| !x.is_finite()) {
+                    return bad(format!("faces[{k}].surface.control_points[{i}][{a}]"));
+                }
             }
         }
         if let Some(c) = &self.correction

@@ -1,5 +1,5 @@
 //! The endpoints of DESIGN §5. Parsing, negotiation and limits happen here; the work is one
-//! call of [`crate::pipeline::parameterize_bounded`] on the work pool.
+//! call of [`crate::pipeline::answer`] on the work pool.
 
 // A `Problem` is the answer itself (an RFC 9457 body), built once per failed request: boxing
 // it would only add an allocation to the error path.
@@ -11,7 +11,7 @@ use super::proto::{request_from_proto, response_to_proto, v1};
 use super::state::AppState;
 use crate::formats::{AnswerFormat, PointFormat, request_from_file, write_answer};
 use crate::pipeline::request::JsonError;
-use crate::pipeline::{Bounds, Request, Response as PipelineResponse, parameterize_bounded};
+use crate::pipeline::{Bounds, Request, Response as PipelineResponse, answer as pipeline_answer};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -419,17 +419,18 @@ pub async fn parameterize(
                     memory: Some(memory),
                     max_work: limits.max_work,
                 };
-                let response = parameterize_bounded(&request, &models, bounds)?;
+                let answer = pipeline_answer(&request, &models, bounds)?;
                 let file = match output {
                     Answer::File(format) => Some(write_answer(
                         format,
-                        &response,
+                        &answer.shape,
+                        &answer.response.params,
                         &request.points,
                         resolution,
                     )?),
                     _ => None,
                 };
-                Ok::<_, crate::Error>((response, file))
+                Ok::<_, crate::Error>((answer.response, file))
             })
             .await
     };

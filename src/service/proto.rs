@@ -184,18 +184,34 @@ pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
     }
 }
 
+fn surface_to_proto(s: &crate::pipeline::response::SurfaceOut) -> v1::Surface {
+    v1::Surface {
+        kind: s.kind.clone(),
+        degree: s.degree.iter().map(|&d| d as u32).collect(),
+        knots_u: s.knots_u.clone(),
+        knots_v: s.knots_v.clone(),
+        control_points: s.control_points.iter().flatten().copied().collect(),
+        size: s.size.iter().map(|&d| d as u32).collect(),
+    }
+}
+
 /// The pipeline's response as protobuf.
 pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
     v1::ParameterizeResponse {
         params: r.params.iter().flatten().copied().collect(),
-        surface: r.surface.as_ref().map(|s| v1::Surface {
-            kind: s.kind.clone(),
-            degree: s.degree.iter().map(|&d| d as u32).collect(),
-            knots_u: s.knots_u.clone(),
-            knots_v: s.knots_v.clone(),
-            control_points: s.control_points.iter().flatten().copied().collect(),
-            size: s.size.iter().map(|&d| d as u32).collect(),
-        }),
+        surface: r.surface.as_ref().map(surface_to_proto),
+        faces: r
+            .faces
+            .iter()
+            .map(|f| v1::Face {
+                surface: Some(surface_to_proto(&f.surface)),
+                points: f.points.iter().flatten().map(|&i| i as u64).collect(),
+                mse: f.mse,
+                max_error: f.max_error,
+                closest_mse: f.closest_mse,
+                closest_max_error: f.closest_max_error,
+            })
+            .collect(),
         mse: r.mse,
         max_error: r.max_error,
         closest_mse: r.closest_mse,
