@@ -751,15 +751,18 @@ components:
               type: integer
             fallbacks:
               type: integer
-              description: LPSP rows whose projected ring was open (see the README).
+              description: LPSP rows whose projected ring was open (see docs/api.md).
             postprocess_fallbacks:
               type: integer
             holes:
               type: integer
         timings_ms:
           type: object
-          required: [graph, weights, solve, postprocess, fit, correction, total]
+          required: [boundary, graph, weights, solve, postprocess, fit, correction, total]
           properties:
+            boundary:
+              type: number
+              description: The cloud validated and its boundary given or found.
             graph:
               type: number
             weights:

@@ -2,6 +2,9 @@
 //! fitting, after Giannelli, Imperatore, Mantzaflaris & Scholz, "Learning meshless
 //! parameterization with graph convolutional neural networks".
 //!
+//! `DESIGN §n` in the docs cites section n of `docs/design.md`: the conventions (frames, MSE,
+//! data, the network, the registry, the HTTP contract) that every test and benchmark shares.
+//!
 //! The pipeline, one module per stage, top-down:
 //!
 //! 1. [`geometry::Cloud`] validates the caller's points and boundary parameters and

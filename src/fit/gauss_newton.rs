@@ -337,7 +337,7 @@ impl Span {
 /// W(μ) = (AᵀA + λE) ⊗ I₃ − Ĝ D⁻¹ Ĝᵀ / (1 + μ). The two terms are summed once per iteration
 /// ([`Linearization::new`]), so each damping tried costs a factorization, not an assembly (with the
 /// projection change of the same commit, 20 corrections on car-1132 with 4 × 4 poles took a
-/// third of their time before: the README's table from `pargcn bench --correction`).
+/// third of their time before: docs/performance.md's table from `pargcn bench --correction`).
 pub(super) struct Linearization {
     /// (AᵀA + λE) ⊗ I₃ on the pattern, index 3·i + c: its lower triangle (the upper stays 0).
     normal: Vec<f64>,

@@ -292,7 +292,7 @@ pub fn cut_off_points(cloud: &Cloud, offsets: &[usize], targets: &[u32]) -> Vec<
     // are its own interior neighbours, and the search runs on the rows themselves. Building
     // the reversed graph instead scattered every edge to a random place: 2.2–3.1 s of the
     // 1M-point graph stage, against 0.7 s for this (three runs each, a busy evening; the
-    // README's 1M table has the stage before and after).
+    // 1M table of docs/performance.md has the stage before and after).
     let mut reached = vec![0u64; cloud.len().div_ceil(64)];
     let is_reached = |reached: &[u64], j: usize| reached[j / 64] >> (j % 64) & 1 == 1;
     let mark = |reached: &mut [u64], j: usize| reached[j / 64] |= 1 << (j % 64);

@@ -1,6 +1,7 @@
 //! The whole pipeline behind one function, [`parameterize`], that the CLI and the server call:
 //! request in, response out, every failure a typed [`crate::Error`].
 
+pub mod boundary;
 pub mod memory;
 pub mod request;
 pub mod response;
@@ -67,11 +68,10 @@ pub struct Answer {
 /// [`parameterize_bounded`], with the shape beside the response.
 pub fn answer(request: &Request, models: &Models, bounds: Bounds) -> Result<Answer> {
     let start = Instant::now();
-    let Prepared {
-        cloud,
-        mut options,
-        boundary,
-    } = request.prepare()?;
+    let stage = Instant::now();
+    let (cloud, boundary) = boundary::find(&request.points, &request.boundary, request.radius())?;
+    let boundary_ms = stage.elapsed().as_secs_f64() * 1e3;
+    let mut options = request.options(&cloud, &boundary)?;
     options.cancel = bounds.cancel;
     options.memory = bounds.memory;
     options.max_work = bounds.max_work;
@@ -126,6 +126,7 @@ pub fn answer(request: &Request, models: &Models, bounds: Bounds) -> Result<Answ
     }
     response.diagnostics.holes = boundary.holes;
     response.boundary = Some(boundary);
+    response.timings_ms.boundary = boundary_ms;
     response.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
     response.check_finite()?;
     Ok(Answer { shape, response })

@@ -512,51 +512,32 @@ impl Request {
             && light_graph
     }
 
-    /// The validated cloud and the options of this request.
-    pub fn prepare(&self) -> Result<Prepared> {
-        let radius = match self.radius {
+    /// The radius this request runs at: its own, or [`default_radius`] of its points.
+    pub fn radius(&self) -> f64 {
+        match self.radius {
             Some(r) => r,
             None => default_radius(self.points.len()),
-        };
-        let b = &self.boundary;
-        let (cloud, boundary) = if !b.uv.is_empty() {
-            if b.corners.is_some() {
-                return Err(Error::InvalidOption {
-                    field: "boundary.corners",
-                    reason: "given uv fix the corners already; leave out either corners or uv"
-                        .into(),
-                });
-            }
-            let cloud = Cloud::new(&self.points, &b.indices, &b.uv)?;
-            let used = BoundaryUsed {
-                indices: b.indices.clone(),
-                uv: b.uv.clone(),
-                corners: None,
-                detected: false,
-                holes: 0,
-            };
-            (cloud, used)
-        } else {
-            if !(radius.is_finite() && radius > 0.0) {
-                return Err(Error::InvalidOption {
-                    field: "radius",
-                    reason: format!("must be a positive number, got {radius}"),
-                });
-            }
-            let frame = Cloud::validate_points(&self.points)?;
-            let unit: Vec<[f64; 3]> = self.points.iter().map(|&p| frame.to_unit(p)).collect();
-            let given = (!b.indices.is_empty()).then_some(&b.indices[..]);
-            let d = crate::geometry::boundary_detection::detect(&unit, radius, given, b.corners)?;
-            let cloud = Cloud::new(&self.points, &d.indices, &d.uv)?;
-            let used = BoundaryUsed {
-                indices: d.indices,
-                uv: d.uv,
-                corners: Some(d.corners),
-                detected: true,
-                holes: d.holes,
-            };
-            (cloud, used)
-        };
+        }
+    }
+
+    /// The validated cloud and the options of this request: the boundary stage
+    /// ([`super::boundary::find`]) and [`Request::options`] in one, for callers that do not
+    /// time the stages.
+    pub fn prepare(&self) -> Result<Prepared> {
+        let (cloud, boundary) = super::boundary::find(&self.points, &self.boundary, self.radius())?;
+        let options = self.options(&cloud, &boundary)?;
+        Ok(Prepared {
+            cloud,
+            options,
+            boundary,
+        })
+    }
+
+    /// The pipeline's options for this request on `cloud`, whose boundary is `boundary`
+    /// (the tolerance is scaled by the cloud's frame; a detected boundary slides during
+    /// correction unless the request says otherwise).
+    pub fn options(&self, cloud: &Cloud, boundary: &BoundaryUsed) -> Result<Options> {
+        let radius = self.radius();
         if let Some(t) = &self.true_uv {
             if t.len() != self.points.len() {
                 return Err(Error::InvalidOption {
@@ -625,11 +606,7 @@ impl Request {
         if let Some(spec) = &options.fit {
             spec.validate()?;
         }
-        Ok(Prepared {
-            cloud,
-            options,
-            boundary,
-        })
+        Ok(options)
     }
 }
 

@@ -112,6 +112,9 @@ impl Default for Options {
 /// Milliseconds spent in each stage (the response's `timings_ms`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Timings {
+    /// The cloud validated and its boundary given or found ([`super::boundary::find`]).
+    #[serde(default)]
+    pub boundary: f64,
     pub graph: f64,
     pub weights: f64,
     pub solve: f64,

@@ -546,6 +546,7 @@ impl Drop for InFlight<'_> {
 fn observe_stages(state: &AppState, r: &PipelineResponse) {
     let t = &r.timings_ms;
     for (stage, ms) in [
+        ("boundary", t.boundary),
         ("graph", t.graph),
         ("weights", t.weights),
         ("solve", t.solve),

@@ -95,9 +95,9 @@ pub struct ServeArgs {
     /// refused up front with 413 `work-limit`, saying what would fit. Off by default.
     #[arg(long, env = "PARGCN_MAX_WORK")]
     pub max_work: Option<f64>,
-    /// Refuse LAZ point files (415) instead of decompressing them: `laz`, the decompressor,
-    /// can write out of bounds on a corrupt stream (README, "The reader fuzz campaign"), so a
-    /// server that takes files from the open internet should set this until that is fixed.
+    /// Refuse LAZ point files (415) instead of decompressing them (in a child process, since
+    /// `laz` can overflow its stack on a corrupt stream: docs/performance.md, "The reader fuzz
+    /// campaign"), for a server that takes no LAZ at all.
     #[arg(long, env = "PARGCN_REFUSE_LAZ")]
     pub refuse_laz: bool,
     /// How long a write of an answer may wait for the client to read, seconds: a client that

@@ -256,6 +256,7 @@ pub fn response_to_proto(r: &Response) -> v1::ParameterizeResponse {
             holes: r.diagnostics.holes as u64,
         }),
         timings_ms: Some(v1::Timings {
+            boundary: r.timings_ms.boundary,
             graph: r.timings_ms.graph,
             weights: r.timings_ms.weights,
             solve: r.timings_ms.solve,

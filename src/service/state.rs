@@ -214,7 +214,7 @@ impl WorkPool {
     /// on the task's own tokio worker inside `block_in_place`, which hands that worker's other
     /// tasks to another thread. It skips the two cross-thread handoffs (to the pool, and the
     /// answer back): 0.22–0.29 ms of the ship hull's lpsp request over real TCP, two server
-    /// processes of either kind with one client alternating between them (the README's "The
+    /// processes of either kind with one client alternating between them (docs/performance.md, "The
     /// server path and the small cloud"). At most `workers` light jobs run at once, beside at
     /// most `workers` heavy ones: a light job costs milliseconds, so the cores it shares with
     /// the heavy ones delay those by as much. No timer can fire while it runs, so its token
