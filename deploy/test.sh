@@ -63,9 +63,17 @@ if ! docker image inspect "$runtime_from" > /dev/null 2>&1; then
   docker import "$work/rootfs.tar" "$runtime_from" > /dev/null
   rm -f "$work/rootfs.tar"
 fi
+# The builder stand-in has what the real rust:*-bookworm image has that the build needs: a C
+# and C++ compiler and make (tikv-jemalloc-sys runs make). One built before it had them is
+# built again.
+if [ "$mode" = full ] && docker image inspect "$builder_from" > /dev/null 2>&1 \
+    && ! docker run --rm --entrypoint sh "$builder_from" -c 'command -v make && command -v g++' > /dev/null 2>&1; then
+  echo "stand-in $builder_from: lacks make or g++, rebuilding"
+  docker rmi -f "$builder_from" > /dev/null
+fi
 if [ "$mode" = full ] && ! docker image inspect "$builder_from" > /dev/null 2>&1; then
   sysroot=$(rustc --print sysroot)
-  standin "$builder_from" --include=gcc,libc6-dev,ca-certificates \
+  standin "$builder_from" --include=gcc,g++,make,libc6-dev,ca-certificates \
     --customize-hook="mkdir -p \"\$1/usr/local/rust\" && cp -a '$sysroot'/. \"\$1/usr/local/rust/\"" \
     --customize-hook='cp /usr/local/share/ca-certificates/*.crt "$1/usr/local/share/ca-certificates/" 2>/dev/null || true' \
     --customize-hook='chroot "$1" update-ca-certificates > /dev/null'
@@ -169,6 +177,11 @@ step "k8s manifests against their schemas (kubernetes-validate, PyPI)"
 }
 "$work/venv/bin/kubernetes-validate" --strict --quiet deploy/k8s/*.yaml
 echo "k8s: $(ls deploy/k8s/*.yaml | wc -l) manifests valid"
+
+if [ "$mode" = full ]; then
+  # The inputs this full run passed on, for .ci/run to compare with (commit the file).
+  echo "$(deploy/inputs.sh) $(date -u +%Y-%m-%dT%H:%MZ) full run passed" > deploy/full-run.inputs
+fi
 
 echo
 echo "deploy/test.sh $mode: ok"

@@ -55,6 +55,7 @@ pub mod formats;
 #[cfg(feature = "server")]
 pub mod fuzz;
 pub mod geometry;
+#[cfg(feature = "network")]
 pub mod model;
 pub mod pipeline;
 #[cfg(feature = "server")]
@@ -65,4 +66,17 @@ pub mod synth;
 pub mod train;
 
 pub use error::{Error, Result};
-pub use pipeline::{Request, Response, parameterize, parameterize_with};
+
+/// How many threads faer's dense and sparse factorizations may use: 1 (the default the binary
+/// sets, since the pipeline parallelizes over points itself and faer's threads only added
+/// wake-up latency to its small solves) or more, on rayon's pool.
+pub fn set_linear_algebra_threads(threads: usize) {
+    faer::set_global_parallelism(if threads <= 1 {
+        faer::Par::Seq
+    } else {
+        faer::Par::rayon(threads)
+    });
+}
+#[cfg(feature = "network")]
+pub use pipeline::parameterize_with;
+pub use pipeline::{Answer, Bounds, Context, Request, Response, answer, parameterize};

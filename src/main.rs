@@ -274,7 +274,7 @@ fn run_parameterize(
         eprintln!("warning: skipping {}: {e}", path.display());
     }
     let pargcn::pipeline::Answer { shape, response } =
-        pargcn::pipeline::answer(&request, &models, Default::default())
+        pargcn::pipeline::answer(&request, &pargcn::Context::with_models(&models))
             .map_err(|e| format!("{} ({}, at {})", e, e.kind(), e.field()))?;
     let out = if pretty {
         serde_json::to_string_pretty(&response)

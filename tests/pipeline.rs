@@ -364,7 +364,7 @@ fn a_radius_that_links_everything_is_refused_not_an_out_of_memory() {
 #[test]
 fn a_one_patch_answer_is_one_face_equal_to_the_top_level_surface() {
     use pargcn::formats::{AnswerFormat, write_answer};
-    use pargcn::pipeline::{Bounds, answer};
+    use pargcn::pipeline::{Context, answer};
     let fits = [
         Some(FitRequest::Bezier {
             degree: [2, 2],
@@ -379,7 +379,7 @@ fn a_one_patch_answer_is_one_face_equal_to_the_top_level_surface() {
     for fit in fits {
         let mut request = synthetic_request(3);
         request.fit = fit;
-        let a = answer(&request, &Default::default(), Bounds::default()).unwrap();
+        let a = answer(&request, &Context::default()).unwrap();
         let r = &a.response;
         if fit.is_none() {
             assert!(a.shape.faces.is_empty() && r.faces.is_empty());
@@ -429,4 +429,33 @@ fn a_one_patch_answer_is_one_face_equal_to_the_top_level_surface() {
         let stl = write(&two, AnswerFormat::Stl);
         assert_eq!(stl.len(), 84 + 50 * 2 * 2 * 16);
     }
+}
+
+/// One table of defaults: a request built in Rust with `Request::new` is the request that JSON
+/// with only `points` parses to, and each builder method sets the key it names.
+#[test]
+fn request_new_has_the_json_defaults() {
+    use pargcn::pipeline::CorrectionRequest;
+    let points: Vec<[f64; 3]> = (0..5).map(|k| [k as f64, (k * k) as f64, 1.0]).collect();
+    let json = serde_json::json!({ "points": points }).to_string();
+    let parsed = Request::from_json(json.as_bytes()).unwrap();
+    assert_eq!(Request::new(points.clone()), parsed);
+    assert_eq!(Request::default().points.len(), 0);
+    assert_eq!(parsed.radius(), pargcn::pipeline::default_radius(5));
+    let built = Request::new(points.clone())
+        .with_method(MethodName::Uniform)
+        .with_radius(0.3)
+        .with_postprocess(false)
+        .with_fit(None)
+        .with_correction(CorrectionRequest {
+            iterations: Some(2),
+            ..Default::default()
+        })
+        .with_model("pargcn-d2@1");
+    let json = serde_json::json!({
+        "points": points, "method": "uniform", "radius": 0.3, "postprocess": false,
+        "fit": null, "correction": {"iterations": 2}, "model": "pargcn-d2@1"
+    })
+    .to_string();
+    assert_eq!(built, Request::from_json(json.as_bytes()).unwrap());
 }

@@ -11,9 +11,14 @@
 //! with its pure-Rust `laz`) and E57 (`e57`) are read with their crates: their containers are
 //! far larger than the coordinates we take from them.
 
+#[cfg(any(feature = "las", feature = "e57"))]
+mod counting;
+#[cfg(feature = "e57")]
 pub mod e57;
 pub mod iges;
+#[cfg(feature = "las")]
 pub mod las;
+#[cfg(feature = "las")]
 pub mod laz_child;
 pub mod mesh;
 pub mod obj;
@@ -199,6 +204,18 @@ impl From<ReadError> for crate::Error {
     }
 }
 
+#[cfg(any(feature = "las", feature = "e57"))]
+pub(crate) use counting::Counting;
+
+/// The error for a format this build cannot read (its cargo feature is off).
+#[cfg(not(all(feature = "las", feature = "e57")))]
+fn without_feature(format: PointFormat, feature: &str) -> ReadError {
+    ReadError::whole(
+        format,
+        format!("this build of pargcn reads no such files (built without the `{feature}` feature)"),
+    )
+}
+
 /// The points of a file in `format`, in file order, with no limit but the file's own size.
 pub fn read_points(bytes: &[u8], format: PointFormat) -> Result<Vec<[f64; 3]>, ReadError> {
     read_points_at_most(bytes, format, usize::MAX)
@@ -221,57 +238,19 @@ pub fn read_points_at_most(
         PointFormat::Text => text::read(bytes, max_points)?,
         PointFormat::Obj => obj::read(bytes, max_points)?,
         PointFormat::Pcd => pcd::read(bytes, max_points)?,
+        #[cfg(feature = "las")]
         PointFormat::Las => las::read(bytes, max_points)?,
+        #[cfg(feature = "e57")]
         PointFormat::E57 => e57::read(bytes, max_points)?,
+        #[cfg(not(feature = "las"))]
+        PointFormat::Las => return Err(without_feature(format, "las")),
+        #[cfg(not(feature = "e57"))]
+        PointFormat::E57 => return Err(without_feature(format, "e57")),
     };
     if points.is_empty() {
         return Err(ReadError::whole(format, "the file holds no points"));
     }
     Ok(points)
-}
-
-/// A reader over a file's bytes that remembers the furthest byte it was asked for, for the
-/// errors of the crates that read LAS and E57, which say what failed but not where.
-pub(crate) struct Counting<B> {
-    inner: std::io::Cursor<B>,
-    furthest: Furthest,
-}
-
-/// The furthest byte a [`Counting`] reader reached, kept after the reader is handed away.
-#[derive(Clone, Default)]
-pub(crate) struct Furthest(std::sync::Arc<std::sync::atomic::AtomicU64>);
-
-impl Furthest {
-    pub(crate) fn get(&self) -> u64 {
-        self.0.load(std::sync::atomic::Ordering::Relaxed)
-    }
-}
-
-impl<B: AsRef<[u8]>> Counting<B> {
-    pub(crate) fn new(bytes: B) -> (Counting<B>, Furthest) {
-        let furthest = Furthest::default();
-        let reader = Counting {
-            inner: std::io::Cursor::new(bytes),
-            furthest: furthest.clone(),
-        };
-        (reader, furthest)
-    }
-}
-
-impl<B: AsRef<[u8]>> std::io::Read for Counting<B> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        self.furthest
-            .0
-            .fetch_max(self.inner.position(), std::sync::atomic::Ordering::Relaxed);
-        Ok(n)
-    }
-}
-
-impl<B: AsRef<[u8]>> std::io::Seek for Counting<B> {
-    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
-        self.inner.seek(to)
-    }
 }
 
 /// Appends `p`, unless the file already gave the `max_points` it may: then the error of

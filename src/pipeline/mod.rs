@@ -19,18 +19,20 @@ pub use run::{
 
 use crate::cancel::Cancel;
 use crate::error::Result;
+#[cfg(feature = "network")]
 use crate::model::Models;
 use crate::shape::{FaceErrors, Shape};
 use std::time::Instant;
 
 /// Validates `request`, runs the pipeline and builds the response (closed-form methods only;
-/// `pargcn` needs [`parameterize_with`]).
+/// `pargcn` needs a [`Context`] with models, [`answer`]).
 pub fn parameterize(request: &Request) -> Result<Response> {
-    parameterize_with(request, &Models::default())
+    answer(request, &Context::default()).map(|a| a.response)
 }
 
 /// [`parameterize`] with `models` for `"method": "pargcn"` (`model` picks one by `name` or
 /// `name@version`).
+#[cfg(feature = "network")]
 pub fn parameterize_with(request: &Request, models: &Models) -> Result<Response> {
     parameterize_bounded(request, models, Bounds::default())
 }
@@ -48,13 +50,42 @@ pub struct Bounds {
     pub max_work: Option<f64>,
 }
 
+/// What a run may use beside its request: the networks `"method": "pargcn"` picks from (with
+/// the `network` feature; none by default) and the bounds it is held to. The request says what
+/// to compute; the context, what the caller lends to compute it.
+#[derive(Debug, Clone, Default)]
+pub struct Context<'a> {
+    #[cfg(feature = "network")]
+    pub models: Option<&'a Models>,
+    pub bounds: Bounds,
+    #[cfg(not(feature = "network"))]
+    _models: std::marker::PhantomData<&'a ()>,
+}
+
+impl<'a> Context<'a> {
+    /// A context with `models` and no bounds.
+    #[cfg(feature = "network")]
+    pub fn with_models(models: &'a Models) -> Context<'a> {
+        Context {
+            models: Some(models),
+            ..Context::default()
+        }
+    }
+
+    /// This context held to `bounds`.
+    pub fn bounded(self, bounds: Bounds) -> Context<'a> {
+        Context { bounds, ..self }
+    }
+}
+
 /// [`parameterize_with`] held to `bounds`.
+#[cfg(feature = "network")]
 pub fn parameterize_bounded(
     request: &Request,
     models: &Models,
     bounds: Bounds,
 ) -> Result<Response> {
-    answer(request, models, bounds).map(|a| a.response)
+    answer(request, &Context::with_models(models).bounded(bounds)).map(|a| a.response)
 }
 
 /// What the pipeline answers: the fitted [`Shape`] (what the CAD and mesh writers take) and
@@ -65,20 +96,45 @@ pub struct Answer {
     pub response: Response,
 }
 
-/// [`parameterize_bounded`], with the shape beside the response.
-pub fn answer(request: &Request, models: &Models, bounds: Bounds) -> Result<Answer> {
+#[cfg(feature = "network")]
+fn model_ref(c: &run::Checkpoint) -> response::ModelRef {
+    response::ModelRef {
+        name: c.info.name.clone(),
+        version: c.info.version.clone(),
+    }
+}
+
+#[cfg(not(feature = "network"))]
+fn model_ref(c: &run::Checkpoint) -> response::ModelRef {
+    match *c {}
+}
+
+/// The one entry point: `request` run in `context`, answered as the fitted shape and the
+/// response built from it.
+pub fn answer(request: &Request, context: &Context) -> Result<Answer> {
     let start = Instant::now();
     let stage = Instant::now();
     let (cloud, boundary) = boundary::find(&request.points, &request.boundary, request.radius())?;
     let boundary_ms = stage.elapsed().as_secs_f64() * 1e3;
     let mut options = request.options(&cloud, &boundary)?;
+    let bounds = context.bounds.clone();
     options.cancel = bounds.cancel;
     options.memory = bounds.memory;
     options.max_work = bounds.max_work;
+    #[cfg(feature = "network")]
+    let none = Models::default();
+    #[cfg(feature = "network")]
     let checkpoint = match options.method {
-        Method::Pargcn => Some(models.select(request.model.as_deref())?),
+        Method::Pargcn => Some(
+            context
+                .models
+                .unwrap_or(&none)
+                .select(request.model.as_deref())?,
+        ),
         Method::Closed(_) => None,
     };
+    #[cfg(not(feature = "network"))]
+    let checkpoint: Option<&run::Checkpoint> = None;
     let mut outcome = run_with(&cloud, &options, checkpoint)?;
     let radius_graph = outcome.radius_graph.take();
     let asked = request.report;
@@ -114,10 +170,7 @@ pub fn answer(request: &Request, models: &Models, bounds: Bounds) -> Result<Answ
         options.outliers,
         request.true_uv.as_deref(),
     );
-    response.model = checkpoint.map(|c| response::ModelRef {
-        name: c.info.name.clone(),
-        version: c.info.version.clone(),
-    });
+    response.model = checkpoint.map(model_ref);
     response.distances = distances;
     response.radius_graph = radius_graph;
     response.surface_grid = surface_grid;

@@ -64,6 +64,94 @@ pub struct Request {
     pub report: Report,
 }
 
+impl Default for Request {
+    /// [`Request::new`] without points.
+    fn default() -> Request {
+        Request::new(Vec::new())
+    }
+}
+
+impl Request {
+    /// A request for `points` with every other field at its JSON default (the defaults of
+    /// DESIGN §5.1, from the same functions serde fills absent keys with): the boundary
+    /// detected, `pargcn`, the radius by the point count ([`default_radius`]), post-processing
+    /// on, a bicubic Bézier fit, no correction, nothing extra reported.
+    pub fn new(points: Vec<[f64; 3]>) -> Request {
+        Request {
+            points,
+            boundary: Boundary::default(),
+            method: MethodName::default(),
+            model: None,
+            radius: None,
+            postprocess: None,
+            fit: default_fit(),
+            correction: None,
+            true_uv: None,
+            report: Report::default(),
+        }
+    }
+
+    /// With the caller's boundary (or one to detect among given indices or corners).
+    pub fn with_boundary(self, boundary: Boundary) -> Request {
+        Request { boundary, ..self }
+    }
+
+    /// With the weights of `method`.
+    pub fn with_method(self, method: MethodName) -> Request {
+        Request { method, ..self }
+    }
+
+    /// With the network `model` (`name` or `name@version`) for `pargcn`.
+    pub fn with_model(self, model: impl Into<String>) -> Request {
+        Request {
+            model: Some(model.into()),
+            ..self
+        }
+    }
+
+    /// With radius `radius` (unit-cube frame) for the radius graph.
+    pub fn with_radius(self, radius: f64) -> Request {
+        Request {
+            radius: Some(radius),
+            ..self
+        }
+    }
+
+    /// With post-processing on or off.
+    pub fn with_postprocess(self, postprocess: bool) -> Request {
+        Request {
+            postprocess: Some(postprocess),
+            ..self
+        }
+    }
+
+    /// With `fit` (`None`: parameters only).
+    pub fn with_fit(self, fit: Option<FitRequest>) -> Request {
+        Request { fit, ..self }
+    }
+
+    /// With parameter correction after the fit.
+    pub fn with_correction(self, correction: CorrectionRequest) -> Request {
+        Request {
+            correction: Some(correction),
+            ..self
+        }
+    }
+
+    /// With the true parameters of every point, for `param_error`.
+    pub fn with_true_uv(self, true_uv: Vec<[f64; 2]>) -> Request {
+        Request {
+            true_uv: Some(true_uv),
+            ..self
+        }
+    }
+
+    /// With the extras `report` asks for.
+    pub fn with_report(self, report: Report) -> Request {
+        Request { report, ..self }
+    }
+}
+
 /// `report`: the extras of the response, each off unless asked for.
 #[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
 pub struct Report {
@@ -158,7 +246,8 @@ pub const LIGHT_DEGREE: usize = 5;
 pub const DEFAULT_CORRECTION_TOLERANCE: f64 = 1e-4;
 
 /// The weight method's name in a request (and on the command line: `--method`).
-#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum MethodName {
     #[default]

@@ -15,9 +15,10 @@ use crate::geometry::{
     Cloud, ParameterSystem, RadiusGraph, Solver, WeightMethod, Weights, postprocess,
     solve_params_on, solve_params_with_ordering,
 };
-use crate::model::Checkpoint;
-use crate::model::inference::SINGLE_THREAD_EDGES;
-use crate::model::inference::network_weights_until;
+#[cfg(feature = "network")]
+pub use crate::model::Checkpoint;
+#[cfg(feature = "network")]
+use crate::model::inference::{SINGLE_THREAD_EDGES, network_weights_until};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::time::Instant;
@@ -346,6 +347,7 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     if let Some(c) = &options.correction {
         c.validate()?;
     }
+    #[cfg(feature = "network")]
     let _job = crate::model::inference::Job::start();
     let start = Instant::now();
     let rule = weight_rule(options.method, model)?;
@@ -418,6 +420,12 @@ pub fn run_with(cloud: &Cloud, options: &Options, model: Option<&Checkpoint>) ->
     })
 }
 
+/// A network checkpoint, in a build without the network (the `network` feature off): a type
+/// with no values, so that no run can be handed one and `pargcn` is refused up front.
+#[cfg(not(feature = "network"))]
+#[derive(Debug)]
+pub enum Checkpoint {}
+
 /// The weight rule, with the network it needs resolved up front.
 enum Rule<'a> {
     Closed(WeightMethod),
@@ -427,9 +435,16 @@ enum Rule<'a> {
 /// The rule for `method`; `pargcn` without a model is refused before any work.
 fn weight_rule(method: Method, model: Option<&Checkpoint>) -> Result<Rule<'_>> {
     match (method, model) {
+        #[cfg(feature = "network")]
         (Method::Pargcn, None) => Err(Error::MethodUnavailable {
             method: "pargcn".into(),
             reason: "no model is loaded; pass a model directory or use lpsp, recd or uniform"
+                .into(),
+        }),
+        #[cfg(not(feature = "network"))]
+        (Method::Pargcn, None) => Err(Error::MethodUnavailable {
+            method: "pargcn".into(),
+            reason: "this build has no network (the `network` feature is off); use lpsp, recd or uniform"
                 .into(),
         }),
         (Method::Pargcn, Some(m)) => Ok(Rule::Network(m)),
@@ -445,8 +460,18 @@ fn weights_stage(
     graph: &RadiusGraph,
     options: &Options,
 ) -> Result<(Weights, Option<ParameterSystem>)> {
+    #[cfg(not(feature = "network"))]
+    let _ = options;
+    #[cfg(not(feature = "network"))]
+    let (weights, system) = match rule {
+        Rule::Closed(w) => (Ok::<_, Error>(Weights::compute(w, cloud, graph)), None),
+        Rule::Network(m) => match *m {},
+    };
+    #[cfg(feature = "network")]
     let stop = || options.cancel.is_cancelled();
+    #[cfg(feature = "network")]
     let network = |m| network_weights_until(m, cloud, graph, &stop).ok_or(Error::Cancelled);
+    #[cfg(feature = "network")]
     let (weights, system) = match rule {
         Rule::Closed(w) => (Ok(Weights::compute(w, cloud, graph)), None),
         Rule::Network(m) if graph.edge_count() > SINGLE_THREAD_EDGES => {

@@ -419,7 +419,8 @@ pub async fn parameterize(
                     memory: Some(memory),
                     max_work: limits.max_work,
                 };
-                let answer = pipeline_answer(&request, &models, bounds)?;
+                let context = crate::pipeline::Context::with_models(&models).bounded(bounds);
+                let answer = pipeline_answer(&request, &context)?;
                 let file = match output {
                     Answer::File(format) => Some(write_answer(
                         format,
