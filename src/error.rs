@@ -109,7 +109,8 @@ pub enum Error {
     /// and what was expected there.
     PointFile { message: String },
     /// A point file's format is not known from its name or content type.
-    UnknownFormat { name: String },
+    /// `known`: the file extensions that are (the formats' list, given where it is raised).
+    UnknownFormat { name: String, known: &'static str },
     /// The cloud has `points` points (a point file's header count, or the points sent), more
     /// than the `limit` this caller takes.
     TooManyPoints { points: u64, limit: usize },
@@ -303,8 +304,8 @@ impl fmt::Display for Error {
             } => write!(
                 f,
                 "this request needs about {} of memory, over this server's limit of {} (--max-memory); send {advice}",
-                crate::pipeline::memory::human(*estimate),
-                crate::pipeline::memory::human(*limit)
+                human(*estimate),
+                human(*limit)
             ),
             Error::WorkLimit {
                 estimate,
@@ -337,11 +338,10 @@ impl fmt::Display for Error {
                 reason,
             } => write!(f, "boundary.corners[{position}] = {index} {reason}"),
             Error::PointFile { message } => write!(f, "{message}"),
-            Error::UnknownFormat { name } => write!(
+            Error::UnknownFormat { name, known } => write!(
                 f,
-                "the point file's format is not known from {}; use one of {}",
+                "the point file's format is not known from {}; use one of {known}",
                 truncated(name),
-                crate::formats::POINT_EXTENSIONS
             ),
             Error::TooManyPoints { points, limit } => write!(
                 f,
@@ -368,3 +368,14 @@ impl std::error::Error for Error {}
 
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A byte count as people read it: MiB below a GiB, GiB with one decimal above.
+pub fn human(bytes: u64) -> String {
+    const MIB: f64 = 1024.0 * 1024.0;
+    let b = bytes as f64;
+    if b >= 1024.0 * MIB {
+        format!("{:.1} GiB", b / (1024.0 * MIB))
+    } else {
+        format!("{:.0} MiB", b / MIB)
+    }
+}

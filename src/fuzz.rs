@@ -3,7 +3,7 @@
 //! from valid seeds (the case files as JSON and protobuf) for a bounded loop.
 //!
 //! The same entry points are the `cargo fuzz` targets in `fuzz/` (libFuzzer, coverage
-//! guided); `tests/fuzz.rs` runs the bounded loop in `cargo test` (`PARGCN_FUZZ_SECONDS`, 20 s
+//! guided); `tests/fuzz.rs` runs the bounded loop in `cargo test` (`PARGCN_FUZZ_CASES`, 30,000 cases
 //! by default) so that every CI run fuzzes a little.
 //!
 //! What a target asserts: no panic; and an answer, when there is one, holds only finite

@@ -232,6 +232,7 @@ fn run_parameterize(
         Some(PointFormat::from_name(file).ok_or_else(|| {
             pargcn::Error::UnknownFormat {
                 name: file.to_string(),
+                known: pargcn::formats::POINT_EXTENSIONS,
             }
             .to_string()
         })?)

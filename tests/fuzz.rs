@@ -1,6 +1,7 @@
 //! A bounded fuzzing loop on stable Rust (`pargcn::fuzz`): mutated JSON and protobuf bodies
-//! made from the case files, through the decoders and the pipeline, for
-//! `PARGCN_FUZZ_SECONDS` (20 s by default; CI runs the default). A panic, or an answer with a
+//! made from the case files, through the decoders and the pipeline, `PARGCN_FUZZ_CASES` of
+//! them (30,000 by default, about 12 s here: the same work on every machine; CI runs the
+//! default). A panic, or an answer with a
 //! number that is not finite, fails the test; the input is written to
 //! `target/fuzz-failures/` to replay. The seeds are also written as `fuzz/`'s libFuzzer corpus.
 //!
@@ -14,7 +15,6 @@ use pargcn::fuzz::{
     Mutator, Outcome, json_target, multipart_target, protobuf_target, reader_seeds, reader_target,
 };
 use prost::Message;
-use std::time::{Duration, Instant};
 
 fn seeds() -> Vec<serde_json::Value> {
     let mut out = Vec::new();
@@ -39,10 +39,10 @@ fn protobuf_of(v: &serde_json::Value) -> Vec<u8> {
 
 #[test]
 fn mutated_requests_never_panic_and_answers_are_finite() {
-    let seconds: f64 = std::env::var("PARGCN_FUZZ_SECONDS")
+    let cases: usize = std::env::var("PARGCN_FUZZ_CASES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(20.0);
+        .unwrap_or(30_000);
     let (models, _) = pargcn::model::Models::with_embedded(None, &burn::tensor::Device::flex());
     let seeds = seeds();
     let json_seeds: Vec<Vec<u8>> = seeds.iter().map(|v| v.to_string().into_bytes()).collect();
@@ -54,10 +54,8 @@ fn mutated_requests_never_panic_and_answers_are_finite() {
             .and_then(|s| s.parse().ok())
             .unwrap_or(1),
     );
-    let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let mut counts = std::collections::BTreeMap::<(&str, String), usize>::new();
-    let mut case = 0usize;
-    while Instant::now() < deadline {
+    for case in 0..cases {
         let s = case % seeds.len();
         let (target, input): (&str, Vec<u8>) = match case % 3 {
             0 => (
@@ -76,9 +74,8 @@ fn mutated_requests_never_panic_and_answers_are_finite() {
             Err(_) => keep_failure(target, case, &input),
         };
         *counts.entry((target, format!("{outcome:?}"))).or_default() += 1;
-        case += 1;
     }
-    println!("{case} cases in {seconds} s: {counts:?}");
+    println!("{cases} cases: {counts:?}");
     // The loop must reach the pipeline, not only the decoders.
     let answered: usize = counts
         .iter()

@@ -8,7 +8,7 @@ mod common;
 
 use common::{Server, multipart, request};
 use pargcn::formats::{PointFormat, ReadError, read_points, read_points_at_most};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const POINTS: [[f64; 3]; 4] = [
     [0.0, 0.0, 0.0],
@@ -66,16 +66,14 @@ fn post_file(server: &Server, file: &str, data: &[u8]) -> common::Reply {
 
 #[test]
 fn a_las_header_promising_gigabytes_is_refused_without_allocating_them() {
+    // The allocation itself is measured below, as the server's peak RSS.
     for count in [65_536, 1_000_000, u32::MAX] {
-        let started = Instant::now();
         let e = read_points(&las_header_only(count), PointFormat::Las).unwrap_err();
         assert!(
             e.message.contains(&format!("declares {count} points"))
                 && e.message.contains("holds 0"),
             "{e}"
         );
-        // Not a bound on speed: a reader that zeroed 4 GiB first takes seconds here.
-        assert!(started.elapsed() < Duration::from_secs(2), "{count}");
     }
     // Over real TCP, at the server's defaults: a 4xx, and the server's peak memory stays put
     // (it grew by 4 GiB per request before, 8.3 GB for three in parallel).

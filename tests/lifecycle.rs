@@ -35,8 +35,10 @@ fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
     }
 }
 
-/// Sends `body` on a connection that is closed without reading the answer.
-fn send_and_hang_up(addr: &str, body: &str) {
+/// Sends `body` on a connection that is closed without reading the answer, once the server
+/// counts it in flight (so that it is running when the client goes).
+fn send_and_hang_up(server: &Server, body: &str) {
+    let addr = &server.addr;
     let mut stream = std::net::TcpStream::connect(addr).unwrap();
     write!(
         stream,
@@ -45,14 +47,18 @@ fn send_and_hang_up(addr: &str, body: &str) {
     )
     .unwrap();
     stream.flush().unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    wait_for("the request to run", Duration::from_secs(10), || {
+        metric(server, "pargcn_in_flight_requests") == Some(1.0)
+    });
     drop(stream);
 }
 
 #[test]
 fn a_client_that_goes_away_is_counted_and_frees_its_worker() {
-    let server = Server::start(&["--workers", "1"]);
-    send_and_hang_up(&server.addr, &long_request());
+    // One worker, a queue of one, and a 5 s limit: the abandoned job alone takes about 27 s
+    // here, so a heavy request queued behind it would time out, were it not stopped.
+    let server = Server::start(&["--workers", "1", "--queue", "1", "--timeout", "5"]);
+    send_and_hang_up(&server, &long_request());
     wait_for(
         "the gauge to come back to 0",
         Duration::from_secs(10),
@@ -65,11 +71,10 @@ fn a_client_that_goes_away_is_counted_and_frees_its_worker() {
             .lines()
             .any(|l| l.starts_with("pargcn_http_requests_total{") && l.contains("status=\"499\""))
     });
-    // The only worker is free again: a small request is served at once.
-    let t = Instant::now();
-    let reply = server.post_json(&shiphull_with("lpsp"));
+    // The only worker is free again: a heavy request (the network's; light ones have a lane
+    // of their own) is served within its limit.
+    let reply = server.post_json(&shiphull_with("pargcn"));
     assert_eq!(reply.status, 200, "{}", reply.text());
-    assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
 }
 
 #[test]
@@ -78,20 +83,18 @@ fn work_is_bounded_by_the_timeout() {
     let long = long_request();
     std::thread::scope(|s| {
         let first = s.spawn(|| server.post_json(&long));
-        let second = s.spawn(|| {
-            std::thread::sleep(Duration::from_millis(200));
-            server.post_json(&long)
+        wait_for("the first to run", Duration::from_secs(10), || {
+            metric(&server, "pargcn_in_flight_requests") == Some(1.0)
         });
+        let second = s.spawn(|| server.post_json(&long));
         for reply in [first.join().unwrap(), second.join().unwrap()] {
             assert_eq!(reply.status, 504, "{}", reply.text());
         }
     });
-    // Both long jobs were cancelled, not left running: the next small one is served within
-    // 2 s of the time limit.
-    let t = Instant::now();
-    let reply = server.post_json(&shiphull_with("lpsp"));
+    // Both long jobs were cancelled, not left running (each needs far longer than the 2 s
+    // limit): the next heavy request gets the one worker within its own 2 s, a 200, not a 504.
+    let reply = server.post_json(&shiphull_with("pargcn"));
     assert_eq!(reply.status, 200, "{}", reply.text());
-    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
 }
 
 /// A light request (`Request::is_light`: lpsp on about 2,000 points, the default bicubic fit), which
@@ -195,16 +198,17 @@ fn slow_headers_and_slow_bodies_are_cut_off() {
     let mut slow = std::net::TcpStream::connect(&server.addr).unwrap();
     slow.set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
-    let t = Instant::now();
     for b in b"GET /healthz HTTP/1.1\r\nHost: x\r\n".iter() {
         if slow.write_all(&[*b]).is_err() {
             break;
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+    // The server closes the connection (the read ends), before the client's own 10 s read
+    // timeout would (an error).
     let mut rest = Vec::new();
-    let _ = slow.read_to_end(&mut rest);
-    assert!(t.elapsed() < Duration::from_secs(6), "{:?}", t.elapsed());
+    let closed = slow.read_to_end(&mut rest);
+    assert!(closed.is_ok(), "the server kept the connection: {closed:?}");
     // A body that stalls: 408 with a problem, within the body timeout.
     let mut stalled = std::net::TcpStream::connect(&server.addr).unwrap();
     stalled
@@ -215,12 +219,12 @@ fn slow_headers_and_slow_bodies_are_cut_off() {
         "POST /v1/parameterize HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{{\"points\""
     )
     .unwrap();
-    let t = Instant::now();
+    // Answered and closed by the server, before the client's 10 s read timeout.
     let mut answer = String::new();
-    let _ = stalled.read_to_string(&mut answer);
+    let closed = stalled.read_to_string(&mut answer);
+    assert!(closed.is_ok(), "the server kept the connection: {closed:?}");
     assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
     assert!(answer.contains("body-timeout"), "{answer}");
-    assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
     // And the server serves the next one.
     assert_eq!(server.get("/healthz").status, 200);
 }

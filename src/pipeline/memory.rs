@@ -21,7 +21,7 @@ use crate::cancel::Cancel;
 use crate::error::Result;
 use crate::fit::FitSpec;
 use crate::geometry::WeightMethod;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
 /// Memory shared by every run of a server: one run may need at most `limit` bytes, and the
@@ -31,7 +31,16 @@ use std::time::Duration;
 #[derive(Debug)]
 pub struct Budget {
     pub limit: u64,
-    reserved: AtomicU64,
+    /// Bytes reserved and held now, and how many runs wait for some.
+    state: Mutex<State>,
+    /// Woken whenever bytes are given back.
+    freed: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct State {
+    reserved: u64,
+    waiting: usize,
 }
 
 /// Bytes reserved from a [`Budget`], given back on drop.
@@ -41,40 +50,69 @@ pub struct Reservation<'a> {
     bytes: u64,
 }
 
+/// How often a waiting run looks at its cancellation token, which has no way to wake it.
+const CANCEL_CHECK: Duration = Duration::from_millis(20);
+
 impl Budget {
     pub fn new(limit: u64) -> Budget {
         Budget {
             limit,
-            reserved: AtomicU64::new(0),
+            state: Mutex::new(State::default()),
+            freed: Condvar::new(),
         }
+    }
+
+    fn state(&self) -> std::sync::MutexGuard<'_, State> {
+        // The state is two counters, consistent after every update: a panic elsewhere while
+        // the lock was held leaves nothing half-done.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Bytes reserved now.
     pub fn reserved(&self) -> u64 {
-        self.reserved.load(Ordering::SeqCst)
+        self.state().reserved
+    }
+
+    /// Runs waiting for their reservation now.
+    pub fn waiting(&self) -> usize {
+        self.state().waiting
     }
 
     /// Reserves `bytes` (at most `limit`), waiting while the runs already going on hold too
-    /// much; `Err(Cancelled)` if `cancel` is set meanwhile.
+    /// much (woken when they give bytes back); `Err(Cancelled)` if `cancel` is set meanwhile.
     pub fn reserve(&self, bytes: u64, cancel: &Cancel) -> Result<Reservation<'_>> {
-        loop {
-            let now = self.reserved.load(Ordering::SeqCst);
-            if now + bytes <= self.limit || now == 0 {
-                if self
-                    .reserved
-                    .compare_exchange(now, now + bytes, Ordering::SeqCst, Ordering::SeqCst)
-                    .is_ok()
-                {
-                    return Ok(Reservation {
-                        budget: self,
-                        bytes,
-                    });
-                }
-                continue;
+        let mut state = self.state();
+        state.waiting += 1;
+        let outcome = loop {
+            if state.reserved + bytes <= self.limit || state.reserved == 0 {
+                state.reserved += bytes;
+                break Ok(Reservation {
+                    budget: self,
+                    bytes,
+                });
             }
-            cancel.check()?;
-            std::thread::sleep(Duration::from_millis(5));
-        }
+            if let Err(e) = cancel.check() {
+                break Err(e);
+            }
+            state = self
+                .freed
+                .wait_timeout(state, CANCEL_CHECK)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        };
+        state.waiting -= 1;
+        outcome
+    }
+
+    fn give_back(&self, bytes: u64) {
+        self.state().reserved -= bytes;
+        self.freed.notify_all();
+    }
+}
+
+impl Drop for Reservation<'_> {
+    fn drop(&mut self) {
+        self.budget.give_back(self.bytes);
     }
 }
 
@@ -90,7 +128,7 @@ pub struct Held {
 impl Budget {
     /// Holds `bytes` at once, over the limit if it must: they are already allocated.
     pub fn hold(budget: &std::sync::Arc<Budget>, bytes: u64) -> Held {
-        budget.reserved.fetch_add(bytes, Ordering::SeqCst);
+        budget.state().reserved += bytes;
         Held {
             budget: budget.clone(),
             bytes,
@@ -100,7 +138,7 @@ impl Budget {
 
 impl Drop for Held {
     fn drop(&mut self) {
-        self.budget.reserved.fetch_sub(self.bytes, Ordering::SeqCst);
+        self.budget.give_back(self.bytes);
     }
 }
 
@@ -108,12 +146,6 @@ impl Drop for Held {
 impl PartialEq for Budget {
     fn eq(&self, other: &Budget) -> bool {
         std::ptr::eq(self, other)
-    }
-}
-
-impl Drop for Reservation<'_> {
-    fn drop(&mut self) {
-        self.budget.reserved.fetch_sub(self.bytes, Ordering::SeqCst);
     }
 }
 
@@ -166,15 +198,8 @@ pub fn max_points_within(limit: u64) -> usize {
     ((limit as f64 - 48.0 * MIB).max(0.0) / KIB) as usize
 }
 
-/// Bytes as the README writes them (`1.5 GiB`, `640 MiB`).
-pub fn human(bytes: u64) -> String {
-    let b = bytes as f64;
-    if b >= 1024.0 * MIB {
-        format!("{:.1} GiB", b / (1024.0 * MIB))
-    } else {
-        format!("{:.0} MiB", b / MIB)
-    }
-}
+/// Bytes as people read them (`1.5 GiB`, `640 MiB`): the errors' own rule.
+pub use crate::error::human;
 
 /// A size from the command line: bytes, or a number with K, M, G or T (powers of 1024).
 pub fn parse_size(text: &str) -> Result<u64, String> {
@@ -260,7 +285,9 @@ mod tests {
         // 60 + 50 > 100: the second waits until the first ends.
         std::thread::scope(|s| {
             let waiting = s.spawn(|| budget.reserve(50, &never).map(|r| r.bytes));
-            std::thread::sleep(Duration::from_millis(50));
+            while budget.waiting() == 0 {
+                std::thread::yield_now();
+            }
             assert_eq!(budget.reserved(), 60, "it must not have reserved yet");
             drop(a);
             assert_eq!(waiting.join().unwrap(), Ok(50));

@@ -153,7 +153,10 @@ pub(crate) async fn multipart_request(
                             } else {
                                 format!("file name {file_name:?}")
                             };
-                            return Err(Problem::from(crate::Error::UnknownFormat { name: named }));
+                            return Err(Problem::from(crate::Error::UnknownFormat {
+                                name: named,
+                                known: crate::formats::POINT_EXTENSIONS,
+                            }));
                         }
                     }
                 };
