@@ -419,41 +419,48 @@ fn object_or_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
     d.deserialize_any(Object(std::marker::PhantomData))
 }
 
-/// The keys a request may carry, by path ("" for the top level), for suggestions.
-const KNOWN_KEYS: &[(&str, &[&str])] = &[
-    (
-        "",
-        &[
-            "points",
-            "boundary",
-            "method",
-            "model",
-            "radius",
-            "postprocess",
-            "fit",
-            "correction",
-            "true_uv",
-            "report",
-        ],
-    ),
-    ("boundary", &["indices", "uv", "corners"]),
-    (
-        "fit",
-        &[
-            "kind",
-            "degree",
-            "levels",
-            "smoothing",
-            "tolerance",
-            "max_poles",
-        ],
-    ),
-    ("correction", &["iterations", "tolerance", "boundary"]),
-    (
-        "report",
-        &["distances", "radius_graph", "surface_grid", "points"],
-    ),
-];
+/// The keys a request may carry at `parent` ("" for the top level), for suggestions: the
+/// field names of the serde types themselves, so that no second list can drift from them.
+/// `fit` has none here: its enum refuses an unknown key itself, and serde's message lists the
+/// keys it expected.
+fn known_keys(parent: &str) -> &'static [&'static str] {
+    match parent {
+        "" => serde_fields::<Request>(),
+        "boundary" => serde_fields::<Boundary>(),
+        "correction" => serde_fields::<CorrectionRequest>(),
+        "report" => serde_fields::<Report>(),
+        _ => &[],
+    }
+}
+
+/// The field names a struct's derived `Deserialize` asks its deserializer for.
+fn serde_fields<T: serde::de::DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{Error as _, Visitor, value::Error};
+    struct Fields<'a>(&'a mut &'static [&'static str]);
+    impl<'de> Deserializer<'de> for Fields<'_> {
+        type Error = Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> std::result::Result<V::Value, Error> {
+            Err(Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> std::result::Result<V::Value, Error> {
+            *self.0 = fields;
+            Err(Error::custom("only its fields were asked for"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
+            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map enum
+            identifier ignored_any
+        }
+    }
+    let mut fields: &'static [&'static str] = &[];
+    let _ = T::deserialize(Fields(&mut fields));
+    fields
+}
 
 /// Top-level keys accepted and ignored: the case files' metadata.
 pub const METADATA_KEYS: [&str; 2] = ["source", "description"];
@@ -492,13 +499,9 @@ impl Request {
 /// distance, if any is within half the key's length.
 fn unknown_key(path: &str) -> Error {
     let (parent, key) = path.rsplit_once('.').unwrap_or(("", path));
-    let known = KNOWN_KEYS
+    let suggestion = known_keys(parent)
         .iter()
-        .find(|(p, _)| *p == parent)
-        .map_or(&[][..], |(_, k)| *k);
-    let suggestion = known
-        .iter()
-        .map(|k| (edit_distance(key, k), *k))
+        .map(|k| (strsim::levenshtein(key, k), *k))
         .min()
         .filter(|&(d, _)| d <= key.chars().count().div_ceil(2).max(1))
         .map(|(_, k)| {
@@ -512,24 +515,6 @@ fn unknown_key(path: &str) -> Error {
         path: path.to_string(),
         suggestion,
     }
-}
-
-/// Levenshtein distance, by characters.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut diagonal = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let above = row[j + 1];
-            row[j + 1] = (diagonal + (ca != cb) as usize)
-                .min(row[j] + 1)
-                .min(above + 1);
-            diagonal = above;
-        }
-    }
-    row[b.len()]
 }
 
 /// The radius when a request gives none: r = 0.2·√(264/m) in the unit-cube frame, the
@@ -702,6 +687,54 @@ impl Request {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The suggestions come from the serde types: every key a request parses is known, and a
+    /// near miss at each level names the key it missed.
+    #[test]
+    fn unknown_keys_suggest_the_serde_fields_nearby() {
+        assert_eq!(
+            known_keys(""),
+            [
+                "points",
+                "boundary",
+                "method",
+                "model",
+                "radius",
+                "postprocess",
+                "fit",
+                "correction",
+                "true_uv",
+                "report"
+            ]
+        );
+        assert_eq!(known_keys("boundary"), ["indices", "uv", "corners"]);
+        assert_eq!(
+            known_keys("correction"),
+            ["iterations", "tolerance", "boundary"]
+        );
+        assert_eq!(
+            known_keys("report"),
+            ["distances", "radius_graph", "surface_grid", "points"]
+        );
+        let suggested = |path: &str| match unknown_key(path) {
+            Error::UnknownKey { suggestion, .. } => suggestion,
+            e => panic!("{e:?}"),
+        };
+        assert_eq!(suggested("radus").as_deref(), Some("radius"));
+        assert_eq!(
+            suggested("boundary.corner").as_deref(),
+            Some("boundary.corners")
+        );
+        assert_eq!(
+            suggested("correction.iteratons").as_deref(),
+            Some("correction.iterations")
+        );
+        assert_eq!(
+            suggested("report.distance").as_deref(),
+            Some("report.distances")
+        );
+        assert_eq!(suggested("colour"), None);
+    }
 
     /// Only requests that stay on one thread and take milliseconds are light: the server
     /// runs those where neither a disconnect nor its timer can stop them.

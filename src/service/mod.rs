@@ -575,23 +575,18 @@ async fn serve(args: &ServeArgs) -> Result<(), String> {
 /// `pargcn healthcheck`: GET /healthz on `addr` over plain TCP (no curl in distroless
 /// images); success when the answer is 200 within `timeout`.
 pub fn healthcheck(addr: &str, timeout: Duration) -> Result<(), String> {
-    use std::io::{Read, Write};
     let target: SocketAddr = addr.parse().map_err(|e| format!("--addr {addr}: {e}"))?;
-    let mut stream = std::net::TcpStream::connect_timeout(&target, timeout)
-        .map_err(|e| format!("connecting to {target}: {e}"))?;
-    let _ = stream.set_read_timeout(Some(timeout));
-    let _ = stream.set_write_timeout(Some(timeout));
-    write!(
-        stream,
-        "GET /healthz HTTP/1.1\r\nHost: {target}\r\nConnection: close\r\n\r\n"
-    )
-    .map_err(|e| e.to_string())?;
-    let mut answer = String::new();
-    let _ = stream.read_to_string(&mut answer);
-    let status = answer.lines().next().unwrap_or("");
-    if status.split_whitespace().nth(1) == Some("200") {
-        Ok(())
-    } else {
-        Err(format!("GET /healthz answered '{status}'"))
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(timeout))
+        .build()
+        .into();
+    let answer = agent
+        .get(&format!("http://{target}/healthz"))
+        .call()
+        .map_err(|e| format!("GET http://{target}/healthz: {e}"))?;
+    match answer.status().as_u16() {
+        200 => Ok(()),
+        status => Err(format!("GET /healthz answered {status}")),
     }
 }
