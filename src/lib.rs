@@ -46,6 +46,7 @@
 pub mod allocator;
 #[cfg(all(feature = "server", feature = "train"))]
 pub mod bench;
+pub mod boundary;
 pub mod cancel;
 pub mod error;
 #[cfg(feature = "train")]

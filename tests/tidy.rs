@@ -192,7 +192,13 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
         "crate::formats",
     ];
     let names = |path: &str, word: &str| path == word || path.starts_with(&format!("{word}::"));
-    for stage in ["src/geometry", "src/fit", "src/synth"] {
+    for stage in [
+        "src/geometry",
+        "src/boundary",
+        "src/fit",
+        "src/synth",
+        "src/shape",
+    ] {
         let mut files = Vec::new();
         rust_files(&root().join(stage), &mut files);
         assert!(!files.is_empty());
@@ -210,6 +216,12 @@ fn geometry_and_fit_know_nothing_of_networks_serialization_or_http() {
                         "{} depends on the geometry: {used}",
                         path.display()
                     );
+                }
+                // The geometry is below the boundary finder and the shape.
+                if stage == "src/geometry" {
+                    for above in ["crate::boundary", "crate::shape"] {
+                        assert!(!names(&used, above), "{} uses {used}", path.display());
+                    }
                 }
             }
             // Paths written out in code, without a `use`.

@@ -3,7 +3,6 @@
 //! post-processing. It knows nothing of networks, fits or HTTP.
 
 pub mod amg;
-pub mod boundary_detection;
 pub mod boundary_polygon;
 pub mod cloud;
 pub mod delaunay;

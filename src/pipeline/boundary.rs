@@ -1,5 +1,5 @@
 //! The boundary stage: the cloud validated and normalized with its boundary, given by the
-//! caller (indices and their parameters) or found ([`crate::geometry::boundary_detection`]:
+//! caller (indices and their parameters) or found ([`crate::boundary`]:
 //! the boundary loop, its corners and its holes, mapped onto the unit square's edges). It is
 //! the pipeline's first timed stage (`timings_ms.boundary`), run by [`super::answer`].
 
@@ -37,7 +37,7 @@ pub fn find(points: &[[f64; 3]], b: &Boundary, radius: f64) -> Result<(Cloud, Bo
         let frame = Cloud::validate_points(points)?;
         let unit: Vec<[f64; 3]> = points.iter().map(|&p| frame.to_unit(p)).collect();
         let given = (!b.indices.is_empty()).then_some(&b.indices[..]);
-        let d = crate::geometry::boundary_detection::detect(&unit, radius, given, b.corners)?;
+        let d = crate::boundary::detect(&unit, radius, given, b.corners)?;
         let cloud = Cloud::new(points, &d.indices, &d.uv)?;
         let used = BoundaryUsed {
             indices: d.indices,

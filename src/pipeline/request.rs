@@ -183,7 +183,7 @@ impl Report {
 /// - `indices` only: the caller's boundary points, ordered into a loop here, with corners and
 ///   chord-length uv found as for a detected boundary.
 /// - neither (or no `boundary` at all): the outer loop is detected
-///   ([`crate::geometry::boundary_detection`]).
+///   ([`crate::boundary`]).
 ///
 /// `corners` names the four corner points (at uv (0, 0), (1, 0), (1, 1), (0, 1)) when the uv
 /// are ours; with given uv it is refused, since the uv fix the corners already.

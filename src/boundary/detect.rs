@@ -34,9 +34,9 @@
 //! (at uv (0, 0)) is the corner with the smallest point index, unless the caller names the
 //! corners.
 
-use super::delaunay::Triangulation;
-use super::least_squares_plane::Plane;
 use crate::error::{Error, Result};
+use crate::geometry::delaunay::Triangulation;
+use crate::geometry::least_squares_plane::Plane;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::collections::{BinaryHeap, HashMap};
 use std::num::NonZero;
