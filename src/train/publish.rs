@@ -52,10 +52,10 @@ pub(super) fn publish(
             baseline = baseline_loss,
             "not published: {spec} does not beat {baseline_name}"
         );
-        eprintln!(
+        say(format!(
             "not published: validation loss {:.4e} does not beat {baseline_name}'s {:.4e}",
             state.best_validation, baseline_loss
-        );
+        ));
         return Ok(false);
     }
     // Written beside the target under a dot-name (which the registry skips), then renamed:
@@ -83,13 +83,22 @@ pub(super) fn publish(
     let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?;
     std::fs::write(staging.join("model.json"), text + "\n").map_err(|e| io_error(&staging, e))?;
     std::fs::rename(&staging, target).map_err(|e| io_error(target, e))?;
-    eprintln!(
+    say(format!(
         "published {spec}: validation loss {:.4e} beats {baseline_name}'s {:.4e}",
         state.best_validation, baseline_loss
-    );
+    ));
     if args.promote {
         promote(models_dir, &spec, &device)?;
-        eprintln!("{spec} is the default model of {}", models_dir.display());
+        say(format!("{spec} is the default model of {}", models_dir.display()));
     }
     Ok(true)
+}
+
+/// One line on stderr in one write. `eprintln!` writes its pieces one by one to the unbuffered
+/// stderr, so beside the training summary on stdout (one write per line) a reader of both
+/// streams (`docker-compose run`, `2>&1 | grep`) saw "published " land before another line and
+/// the rest of it after, and scripts that look for `^published` missed it.
+fn say(line: String) {
+    use std::io::Write;
+    let _ = std::io::stderr().write_all(format!("{line}\n").as_bytes());
 }
