@@ -495,12 +495,15 @@ pub fn request_from_file(
             }
             let points = read_points_at_most(bytes, format, max_points)
                 .map_err(|e| JsonError::Invalid(e.into()))?;
+            // The options are parsed as a request of no points (strictly, as any request),
+            // and the file's points go into it as read: they never pass through JSON.
             let mut map = options;
-            map.insert(
-                "points".into(),
-                serde_json::to_value(points).expect("finite points serialize"),
-            );
-            map
+            map.insert("points".into(), serde_json::Value::Array(Vec::new()));
+            let body = serde_json::to_vec(&serde_json::Value::Object(map))
+                .map_err(|e| JsonError::Malformed(e.to_string()))?;
+            let mut request = crate::pipeline::Request::from_json(&body)?;
+            request.points = points;
+            return Ok(request);
         }
         None => match serde_json::from_slice::<serde_json::Value>(bytes) {
             Ok(serde_json::Value::Object(mut map)) => {
