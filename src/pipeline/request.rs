@@ -258,6 +258,24 @@ pub enum MethodName {
 }
 
 impl MethodName {
+    /// Every method, in the order the docs list them.
+    pub const ALL: [MethodName; 4] = [
+        MethodName::Pargcn,
+        MethodName::Lpsp,
+        MethodName::Recd,
+        MethodName::Uniform,
+    ];
+
+    /// The name in requests, answers, protobuf and tables (serde's, which a test holds equal).
+    pub fn name(self) -> &'static str {
+        self.method().name()
+    }
+
+    /// The method of `name`, if there is one.
+    pub fn from_name(name: &str) -> Option<MethodName> {
+        MethodName::ALL.into_iter().find(|m| m.name() == name)
+    }
+
     pub fn method(self) -> Method {
         match self {
             MethodName::Pargcn => Method::Pargcn,
@@ -687,6 +705,16 @@ impl Request {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One set of method names: serde's equal `MethodName::name`, which round-trips.
+    #[test]
+    fn method_names_are_one_set() {
+        for m in MethodName::ALL {
+            assert_eq!(serde_json::to_value(m).unwrap(), m.name());
+            assert_eq!(MethodName::from_name(m.name()), Some(m));
+        }
+        assert_eq!(MethodName::from_name("lscm"), None);
+    }
 
     /// The suggestions come from the serde types: every key a request parses is known, and a
     /// near miss at each level names the key it missed.

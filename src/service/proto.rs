@@ -50,15 +50,11 @@ fn in_range<T: TryFrom<u64>>(value: u64, field: &str) -> Result<T, String> {
 pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String> {
     let boundary = r.boundary.unwrap_or_default();
     let method = match r.method.as_str() {
-        "" | "pargcn" => MethodName::Pargcn,
-        "lpsp" => MethodName::Lpsp,
-        "recd" => MethodName::Recd,
-        "uniform" => MethodName::Uniform,
-        other => {
-            return Err(format!(
-                "method '{other}' is not one of pargcn, lpsp, recd, uniform"
-            ));
-        }
+        "" => MethodName::default(),
+        name => MethodName::from_name(name).ok_or_else(|| {
+            let names: Vec<&str> = MethodName::ALL.iter().map(|m| m.name()).collect();
+            format!("method '{name}' is not one of {}", names.join(", "))
+        })?,
     };
     let fit = if r.no_fit {
         None
@@ -153,12 +149,7 @@ pub fn request_from_proto(r: v1::ParameterizeRequest) -> Result<Request, String>
 /// of the protobuf encoding sends; the benches and tests use it). Options stay at their
 /// defaults.
 pub fn request_to_proto(r: &Request) -> v1::ParameterizeRequest {
-    let method = match r.method {
-        MethodName::Pargcn => "pargcn",
-        MethodName::Lpsp => "lpsp",
-        MethodName::Recd => "recd",
-        MethodName::Uniform => "uniform",
-    };
+    let method = r.method.name();
     v1::ParameterizeRequest {
         points: r.points.iter().flatten().copied().collect(),
         boundary: Some(v1::Boundary {

@@ -89,7 +89,10 @@ pub(super) fn publish(
     ));
     if args.promote {
         promote(models_dir, &spec, &device)?;
-        say(format!("{spec} is the default model of {}", models_dir.display()));
+        say(format!(
+            "{spec} is the default model of {}",
+            models_dir.display()
+        ));
     }
     Ok(true)
 }
