@@ -125,29 +125,32 @@ fn surrogate_gives_the_network_gradient() {
 
 fn tiny_run(out: &std::path::Path, epochs: usize, resume: bool) -> TrainArgs {
     TrainArgs {
-        degree: 2,
-        degrees: vec![],
-        interior: 30,
-        interior_max: None,
-        radius: 0.35,
-        radius_scaled: false,
-        noise: 0.0,
-        noise_max: None,
-        exact_share: 0.0,
-        sampling: vec![pargcn::train::SamplingArg::Uniform],
-        edge_spread: 1.0,
-        holes: 0,
+        run: pargcn::train::RunSettings {
+            degree: 2,
+            degrees: vec![],
+            interior: 30,
+            interior_max: None,
+            radius: 0.35,
+            radius_scaled: false,
+            noise: 0.0,
+            noise_max: None,
+            exact_share: 0.0,
+            sampling: vec![pargcn::train::SamplingArg::Uniform],
+            edge_spread: 1.0,
+            holes: 0,
+            valid_cases: vec![],
+            valid_case_degree: 3,
+            train: 8,
+            valid: 4,
+            batch: 4,
+            lr: 1e-3,
+            seed: 9,
+            hidden: 8,
+            prior: pargcn::train::PriorArg::None,
+            prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
+        },
         valid_cases: vec![],
-        valid_case_degree: 3,
-        train: 8,
-        valid: 4,
         epochs,
-        batch: 4,
-        lr: 1e-3,
-        seed: 9,
-        hidden: 8,
-        prior: pargcn::train::PriorArg::None,
-        prior_floor: pargcn::model::pargcn::PRIOR_FLOOR,
         out: out.to_path_buf(),
         init: None,
         name: Some("tiny".into()),
@@ -180,13 +183,19 @@ fn a_run_is_published_only_when_it_beats_the_model_it_replaces() {
     );
     pargcn::model::checkpoint::save(&base, &config.init(&device), &config, info).unwrap();
     // A run with the LPSP prior starts at LPSP's weights: it beats the untrained network.
-    let run = |out: &str, target: &str, against: &str| TrainArgs {
-        prior: pargcn::train::PriorArg::Lpsp,
-        epochs: 1,
-        publish: Some(models.join(target)),
-        against: Some(against.into()),
-        promote: true,
-        ..tiny_run(&root.join(out), 1, false)
+    let run = |out: &str, target: &str, against: &str| {
+        let tiny = tiny_run(&root.join(out), 1, false);
+        TrainArgs {
+            run: pargcn::train::RunSettings {
+                prior: pargcn::train::PriorArg::Lpsp,
+                ..tiny.run.clone()
+            },
+            epochs: 1,
+            publish: Some(models.join(target)),
+            against: Some(against.into()),
+            promote: true,
+            ..tiny
+        }
     };
     let won = train(&run(".runs/a/tiny/1", "tiny/1", "tiny@0")).unwrap();
     let json: serde_json::Value =
@@ -261,7 +270,7 @@ fn resumed_training_equals_an_uninterrupted_run() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // A resume with other settings is refused.
     let mut other = tiny_run(&resumed, 4, true);
-    other.lr = 1e-2;
+    other.run.lr = 1e-2;
     assert!(train(&other).unwrap_err().contains("other settings"));
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -277,19 +286,25 @@ fn a_mixed_run_scores_its_case_file_and_records_its_mixture() {
     let _ = std::fs::remove_dir_all(&root);
     let case = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/cases/real/shiphull-264.json");
-    let mixed = |out: &std::path::Path, epochs: usize, resume: bool| TrainArgs {
-        degrees: vec![2, 3],
-        interior_max: Some(60),
-        radius: 0.3,
-        radius_scaled: true,
-        noise_max: Some(1e-3),
-        exact_share: 0.5,
-        sampling: vec![Uniform, Clusters, Stripes, Gradient],
-        edge_spread: 1.5,
-        holes: 1,
-        valid_cases: vec![case.clone()],
-        prior: pargcn::train::PriorArg::Lpsp,
-        ..tiny_run(out, epochs, resume)
+    let mixed = |out: &std::path::Path, epochs: usize, resume: bool| {
+        let tiny = tiny_run(out, epochs, resume);
+        TrainArgs {
+            run: pargcn::train::RunSettings {
+                degrees: vec![2, 3],
+                interior_max: Some(60),
+                radius: 0.3,
+                radius_scaled: true,
+                noise_max: Some(1e-3),
+                exact_share: 0.5,
+                sampling: vec![Uniform, Clusters, Stripes, Gradient],
+                edge_spread: 1.5,
+                holes: 1,
+                prior: pargcn::train::PriorArg::Lpsp,
+                ..tiny.run.clone()
+            },
+            valid_cases: vec![case.clone()],
+            ..tiny
+        }
     };
     let straight = root.join("straight/tiny/1");
     let resumed = root.join("resumed/tiny/1");

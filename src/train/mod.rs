@@ -48,72 +48,12 @@ use std::time::Instant;
 /// the paths) are not part of it.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct TrainArgs {
-    /// Degree d of the network (K = 2d + 1), and of the training surfaces and the loss's
-    /// Bézier fit unless --degrees says otherwise.
-    #[arg(long, default_value_t = 2)]
-    pub degree: usize,
-    /// Degrees of the training surfaces, one drawn per cloud (comma-separated); each cloud's
-    /// loss fits a Bézier patch of its own degree. Default: --degree.
-    #[arg(long, value_delimiter = ',', num_args = 1..)]
-    pub degrees: Vec<usize>,
-    /// Interior points per cloud (with --interior-max, the smallest).
-    #[arg(long, default_value_t = 200)]
-    pub interior: usize,
-    /// Largest number of interior points: n is log-uniform in [--interior, --interior-max].
-    #[arg(long)]
-    pub interior_max: Option<usize>,
-    /// Radius of the radius graph (with --radius-scaled, at m = 264).
-    #[arg(long, default_value_t = 0.2)]
-    pub radius: f64,
-    /// Scale the radius with the cloud's size, r = --radius·√(264/m): the server's default.
-    #[arg(long)]
-    pub radius_scaled: bool,
-    /// Noise σ added to the training and validation clouds (with --noise-max, the smallest).
-    #[arg(long, default_value_t = 0.0)]
-    pub noise: f64,
-    /// Largest σ: σ is in [--noise, --noise-max], log-uniform when --noise > 0.
-    #[arg(long)]
-    pub noise_max: Option<f64>,
-    /// Share of exact clouds (σ = 0) beside the noisy ones.
-    #[arg(long, default_value_t = 0.0)]
-    pub exact_share: f64,
-    /// Densities of the interior parameters, one drawn per cloud (comma-separated).
-    #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values_t = [SamplingArg::Uniform])]
-    pub sampling: Vec<SamplingArg>,
-    /// Boundary points per edge vary: ⌈√n⌉·f, f log-uniform in [1/S, S] (1: the paper's).
-    #[arg(long, default_value_t = 1.0)]
-    pub edge_spread: f64,
-    /// Up to this many holes per cloud (discs left empty inside the parameter square).
-    #[arg(long, default_value_t = 0)]
-    pub holes: usize,
-    /// Training clouds per epoch.
-    #[arg(long, default_value_t = 1000)]
-    pub train: usize,
-    /// Validation clouds (other seeds, the same at every epoch).
-    #[arg(long, default_value_t = 100)]
-    pub valid: usize,
+    /// What defines the run (recorded, and checked on --resume).
+    #[command(flatten)]
+    pub run: RunSettings,
     /// Epochs to reach (with --resume: in all, counting those already done).
     #[arg(long, default_value_t = 10)]
     pub epochs: usize,
-    /// Clouds per optimizer step, batched as one disjoint graph.
-    #[arg(long, default_value_t = 8)]
-    pub batch: usize,
-    /// Adam's learning rate.
-    #[arg(long, default_value_t = 1e-3)]
-    pub lr: f64,
-    /// Seed of the data, the initialization and the batch order.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Width of the convolutions and of the MLP (64 in the paper).
-    #[arg(long, default_value_t = 64)]
-    pub hidden: usize,
-    /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (a learned
-    /// correction of LPSP's weights, starting from them; see `model::Prior`).
-    #[arg(long, value_enum, default_value_t = PriorArg::None)]
-    pub prior: PriorArg,
-    /// The LPSP prior's weight floor ε in ln(λ_lpsp + ε).
-    #[arg(long, default_value_t = crate::model::pargcn::PRIOR_FLOOR)]
-    pub prior_floor: f64,
     /// The checkpoint directory, `models/<name>/<version>`.
     #[arg(long)]
     pub out: PathBuf,
@@ -146,9 +86,6 @@ pub struct TrainArgs {
     /// of PARGCN/LPSP loss ratios over the synthetic set and each file.
     #[arg(long, num_args = 1..)]
     pub valid_cases: Vec<PathBuf>,
-    /// Degree of the Bézier fit the case files are scored with.
-    #[arg(long, default_value_t = 3)]
-    pub valid_case_degree: usize,
     /// No progress bar (logs only).
     #[arg(long)]
     pub quiet: bool,
@@ -178,43 +115,89 @@ impl From<SamplingArg> for DensityKind {
 /// The settings that define a training run (its data, network and optimizer): recorded in
 /// `state.json`, and on `--resume` required to equal the command line's. Fields added after
 /// the first version default to the paper's distribution, so earlier state files resume.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(clap::Args, Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RunSettings {
+    /// Degree d of the network (K = 2d + 1), and of the training surfaces and the loss's
+    /// Bézier fit unless --degrees says otherwise.
+    #[arg(long, default_value_t = 2)]
     pub degree: usize,
+    /// Degrees of the training surfaces, one drawn per cloud (comma-separated); each cloud's
+    /// loss fits a Bézier patch of its own degree. Default: --degree.
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
     #[serde(default)]
     pub degrees: Vec<usize>,
+    /// Interior points per cloud (with --interior-max, the smallest).
+    #[arg(long, default_value_t = 200)]
     pub interior: usize,
+    /// Largest number of interior points: n is log-uniform in [--interior, --interior-max].
+    #[arg(long)]
     #[serde(default)]
     pub interior_max: Option<usize>,
+    /// Radius of the radius graph (with --radius-scaled, at m = 264).
+    #[arg(long, default_value_t = 0.2)]
     pub radius: f64,
+    /// Scale the radius with the cloud's size, r = --radius·√(264/m): the server's default.
+    #[arg(long)]
     #[serde(default)]
     pub radius_scaled: bool,
+    /// Noise σ added to the training and validation clouds (with --noise-max, the smallest).
+    #[arg(long, default_value_t = 0.0)]
     pub noise: f64,
+    /// Largest σ: σ is in [--noise, --noise-max], log-uniform when --noise > 0.
+    #[arg(long)]
     #[serde(default)]
     pub noise_max: Option<f64>,
+    /// Share of exact clouds (σ = 0) beside the noisy ones.
+    #[arg(long, default_value_t = 0.0)]
     #[serde(default)]
     pub exact_share: f64,
+    /// Densities of the interior parameters, one drawn per cloud (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values_t = [SamplingArg::Uniform])]
     #[serde(default = "uniform_sampling")]
     pub sampling: Vec<SamplingArg>,
+    /// Boundary points per edge vary: ⌈√n⌉·f, f log-uniform in [1/S, S] (1: the paper's).
+    #[arg(long, default_value_t = 1.0)]
     #[serde(default = "one")]
     pub edge_spread: f64,
+    /// Up to this many holes per cloud (discs left empty inside the parameter square).
+    #[arg(long, default_value_t = 0)]
     #[serde(default)]
     pub holes: usize,
-    /// The file names (not paths) of --valid-cases.
-    #[serde(default)]
-    pub valid_cases: Vec<String>,
-    #[serde(default = "three")]
-    pub valid_case_degree: usize,
+    /// Training clouds per epoch.
+    #[arg(long, default_value_t = 1000)]
     pub train: usize,
+    /// Validation clouds (other seeds, the same at every epoch).
+    #[arg(long, default_value_t = 100)]
     pub valid: usize,
+    /// Clouds per optimizer step, batched as one disjoint graph.
+    #[arg(long, default_value_t = 8)]
     pub batch: usize,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
+    /// Seed of the data, the initialization and the batch order.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Width of the convolutions and of the MLP (64 in the paper).
+    #[arg(long, default_value_t = 64)]
     pub hidden: usize,
+    /// Logits added before the softmax: `none` (the paper's network) or `lpsp` (a learned
+    /// correction of LPSP's weights, starting from them; see `model::Prior`).
+    #[arg(long, value_enum, default_value_t = PriorArg::None)]
     #[serde(default = "no_prior")]
     pub prior: PriorArg,
+    /// The LPSP prior's weight floor ε in ln(λ_lpsp + ε).
+    #[arg(long, default_value_t = crate::model::pargcn::PRIOR_FLOOR)]
     #[serde(default = "default_floor")]
     pub prior_floor: f64,
+    /// Degree of the Bézier fit the case files are scored with.
+    #[arg(long, default_value_t = 3)]
+    #[serde(default = "three")]
+    pub valid_case_degree: usize,
+    /// The file names (not paths) of --valid-cases, filled in by [`TrainArgs::settings`].
+    #[arg(skip)]
+    #[serde(default)]
+    pub valid_cases: Vec<String>,
 }
 
 fn uniform_sampling() -> Vec<SamplingArg> {
@@ -303,75 +286,80 @@ impl TrainArgs {
     /// The distribution of the run's training and validation clouds.
     pub fn mixture(&self) -> Mixture {
         Mixture {
-            degrees: if self.degrees.is_empty() {
-                vec![self.degree]
+            degrees: if self.run.degrees.is_empty() {
+                vec![self.run.degree]
             } else {
-                self.degrees.clone()
+                self.run.degrees.clone()
             },
-            interior: [self.interior, self.interior_max.unwrap_or(self.interior)],
-            noise: [self.noise, self.noise_max.unwrap_or(self.noise)],
-            exact_share: self.exact_share,
-            densities: self.sampling.iter().map(|&s| s.into()).collect(),
-            edge_spread: self.edge_spread,
-            holes: self.holes,
+            interior: [
+                self.run.interior,
+                self.run.interior_max.unwrap_or(self.run.interior),
+            ],
+            noise: [self.run.noise, self.run.noise_max.unwrap_or(self.run.noise)],
+            exact_share: self.run.exact_share,
+            densities: self.run.sampling.iter().map(|&s| s.into()).collect(),
+            edge_spread: self.run.edge_spread,
+            holes: self.run.holes,
         }
     }
 
     fn radius_rule(&self) -> RadiusRule {
         RadiusRule {
-            base: self.radius,
-            scaled: self.radius_scaled,
+            base: self.run.radius,
+            scaled: self.run.radius_scaled,
         }
     }
 
     fn config(&self) -> PargcnConfig {
         PargcnConfig::new()
-            .with_degree(self.degree)
-            .with_hidden(self.hidden)
+            .with_degree(self.run.degree)
+            .with_hidden(self.run.hidden)
     }
 
     fn check(&self) -> Result<(), String> {
         let fail = |flag: &str, why: &str| Err(format!("--{flag} {why}"));
-        if !(1..=10).contains(&self.degree) {
+        if !(1..=10).contains(&self.run.degree) {
             return fail("degree", "must be in 1..=10");
         }
-        if self.degrees.iter().any(|d| !(1..=10).contains(d)) {
+        if self.run.degrees.iter().any(|d| !(1..=10).contains(d)) {
             return fail("degrees", "must each be in 1..=10");
         }
-        if !(1..=10).contains(&self.valid_case_degree) {
+        if !(1..=10).contains(&self.run.valid_case_degree) {
             return fail("valid-case-degree", "must be in 1..=10");
         }
-        if self.interior < 4 {
+        if self.run.interior < 4 {
             return fail("interior", "must be at least 4");
         }
-        if self.interior_max.is_some_and(|n| n < self.interior) {
+        if self.run.interior_max.is_some_and(|n| n < self.run.interior) {
             return fail("interior-max", "must be at least --interior");
         }
         if self
+            .run
             .noise_max
-            .is_some_and(|s| !(s.is_finite() && s >= self.noise))
+            .is_some_and(|s| !(s.is_finite() && s >= self.run.noise))
         {
             return fail("noise-max", "must be a number at least --noise");
         }
-        if !(0.0..=1.0).contains(&self.exact_share) {
+        if !(0.0..=1.0).contains(&self.run.exact_share) {
             return fail("exact-share", "must be in [0, 1]");
         }
-        if !(self.edge_spread.is_finite() && self.edge_spread >= 1.0) {
+        if !(self.run.edge_spread.is_finite() && self.run.edge_spread >= 1.0) {
             return fail("edge-spread", "must be at least 1");
         }
-        if self.holes > 5 {
+        if self.run.holes > 5 {
             return fail("holes", "must be at most 5");
         }
-        if !(self.radius.is_finite() && self.radius > 0.0) {
+        if !(self.run.radius.is_finite() && self.run.radius > 0.0) {
             return fail("radius", "must be positive");
         }
-        if !(self.noise.is_finite() && self.noise >= 0.0) {
+        if !(self.run.noise.is_finite() && self.run.noise >= 0.0) {
             return fail("noise", "must be non-negative");
         }
-        if self.train == 0 || self.valid == 0 || self.batch == 0 || self.hidden == 0 {
+        if self.run.train == 0 || self.run.valid == 0 || self.run.batch == 0 || self.run.hidden == 0
+        {
             return fail("train/--valid/--batch/--hidden", "must all be positive");
         }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
+        if !(self.run.lr.is_finite() && self.run.lr > 0.0) {
             return fail("lr", "must be positive");
         }
         Ok(())
@@ -380,18 +368,6 @@ impl TrainArgs {
     /// What defines the run: all but the epoch target, the paths and the flags.
     pub fn settings(&self) -> RunSettings {
         RunSettings {
-            degree: self.degree,
-            degrees: self.degrees.clone(),
-            interior: self.interior,
-            interior_max: self.interior_max,
-            radius: self.radius,
-            radius_scaled: self.radius_scaled,
-            noise: self.noise,
-            noise_max: self.noise_max,
-            exact_share: self.exact_share,
-            sampling: self.sampling.clone(),
-            edge_spread: self.edge_spread,
-            holes: self.holes,
             valid_cases: self
                 .valid_cases
                 .iter()
@@ -400,15 +376,7 @@ impl TrainArgs {
                         .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
                 })
                 .collect(),
-            valid_case_degree: self.valid_case_degree,
-            train: self.train,
-            valid: self.valid,
-            batch: self.batch,
-            lr: self.lr,
-            seed: self.seed,
-            hidden: self.hidden,
-            prior: self.prior,
-            prior_floor: self.prior_floor,
+            ..self.run.clone()
         }
     }
 }
@@ -451,9 +419,9 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
     let out = &args.out;
     std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
 
-    tracing::info!(clouds = args.valid, "generating the validation set");
-    let validation = validation_set(args, (args.prior.into(), args.prior_floor))?;
-    let cases = case_set(args, (args.prior.into(), args.prior_floor))?;
+    tracing::info!(clouds = args.run.valid, "generating the validation set");
+    let validation = validation_set(args, (args.run.prior.into(), args.run.prior_floor))?;
+    let cases = case_set(args, (args.run.prior.into(), args.run.prior_floor))?;
 
     let resumable = out.join("state.json").is_file();
     if args.resume && !resumable {
@@ -467,7 +435,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         (model, optimizer, state)
     } else {
         // burn draws initial weights from its global RNG; seed it for a reproducible run.
-        device.seed(args.seed);
+        device.seed(args.run.seed);
         let lpsp = lpsp_validation(&validation);
         let lpsp_cases: Vec<f64> = cases
             .iter()
@@ -492,14 +460,14 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
             best_score: f64::INFINITY,
             curve: Vec::new(),
         };
-        let model = match (&args.init, Prior::from(args.prior)) {
+        let model = match (&args.init, Prior::from(args.run.prior)) {
             (Some(dir), prior) => {
                 let (info, model) =
                     checkpoint::load_trainable(dir, &device).map_err(|e| e.to_string())?;
                 if info.prior != prior
-                    || info.prior_floor != args.prior_floor
-                    || info.degree != args.degree
-                    || info.hidden != args.hidden
+                    || info.prior_floor != args.run.prior_floor
+                    || info.degree != args.run.degree
+                    || info.hidden != args.run.hidden
                 {
                     return Err(format!(
                         "--init {}: its network (degree {}, hidden {}, prior {:?}, floor {}) differs from this run's",
@@ -524,7 +492,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
         (model, AdamConfig::new().init(), state)
     };
 
-    let steps_per_epoch = args.train.div_ceil(args.batch);
+    let steps_per_epoch = args.run.train.div_ceil(args.run.batch);
     let remaining = args.epochs.saturating_sub(state.epochs_done);
     let progress = if args.quiet {
         ProgressBar::hidden()
@@ -540,22 +508,22 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
 
     for epoch in state.epochs_done + 1..=args.epochs {
         let started = Instant::now();
-        let seeds: Vec<u64> = epoch_order(args.train, args.seed, epoch)
+        let seeds: Vec<u64> = epoch_order(args.run.train, args.run.seed, epoch)
             .into_iter()
-            .map(|t| train_seed(args.seed, t))
+            .map(|t| train_seed(args.run.seed, t))
             .collect();
         let (mut loss_sum, mut clouds, mut failed) = (0.0, 0usize, 0usize);
         let skipped = for_each_batch(
             &mixture,
             args.radius_rule(),
-            (args.prior.into(), args.prior_floor),
+            (args.run.prior.into(), args.run.prior_floor),
             &seeds,
-            args.batch,
+            args.run.batch,
             |batch| {
                 let step = train_step(&model, &batch, &device);
                 failed += step.failed;
                 if let Some(grads) = step.grads {
-                    model = optimizer.step(args.lr, model.clone(), grads);
+                    model = optimizer.step(args.run.lr, model.clone(), grads);
                     loss_sum += step.loss_sum;
                     clouds += batch.samples.len() - step.failed;
                 }
@@ -631,14 +599,14 @@ pub fn train(args: &TrainArgs) -> Result<TrainState, String> {
 /// The run's validation clouds (the same seeds at every epoch), with `prior`'s logits.
 fn validation_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String> {
     let mixture = args.mixture();
-    let validation: Vec<Sample> = (0..args.valid)
+    let validation: Vec<Sample> = (0..args.run.valid)
         .into_par_iter()
         .filter_map(|v| {
             Sample::generate(
                 &mixture,
                 args.radius_rule(),
                 prior,
-                validation_seed(args.seed, v),
+                validation_seed(args.run.seed, v),
             )
             .ok()
         })
@@ -661,7 +629,7 @@ fn case_set(args: &TrainArgs, prior: (Prior, f64)) -> Result<Vec<Sample>, String
                 base: case.radius,
                 scaled: false,
             };
-            Sample::on_cloud(case.cloud, radius, prior, args.valid_case_degree)
+            Sample::on_cloud(case.cloud, radius, prior, args.run.valid_case_degree)
                 .map_err(|e| format!("--valid-cases {}: {e}", path.display()))
         })
         .collect()

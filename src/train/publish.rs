@@ -38,7 +38,7 @@ pub(super) fn publish(
         .map_err(|e| format!("--against: {e}"))?;
     let baseline_name = format!("{}@{}", baseline.info.name, baseline.info.version);
     // The baseline on the same clouds, with its own prior's logits.
-    let own = (args.prior.into(), args.prior_floor);
+    let own = (args.run.prior.into(), args.run.prior_floor);
     let theirs = (baseline.info.prior, baseline.info.prior_floor);
     let baseline_loss = if own == theirs {
         validation_loss(&baseline.model, validation)[0]

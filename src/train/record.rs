@@ -22,30 +22,30 @@ pub(super) fn model_info(
             "checkpoint": kind,
             "data": {
                 "surfaces": surfaces(args),
-                "interior": args.interior,
-                "interior_max": args.interior_max,
-                "boundary": if args.edge_spread > 1.0 {
-                    serde_json::json!(format!("ceil(sqrt n)·f per edge + 4 corners, f log-uniform in [1/{0}, {0}]", args.edge_spread))
+                "interior": args.run.interior,
+                "interior_max": args.run.interior_max,
+                "boundary": if args.run.edge_spread > 1.0 {
+                    serde_json::json!(format!("ceil(sqrt n)·f per edge + 4 corners, f log-uniform in [1/{0}, {0}]", args.run.edge_spread))
                 } else {
-                    serde_json::json!(4 * (args.interior as f64).sqrt().ceil() as usize + 4)
+                    serde_json::json!(4 * (args.run.interior as f64).sqrt().ceil() as usize + 4)
                 },
-                "radius": args.radius,
-                "radius_rule": if args.radius_scaled { "radius·sqrt(264/m)" } else { "fixed" },
-                "noise": args.noise,
-                "noise_max": args.noise_max,
-                "exact_share": args.exact_share,
-                "sampling": args.sampling,
-                "holes": args.holes,
+                "radius": args.run.radius,
+                "radius_rule": if args.run.radius_scaled { "radius·sqrt(264/m)" } else { "fixed" },
+                "noise": args.run.noise,
+                "noise_max": args.run.noise_max,
+                "exact_share": args.run.exact_share,
+                "sampling": args.run.sampling,
+                "holes": args.run.holes,
                 "mixture": args.mixture().describe(),
                 "valid_cases": state.run.valid_cases,
-                "valid_case_degree": (!args.valid_cases.is_empty()).then_some(args.valid_case_degree),
-                "train_clouds": args.train,
-                "validation_clouds": args.valid,
-                "train_seeds": format!("{}·2^32 + t, t < {}", args.seed, args.train),
-                "validation_seeds": format!("{}·2^32 + 2^31 + v, v < {}", args.seed, args.valid),
+                "valid_case_degree": (!args.valid_cases.is_empty()).then_some(args.run.valid_case_degree),
+                "train_clouds": args.run.train,
+                "validation_clouds": args.run.valid,
+                "train_seeds": format!("{}·2^32 + t, t < {}", args.run.seed, args.run.train),
+                "validation_seeds": format!("{}·2^32 + 2^31 + v, v < {}", args.run.seed, args.run.valid),
             },
-            "batch": args.batch,
-            "optimizer": format!("Adam, lr {}", args.lr),
+            "batch": args.run.batch,
+            "optimizer": format!("Adam, lr {}", args.run.lr),
             // `name@version` of the starting checkpoint, never a path of this machine.
             "init": args.init.as_ref().map(|p| checkpoint_name(p)),
             // The training the starting weights had, so that the record covers the whole
@@ -79,24 +79,24 @@ pub(super) fn model_info(
             args.name.clone(),
             None,
             &args.config(),
-            args.radius,
-            args.prior.into(),
-            args.prior_floor,
+            args.run.radius,
+            args.run.prior.into(),
+            args.run.prior_floor,
         )
     }
 }
 
 /// What surfaces the run trained on, in words.
 fn surfaces(args: &TrainArgs) -> String {
-    if args.degrees.is_empty() || args.degrees == [args.degree] {
+    if args.run.degrees.is_empty() || args.run.degrees == [args.run.degree] {
         format!(
             "random Bezier of bidegree ({0}, {0}), DESIGN §3",
-            args.degree
+            args.run.degree
         )
     } else {
         format!(
             "random Bezier of bidegree (d, d), d uniform in {:?}, DESIGN §3; each fitted at its own degree",
-            args.degrees
+            args.run.degrees
         )
     }
 }
