@@ -4,9 +4,10 @@
 //! panic, which [`super::las::read`] catches; but one cannot be caught: its GPS-time decoders
 //! (`las/gps.rs`, formats 1, 3 and 6+) recurse once per "switch to another sequence" symbol, and
 //! a stream that keeps switching recurses until the stack overflows, which aborts the whole
-//! process (found by the `las` fuzz target under AddressSanitizer, `fuzz/README.md`). An
-//! abort cannot be caught in-process, so a program that reads untrusted LAZ (the server and the
-//! CLI call [`isolate`] at start) decompresses it in a child: the `pargcn laz-child` command,
+//! process (found by the `las` fuzz target under AddressSanitizer; docs/performance.md, "The
+//! reader fuzz campaign"). An abort cannot be caught in-process, so a program that reads
+//! untrusted LAZ (the server and the CLI call [`isolate`] at start) decompresses it in a
+//! child: the `pargcn laz-child` command,
 //! which reads the file on stdin and answers its points, or its [`ReadError`], on stdout and
 //! stderr. A child that crashes or runs past [`Isolation::timeout`] is a malformed file (422),
 //! and the server goes on.
