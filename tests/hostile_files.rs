@@ -440,6 +440,15 @@ fn the_laz_child_answers_points_errors_crashes_and_timeouts() {
     };
     let valid = las_file(&POINTS, true);
     assert_eq!(child.decompress(&valid, 100).unwrap(), POINTS.to_vec());
+    // Many at once take turns (at most one child per core) and all answer.
+    std::thread::scope(|s| {
+        let all: Vec<_> = (0..8)
+            .map(|_| s.spawn(|| child.decompress(&valid, 100)))
+            .collect();
+        for h in all {
+            assert_eq!(h.join().unwrap().unwrap(), POINTS.to_vec());
+        }
+    });
     // An error of the reader comes back as it was made, location and all.
     let truncated = &valid[..valid.len() - 8];
     let inside = read_points_at_most(truncated, PointFormat::Las, 100);

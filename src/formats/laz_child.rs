@@ -69,11 +69,42 @@ impl Isolation {
     }
 }
 
+/// Children running at once, and the wake-up of those waiting for a turn.
+static RUNNING: (std::sync::Mutex<usize>, std::sync::Condvar) =
+    (std::sync::Mutex::new(0), std::sync::Condvar::new());
+
+/// A turn to run a child: at most one per core at once, since each holds its file and its
+/// points beside the parent's copy and a burst of LAZ uploads would otherwise start as many
+/// processes as there are blocking threads. Given back on drop.
+struct Turn;
+
+impl Turn {
+    fn take() -> Turn {
+        let most = std::thread::available_parallelism().map_or(2, |n| n.get().max(2));
+        let (count, freed) = &RUNNING;
+        let mut running = count.lock().unwrap_or_else(|e| e.into_inner());
+        while *running >= most {
+            running = freed.wait(running).unwrap_or_else(|e| e.into_inner());
+        }
+        *running += 1;
+        Turn
+    }
+}
+
+impl Drop for Turn {
+    fn drop(&mut self) {
+        let (count, freed) = &RUNNING;
+        *count.lock().unwrap_or_else(|e| e.into_inner()) -= 1;
+        freed.notify_one();
+    }
+}
+
 fn run_child(
     isolation: &Isolation,
     bytes: &[u8],
     max_points: usize,
 ) -> Result<Vec<[f64; 3]>, ReadError> {
+    let _turn = Turn::take();
     let failed = |what: String| {
         ReadError::whole(
             FORMAT,
