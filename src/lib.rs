@@ -14,30 +14,28 @@
 //!    distance, or local projection + Floater's shape-preserving weights).
 //! 4. [`geometry::ParameterSystem`] solves (I − Λ_II) U_I = Λ_IB U_B.
 //! 5. [`geometry::postprocess`] re-solves on a global Delaunay triangulation of the parameters.
-//! 6. [`fit::fit`] fits a Bézier or B-spline surface by least squares.
+//! 6. [`fit::fit`] fits a Bézier or B-spline surface by least squares, and the answer is a
+//!    [`shape::Shape`] of faces, from which the response and every CAD file are made.
 //!
-//! [`pipeline::parameterize`] runs all of it from a [`pipeline::Request`]:
+//! Before them, [`boundary`] finds the boundary of a cloud that came without one.
+//! [`answer`] runs all of it from a [`Request`] in a [`Context`] (the networks and the bounds
+//! it may use; [`parameterize`] is the same without them):
 //!
 //! ```
-//! use pargcn::pipeline::{parameterize, Request};
+//! use pargcn::pipeline::{Boundary, FitRequest, MethodName};
 //! use pargcn::synth::{bezier_cloud, CloudSpec};
+//! use pargcn::{answer, Context, Request};
 //!
 //! let cloud = bezier_cloud(&CloudSpec { degree: 2, interior: 200, noise: 0.0 }, 7);
-//! let request = Request {
-//!     points: cloud.points.clone(),
-//!     boundary: pargcn::pipeline::Boundary::fixed(cloud.boundary.clone(), cloud.boundary_uv()),
-//!     method: pargcn::pipeline::MethodName::Lpsp,
-//!     model: None,
-//!     radius: None,
-//!     postprocess: None,
-//!     fit: Some(pargcn::pipeline::FitRequest::Bezier { degree: [2, 2], outliers: None }),
-//!     correction: None,
-//!     true_uv: None,
-//!     report: Default::default(),
-//! };
-//! let response = parameterize(&request).unwrap();
-//! assert_eq!(response.params.len(), 264);
-//! assert!(response.mse.unwrap() < 1e-4);
+//! let request = Request::new(cloud.points.clone())
+//!     .with_boundary(Boundary::fixed(cloud.boundary.clone(), cloud.boundary_uv()))
+//!     .with_method(MethodName::Lpsp)
+//!     .with_fit(Some(FitRequest::Bezier { degree: [2, 2], outliers: None }));
+//! let answer = answer(&request, &Context::default()).unwrap();
+//! assert_eq!(answer.response.params.len(), 264);
+//! assert!(answer.response.mse.unwrap() < 1e-4);
+//! // The fitted shape: one face over every point, what the CAD writers take.
+//! assert_eq!(answer.shape.faces[0].points.len(), 264);
 //! ```
 
 #![forbid(unsafe_code)]
