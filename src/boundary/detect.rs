@@ -484,25 +484,7 @@ fn pieces(points: &[[f64; 3]], tree: &ImmutableKdTree<f64, 3>, radius: f64) -> R
 /// The caller's boundary points as a loop: the nearest-neighbour tour improved by 2-opt
 /// (3D lengths), counter-clockwise in the plane.
 fn order_loop(points: &[[f64; 3]], flat: &[[f64; 2]], indices: &[usize]) -> Result<Vec<usize>> {
-    let m = points.len();
-    let mut first = HashMap::new();
-    for (position, &index) in indices.iter().enumerate() {
-        if index >= m {
-            return Err(Error::BoundaryIndexOutOfRange {
-                position,
-                index,
-                points: m,
-            });
-        }
-        if let Some(&first_position) = first.get(&index) {
-            return Err(Error::BoundaryIndexRepeated {
-                position,
-                index,
-                first_position,
-            });
-        }
-        first.insert(index, position);
-    }
+    crate::geometry::cloud::boundary_positions(indices, points.len())?;
     if indices.len() > MAX_ORDERED {
         return Err(Error::InvalidOption {
             field: "boundary.indices",

@@ -28,22 +28,29 @@ pub fn is_compressed(bytes: &[u8]) -> bool {
 /// The points of a LAS or LAZ file; LAZ is decompressed in a child process once
 /// [`super::laz_child::isolate`] was called, in this one otherwise.
 pub fn read(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
-    let raw = las::raw::Header::read_from(bytes)
-        .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
-    check_header(bytes, &raw, max_points)?;
+    let declared = checked_count(bytes, max_points)?;
     if is_compressed(bytes)
         && let Some(points) = super::laz_child::decompress(bytes, max_points)
     {
         return points;
     }
-    read_in_process(bytes, max_points)
+    read_caught(bytes, declared)
 }
 
 /// [`read`] in this process, whatever [`super::laz_child::isolate`] said: what the child runs.
 pub(super) fn read_in_process(bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
+    read_caught(bytes, checked_count(bytes, max_points)?)
+}
+
+/// The header's point count, once [`check_header`] found it what the file holds.
+fn checked_count(bytes: &[u8], max_points: usize) -> Result<u64, ReadError> {
     let raw = las::raw::Header::read_from(bytes)
         .map_err(|e| ReadError::whole(FORMAT, format!("not a readable LAS/LAZ header: {e}")))?;
-    let declared = check_header(bytes, &raw, max_points)?;
+    check_header(bytes, &raw, max_points)
+}
+
+/// [`read_checked`] with `laz`'s panics answered as a malformed file.
+fn read_caught(bytes: &[u8], declared: u64) -> Result<Vec<[f64; 3]>, ReadError> {
     // laz indexes and slices by what the compressed stream says; a file the checks above
     // do not foresee can still make it panic. That is a malformed file, not a failure of the
     // server: caught and answered as one (under cargo-fuzz a panic still aborts, so fuzzing

@@ -62,13 +62,6 @@ pub(super) fn decompress(
     Some(ISOLATION.get()?.decompress(bytes, max_points))
 }
 
-impl Isolation {
-    /// The points of the LAZ file `bytes`, at most `max_points`, decompressed by a child.
-    pub fn decompress(&self, bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
-        run_child(self, bytes, max_points)
-    }
-}
-
 /// Children running at once, and the wake-up of those waiting for a turn.
 static RUNNING: (std::sync::Mutex<usize>, std::sync::Condvar) =
     (std::sync::Mutex::new(0), std::sync::Condvar::new());
@@ -99,87 +92,88 @@ impl Drop for Turn {
     }
 }
 
-fn run_child(
-    isolation: &Isolation,
-    bytes: &[u8],
-    max_points: usize,
-) -> Result<Vec<[f64; 3]>, ReadError> {
-    let _turn = Turn::take();
-    let failed = |what: String| {
-        ReadError::whole(
-            FORMAT,
-            format!("the compressed point data could not be decompressed: {what}"),
-        )
-    };
-    let (program, args) = isolation
-        .command
-        .split_first()
-        .ok_or_else(|| failed("no decompressor command is configured".into()))?;
-    let mut child = Command::new(program)
-        .args(args)
-        .arg(max_points.to_string())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| failed(format!("starting the decompressor failed: {e}")))?;
-    let (Some(mut stdin), Some(stdout), Some(stderr)) =
-        (child.stdin.take(), child.stdout.take(), child.stderr.take())
-    else {
-        let _ = child.kill();
-        let _ = child.wait();
-        return Err(failed("the decompressor's pipes were not opened".into()));
-    };
-    // The child may answer (an early error) before it has read all of its input, so the
-    // input is written beside the reading; the watchdog kills a child past its time, which
-    // closes its pipes and ends the reads.
-    let input = bytes.to_vec();
-    let writer = std::thread::spawn(move || {
-        let _ = stdin.write_all(&input);
-    });
-    let (done, finished) = std::sync::mpsc::channel::<()>();
-    let timeout = isolation.timeout;
-    let watchdog = std::thread::spawn(move || {
-        let late = matches!(
-            finished.recv_timeout(timeout),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
-        );
-        if late {
+impl Isolation {
+    /// The points of the LAZ file `bytes`, at most `max_points`, decompressed by a child.
+    pub fn decompress(&self, bytes: &[u8], max_points: usize) -> Result<Vec<[f64; 3]>, ReadError> {
+        let _turn = Turn::take();
+        let failed = |what: String| {
+            ReadError::whole(
+                FORMAT,
+                format!("the compressed point data could not be decompressed: {what}"),
+            )
+        };
+        let (program, args) = self
+            .command
+            .split_first()
+            .ok_or_else(|| failed("no decompressor command is configured".into()))?;
+        let mut child = Command::new(program)
+            .args(args)
+            .arg(max_points.to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| failed(format!("starting the decompressor failed: {e}")))?;
+        let (Some(mut stdin), Some(stdout), Some(stderr)) =
+            (child.stdin.take(), child.stdout.take(), child.stderr.take())
+        else {
             let _ = child.kill();
+            let _ = child.wait();
+            return Err(failed("the decompressor's pipes were not opened".into()));
+        };
+        // The child may answer (an early error) before it has read all of its input, so the
+        // input is written beside the reading; the watchdog kills a child past its time, which
+        // closes its pipes and ends the reads.
+        let input = bytes.to_vec();
+        let writer = std::thread::spawn(move || {
+            let _ = stdin.write_all(&input);
+        });
+        let (done, finished) = std::sync::mpsc::channel::<()>();
+        let timeout = self.timeout;
+        let watchdog = std::thread::spawn(move || {
+            let late = matches!(
+                finished.recv_timeout(timeout),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout)
+            );
+            if late {
+                let _ = child.kill();
+            }
+            (child.wait(), late)
+        });
+        let most = 24 * (max_points as u64 + 1);
+        let errors = std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = stderr.take(64 << 10).read_to_string(&mut text);
+            text
+        });
+        let mut out = Vec::new();
+        let read = stdout.take(most).read_to_end(&mut out);
+        let text = errors.join().unwrap_or_default();
+        let _ = done.send(());
+        let _ = writer.join();
+        let (status, late) = watchdog
+            .join()
+            .map_err(|_| failed("the decompressor's watchdog failed".into()))?;
+        let status =
+            status.map_err(|e| failed(format!("waiting for the decompressor failed: {e}")))?;
+        if late {
+            return Err(failed(format!(
+                "decompressing took longer than {} s",
+                timeout.as_secs_f64()
+            )));
         }
-        (child.wait(), late)
-    });
-    let most = 24 * (max_points as u64 + 1);
-    let errors = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = stderr.take(64 << 10).read_to_string(&mut text);
-        text
-    });
-    let mut out = Vec::new();
-    let read = stdout.take(most).read_to_end(&mut out);
-    let text = errors.join().unwrap_or_default();
-    let _ = done.send(());
-    let _ = writer.join();
-    let (status, late) = watchdog
-        .join()
-        .map_err(|_| failed("the decompressor's watchdog failed".into()))?;
-    let status = status.map_err(|e| failed(format!("waiting for the decompressor failed: {e}")))?;
-    if late {
-        return Err(failed(format!(
-            "decompressing took longer than {} s",
-            timeout.as_secs_f64()
-        )));
+        if status.success() {
+            read.map_err(|e| failed(format!("reading the decompressor's answer failed: {e}")))?;
+            return points_of(&out, max_points)
+                .ok_or_else(|| failed("its answer is garbled".into()));
+        }
+        if status.code() == Some(i32::from(READ_ERROR))
+            && let Some(e) = error_of(&text)
+        {
+            return Err(e);
+        }
+        Err(failed(crashed(&status)))
     }
-    if status.success() {
-        read.map_err(|e| failed(format!("reading the decompressor's answer failed: {e}")))?;
-        return points_of(&out, max_points).ok_or_else(|| failed("its answer is garbled".into()));
-    }
-    if status.code() == Some(i32::from(READ_ERROR))
-        && let Some(e) = error_of(&text)
-    {
-        return Err(e);
-    }
-    Err(failed(crashed(&status)))
 }
 
 /// What ended a child that gave no answer, in words.

@@ -36,18 +36,18 @@ fn face_grids(shape: &Shape, resolution: usize) -> Vec<Vec<([f64; 2], [f64; 3])>
 /// Wavefront OBJ: `v`, `vt` (the parameters) and `f v/vt` lines.
 pub fn write_obj(shape: &Shape, resolution: usize) -> String {
     let grids = face_grids(shape, resolution);
-    let vertices: Vec<_> = grids.concat();
+    let vertices = || grids.iter().flatten();
     let per_face = 2 * resolution.max(1).pow(2);
     let mut out = format!(
         "# {}: fitted surface, {} vertices, {} triangles\n",
         super::GENERATOR,
-        vertices.len(),
+        vertices().count(),
         per_face * grids.len()
     );
-    for (_, p) in &vertices {
+    for (_, p) in vertices() {
         let _ = writeln!(out, "v {:?} {:?} {:?}", p[0], p[1], p[2]);
     }
-    for (uv, _) in &vertices {
+    for (uv, _) in vertices() {
         let _ = writeln!(out, "vt {:?} {:?}", uv[0], uv[1]);
     }
     let mut offset = 1;

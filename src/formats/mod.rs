@@ -483,7 +483,9 @@ pub fn request_from_file(
             }
         }
     };
-    let mut request = match format {
+    // A point file: the options are parsed as a request of no points (strictly, as any
+    // request), and the file's points go into it as read, never through JSON.
+    let (map, points) = match format {
         Some(format) => {
             if options.contains_key("points") {
                 return Err(JsonError::Invalid(crate::Error::InvalidOption {
@@ -495,20 +497,14 @@ pub fn request_from_file(
             }
             let points = read_points_at_most(bytes, format, max_points)
                 .map_err(|e| JsonError::Invalid(e.into()))?;
-            // The options are parsed as a request of no points (strictly, as any request),
-            // and the file's points go into it as read: they never pass through JSON.
             let mut map = options;
             map.insert("points".into(), serde_json::Value::Array(Vec::new()));
-            let body = serde_json::to_vec(&serde_json::Value::Object(map))
-                .map_err(|e| JsonError::Malformed(e.to_string()))?;
-            let mut request = crate::pipeline::Request::from_json(&body)?;
-            request.points = points;
-            return Ok(request);
+            (map, Some(points))
         }
         None => match serde_json::from_slice::<serde_json::Value>(bytes) {
             Ok(serde_json::Value::Object(mut map)) => {
                 map.extend(options);
-                map
+                (map, None)
             }
             Ok(_) => {
                 return Err(JsonError::Malformed(
@@ -518,7 +514,11 @@ pub fn request_from_file(
             Err(e) => return Err(JsonError::Malformed(e.to_string())),
         },
     };
-    let body = serde_json::to_vec(&serde_json::Value::Object(std::mem::take(&mut request)))
+    let body = serde_json::to_vec(&serde_json::Value::Object(map))
         .map_err(|e| JsonError::Malformed(e.to_string()))?;
-    crate::pipeline::Request::from_json(&body)
+    let mut request = crate::pipeline::Request::from_json(&body)?;
+    if let Some(points) = points {
+        request.points = points;
+    }
+    Ok(request)
 }

@@ -125,25 +125,7 @@ impl Cloud {
             });
         }
         let m = points.len();
-        let mut first_position = vec![u32::MAX; m];
-        for (position, &index) in indices.iter().enumerate() {
-            if index >= m {
-                return Err(Error::BoundaryIndexOutOfRange {
-                    position,
-                    index,
-                    points: m,
-                });
-            }
-            if first_position[index] != u32::MAX {
-                let first_position = first_position[index] as usize;
-                return Err(Error::BoundaryIndexRepeated {
-                    position,
-                    index,
-                    first_position,
-                });
-            }
-            first_position[index] = position as u32;
-        }
+        let first_position = boundary_positions(indices, m)?;
         if indices.len() < 3 {
             return Err(Error::TooFewBoundaryPoints {
                 count: indices.len(),
@@ -259,6 +241,32 @@ fn z_key(p: [f64; 3]) -> u64 {
     // The unit cube's far faces (coordinate 1) belong to the last cell.
     let c = p.map(|x| ((x * cells).max(0.0) as u64).min(last));
     spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2
+}
+
+/// Boundary `indices` into a cloud of `m` points checked, each in range and none repeated
+/// (else the error naming the first that is not): the position in `indices` of each of the
+/// `m` points, `u32::MAX` for the others. The caller's boundary, with uv or to be ordered.
+pub fn boundary_positions(indices: &[usize], m: usize) -> Result<Vec<u32>> {
+    let mut first_position = vec![u32::MAX; m];
+    for (position, &index) in indices.iter().enumerate() {
+        if index >= m {
+            return Err(Error::BoundaryIndexOutOfRange {
+                position,
+                index,
+                points: m,
+            });
+        }
+        if first_position[index] != u32::MAX {
+            let first_position = first_position[index] as usize;
+            return Err(Error::BoundaryIndexRepeated {
+                position,
+                index,
+                first_position,
+            });
+        }
+        first_position[index] = position as u32;
+    }
+    Ok(first_position)
 }
 
 /// The first checks of [`Cloud::new`]: some points, every coordinate finite.

@@ -218,8 +218,7 @@ pub struct ParamError {
 
 impl SurfaceOut {
     /// The wire form of `surface` (caller's coordinates, as a [`Shape`] holds it).
-    pub fn new(surface: &Surface) -> SurfaceOut {
-        let s = surface.clone();
+    pub fn new(s: &Surface) -> SurfaceOut {
         SurfaceOut {
             kind: match s.kind {
                 SurfaceKind::Bezier => "bezier",
@@ -228,14 +227,29 @@ impl SurfaceOut {
             .into(),
             degree: [s.u.degree, s.v.degree],
             size: [s.u.len(), s.v.len()],
-            knots_u: s.u.knots,
-            knots_v: s.v.knots,
-            control_points: s.control,
+            knots_u: s.u.knots.clone(),
+            knots_v: s.v.knots.clone(),
+            control_points: s.control.clone(),
         }
     }
 }
 
 impl SurfaceOut {
+    /// The first number of this surface that is not finite, as a field path within it.
+    fn first_non_finite(&self) -> Option<String> {
+        for (i, c) in self.control_points.iter().enumerate() {
+            if let Some(a) = c.iter().position(|x| !x.is_finite()) {
+                return Some(format!("control_points[{i}][{a}]"));
+            }
+        }
+        for (name, knots) in [("knots_u", &self.knots_u), ("knots_v", &self.knots_v)] {
+            if let Some(i) = knots.iter().position(|x| !x.is_finite()) {
+                return Some(format!("{name}[{i}]"));
+            }
+        }
+        None
+    }
+
     /// The surface as the fit module holds it (caller's coordinates), for evaluation and the
     /// CAD writers.
     pub fn to_surface(&self) -> Surface {
@@ -424,16 +438,12 @@ impl Response {
                 return bad(format!("params[{i}][{a}]"));
             }
         }
-        if let Some(s) = &self.surface {
-            for (i, c) in s.control_points.iter().enumerate() {
-                if let Some(a) = c.iter().position(|x| !x.is_finite()) {
-                    return bad(format!("surface.control_points[{i}][{a}]"));
-                }
-            }
-            for (name, knots) in [("knots_u", &s.knots_u), ("knots_v", &s.knots_v)] {
-                if let Some(i) = knots.iter().position(|x| !x.is_finite()) {
-                    return bad(format!("surface.{name}[{i}]"));
-                }
+        let surfaces = self.surface.iter().map(|s| ("surface".to_string(), s));
+        let faces = (self.faces.iter().enumerate())
+            .map(|(k, f)| (format!("faces[{k}].surface"), &f.surface));
+        for (path, s) in surfaces.chain(faces) {
+            if let Some(field) = s.first_non_finite() {
+                return bad(format!("{path}.{field}"));
             }
         }
         let scalars = [
@@ -449,13 +459,6 @@ impl Response {
         for (name, value) in scalars {
             if value.is_some_and(|x| !x.is_finite()) {
                 return bad(name.to_string());
-            }
-        }
-        for (k, face) in self.faces.iter().enumerate() {
-            for (i, c) in face.surface.control_points.iter().enumerate() {
-                if let Some(a) = c.iter().position(|x| !x.is_finite()) {
-                    return bad(format!("faces[{k}].surface.control_points[{i}][{a}]"));
-                }
             }
         }
         if let Some(c) = &self.correction

@@ -434,18 +434,15 @@ enum Rule<'a> {
 
 /// The rule for `method`; `pargcn` without a model is refused before any work.
 fn weight_rule(method: Method, model: Option<&Checkpoint>) -> Result<Rule<'_>> {
+    let why = if cfg!(feature = "network") {
+        "no model is loaded; pass a model directory or use lpsp, recd or uniform"
+    } else {
+        "this build has no network (the `network` feature is off); use lpsp, recd or uniform"
+    };
     match (method, model) {
-        #[cfg(feature = "network")]
         (Method::Pargcn, None) => Err(Error::MethodUnavailable {
             method: "pargcn".into(),
-            reason: "no model is loaded; pass a model directory or use lpsp, recd or uniform"
-                .into(),
-        }),
-        #[cfg(not(feature = "network"))]
-        (Method::Pargcn, None) => Err(Error::MethodUnavailable {
-            method: "pargcn".into(),
-            reason: "this build has no network (the `network` feature is off); use lpsp, recd or uniform"
-                .into(),
+            reason: why.into(),
         }),
         (Method::Pargcn, Some(m)) => Ok(Rule::Network(m)),
         (Method::Closed(w), _) => Ok(Rule::Closed(w)),
@@ -462,18 +459,13 @@ fn weights_stage(
 ) -> Result<(Weights, Option<ParameterSystem>)> {
     #[cfg(not(feature = "network"))]
     let _ = options;
-    #[cfg(not(feature = "network"))]
-    let (weights, system) = match rule {
-        Rule::Closed(w) => (Ok::<_, Error>(Weights::compute(w, cloud, graph)), None),
-        Rule::Network(m) => match *m {},
-    };
     #[cfg(feature = "network")]
     let stop = || options.cancel.is_cancelled();
     #[cfg(feature = "network")]
     let network = |m| network_weights_until(m, cloud, graph, &stop).ok_or(Error::Cancelled);
-    #[cfg(feature = "network")]
     let (weights, system) = match rule {
-        Rule::Closed(w) => (Ok(Weights::compute(w, cloud, graph)), None),
+        Rule::Closed(w) => (Ok::<_, Error>(Weights::compute(w, cloud, graph)), None),
+        #[cfg(feature = "network")]
         Rule::Network(m) if graph.edge_count() > SINGLE_THREAD_EDGES => {
             // The network's weights fill the radius graph's whole pattern, which is known
             // before they are: its symbolic analysis (seconds on large clouds) runs beside the
@@ -489,7 +481,10 @@ fn weights_stage(
                 (weights, ahead.join().ok())
             })
         }
+        #[cfg(feature = "network")]
         Rule::Network(m) => (network(m), None),
+        #[cfg(not(feature = "network"))]
+        Rule::Network(m) => match *m {},
     };
     Ok((weights?, system))
 }

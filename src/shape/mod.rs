@@ -70,11 +70,6 @@ impl Shape {
     pub fn surfaces(&self) -> impl Iterator<Item = &Surface> {
         self.faces.iter().map(|f| &f.surface)
     }
-
-    /// The number of control points over all faces: what sizes a file answer.
-    pub fn poles(&self) -> usize {
-        self.surfaces().map(|s| s.control.len()).sum()
-    }
 }
 
 impl Face {
